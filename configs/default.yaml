@@ -1,0 +1,26 @@
+# Default measurement config: the seed paper's setup (section 3-4).
+# Probe wheel R = 80 mm; wheel-plane view 860 x 860 px in which the wheel is about 378 px in
+# radius, so the paper's radius window 350-400 px applies. The homography is the camera of the
+# built-in demo (a 1280 x 960 camera looking 20 deg obliquely at the wheel face), given as the
+# paper gives it: four points in the camera frame (src_px) and where they land in the view
+# (dst_px). Replace it with your own (wheelsink calibrate IMAGE --board BOARD.yaml --out H.yaml).
+wheel:
+  radius_m: 0.08             # R, probe wheel radius (seed paper section 3)
+  travel_direction: right    # direction of travel in the wheel-plane view: the entry side
+camera:
+  homography:
+    src_px: [[168.833, 72.063], [1110.167, 72.063], [1036.177, 887.1], [242.995, 887.1]]
+    dst_px: [[0, 0], [859, 0], [859, 859], [0, 859]]
+    view_size_px: [860, 860]
+  # intrinsics:              # optional lens model (undistorted before the homography)
+  #   camera_matrix: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+  #   dist_coeffs: [k1, k2, p1, p2, k3]
+detection:
+  radius_px: [350, 400]      # wheel radius search window in the view (seed paper section 2.2)
+  n_rays: 256                # radial rays for the sub-pixel rim fit
+  hough_scale: 0.5           # the coarse Hough search runs at half resolution
+  column_step_px: 2          # spacing of boundary columns in the fine pass
+  min_rim_support: 0.4       # share of visible rim rays that must agree with the circle
+  min_boundary_points: 12
+  tracking: true             # search near the last fit in streams, full search when it fails
+  parallel: true             # WTB and WCP concurrently (two-stage parallel computation)

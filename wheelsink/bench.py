@@ -1,0 +1,130 @@
+"""``wheelsink bench vision``: speed (cold and tracking, one core) and accuracy tables.
+
+Guards the issue's targets: tracking <= 2 ms/frame and >= 5x a straight Algorithm 1, cold
+>= 100 fps, at camera frames of 1280x960 and 1920x1080; and the accuracy of every method on
+the same generated frames.
+"""
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+from dataclasses import replace
+
+import numpy as np
+
+__all__ = ["pin_one_core", "rolling_stream", "speed_table", "accuracy_table", "run_vision_bench",
+           "format_table"]
+
+
+def pin_one_core() -> str:
+    """Pin this process to one CPU and OpenCV to one thread; returns a description."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        return f"pinned to CPU {cpu}"
+    except (AttributeError, OSError):
+        return "not pinned (no sched_setaffinity)"
+
+
+def format_table(header, rows) -> str:
+    """A Markdown table with aligned columns."""
+    cells = [list(map(str, header))] + [list(map(str, r)) for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(cells[0]), sep] + [line(r) for r in cells[1:]])
+
+
+def rolling_stream(n, camera, seed=0):
+    """Frames of a wheel rolling into deepening soil, seen by a fixed ``camera``."""
+    from . import synth
+
+    rng = np.random.default_rng(seed)
+    base = synth.random_scene(rng, sinkage_frac=(0.2, 0.2), tilt_deg=(-6, -6), out_of_contact_prob=0.0,
+                              out_of_view_prob=0.0)
+    frames = []
+    for k in range(n):
+        s = replace(base, sinkage_px=base.radius_px * (0.1 + 0.25 * k / max(n - 1, 1)),
+                    wheel_angle_rad=base.wheel_angle_rad + 0.02 * k, seed=seed * 1000 + k)
+        frames.append(synth.render(s, camera)[0])
+    return frames
+
+
+def _time_per_frame(fn, frames, repeat=1):
+    out = []
+    for _ in range(repeat):
+        for f in frames:
+            t0 = time.perf_counter()
+            fn(f)
+            out.append((time.perf_counter() - t0) * 1e3)
+    return np.array(out)
+
+
+def speed_table(n_frames=40, sizes=((1280, 960), (1920, 1080)), seed=3):
+    """Rows: frame size, mode, median ms/frame, frames/s, speed-up over straight Algorithm 1."""
+    from . import synth
+    from .baselines import Algorithm1Detector
+    from .detector import Detector
+    from .evaluate import config_for_camera
+
+    rows = []
+    for size in sizes:
+        cam = synth.oblique_camera((860, 860), size, tilt_deg=20.0)
+        frames = rolling_stream(n_frames, cam, seed=seed)
+        cfg = config_for_camera(cam, parallel=False)
+        det = Detector(cfg)
+        ref = Algorithm1Detector(cfg)
+        for f in frames[:3]:  # warm caches (remap tables, first Hough)
+            det.reset(), det.measure(f), ref.measure(f)
+        t_ref = np.median(_time_per_frame(ref.measure, frames))
+
+        def cold(f):
+            det.reset()
+            return det.measure(f)
+
+        t_cold = np.median(_time_per_frame(cold, frames))
+        det.reset()
+        det.measure(frames[0])
+        statuses = []
+        t_track = np.median(_time_per_frame(lambda f: statuses.append(det.measure(f).tracking), frames))
+        tracked = sum(statuses) / len(statuses)
+        label = f"{size[0]}x{size[1]}"
+        for mode, t in (("algorithm 1 (straight)", t_ref), ("cold (full search)", t_cold),
+                        (f"tracking ({tracked:.0%} tracked)", t_track)):
+            rows.append([label, mode, f"{t:.2f}", f"{1e3 / t:.0f}", f"{t_ref / t:.1f}x"])
+    return ["camera frame", "mode", "ms/frame (median)", "frames/s", "vs Algorithm 1"], rows
+
+
+def accuracy_table(n_frames=200, seed=7, methods=None):
+    """Rows of :class:`wheelsink.evaluate.AccuracySummary` per method on one generated set."""
+    from . import synth
+    from .evaluate import AccuracySummary, evaluate_method, summarise
+    from .pipeline import METHODS
+
+    data = synth.make_dataset(n_frames, seed, camera="mixed", out_of_contact_prob=0.08, out_of_view_prob=0.05)
+    rows = [summarise(m, evaluate_method(m, data)).row() for m in (methods or METHODS)]
+    return AccuracySummary.HEADER, rows
+
+
+def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print) -> str:
+    """Both tables with the machine they ran on, as Markdown; each part is passed to
+    ``progress`` as soon as it is done, and the whole text is returned."""
+    pinned = pin_one_core()
+    import cv2
+
+    machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs ({pinned}), "
+               f"Python {platform.python_version()}, OpenCV {cv2.__version__}, numpy {np.__version__}")
+    parts = [f"# wheelsink bench vision\nmachine: {machine}\n"]
+    progress(parts[-1])
+    parts.append("## speed, one core\n" + format_table(*speed_table(frames)) + "\n")
+    progress(parts[-1])
+    parts.append(f"## accuracy on {accuracy_frames} generated frames (seed {seed}; z = 0-45 % of R, "
+                 "tilt +-15 deg, noise, blur, JPEG, lighting, shadows, oblique cameras; radius window "
+                 "350-400 px)\n" + format_table(*accuracy_table(accuracy_frames, seed)) + "\n")
+    progress(parts[-1])
+    return "\n".join(parts)

@@ -1,0 +1,151 @@
+"""Camera -> wheel-plane view mapping: homography, optional lens undistortion.
+
+The view is the image after the homography (seed paper eqs. 5-6). Maps are built once per
+config; the full-frame warp (cold search) and the sparse sampling of tracking mode both go
+through :class:`ViewMapping`, so they agree to the pixel.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["homography_from_points", "ViewMapping"]
+
+
+def homography_from_points(src_px, dst_px) -> np.ndarray:
+    """Homography mapping ``src_px`` onto ``dst_px`` (seed paper eq. 5).
+
+    Uses ``cv2.findHomography`` (normalised DLT, least squares over all points) rather than
+    ``cv2.getPerspectiveTransform``, which returns a wrong matrix for large-offset coordinates
+    (OpenCV issue 11944).
+
+    Parameters
+    ----------
+    src_px, dst_px : array_like of shape (N, 2), N >= 4
+        Corresponding (x, y) points, camera frame -> wheel-plane view.
+
+    Returns
+    -------
+    ndarray of shape (3, 3), normalised so that H[2, 2] == 1.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 4 points, mismatched counts, non-finite values, or a degenerate
+        configuration (three of four points collinear).
+    """
+    src = np.asarray(src_px, dtype=np.float64)
+    dst = np.asarray(dst_px, dtype=np.float64)
+    if src.ndim != 2 or src.shape[1] != 2 or dst.shape != src.shape:
+        raise ValueError(f"expected two (N, 2) point arrays of equal shape, got {src.shape} and {dst.shape}")
+    if len(src) < 4:
+        raise ValueError(f"a homography needs at least 4 point pairs, got {len(src)}")
+    if not (np.all(np.isfinite(src)) and np.all(np.isfinite(dst))):
+        raise ValueError("point coordinates must be finite")
+    for pts, name in ((src, "source"), (dst, "destination")):
+        centred = pts - pts.mean(axis=0)
+        sv = np.linalg.svd(centred, compute_uv=False)
+        if sv[-1] < 1e-6 * max(sv[0], 1e-12):
+            raise ValueError(f"the {name} points are collinear")
+    H, _ = cv2.findHomography(src, dst, 0)
+    if H is None or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-15:
+        raise ValueError("the points do not determine a homography (degenerate configuration)")
+    return H / H[2, 2]
+
+
+class ViewMapping:
+    """Maps between camera pixels and wheel-plane view pixels.
+
+    Parameters
+    ----------
+    H_cam_to_view : ndarray of shape (3, 3)
+        Homography from (undistorted) camera pixels to view pixels.
+    view_size_px : (int, int)
+        (width, height) of the view.
+    camera_matrix, dist_coeffs : ndarray, optional
+        Lens model; when given, camera pixels are undistorted before the homography.
+    """
+
+    def __init__(self, H_cam_to_view, view_size_px, camera_matrix=None, dist_coeffs=None):
+        self.H = np.asarray(H_cam_to_view, dtype=np.float64)
+        self.H_inv = np.linalg.inv(self.H)
+        self.view_size_px = (int(view_size_px[0]), int(view_size_px[1]))
+        self.K = None if camera_matrix is None else np.asarray(camera_matrix, dtype=np.float64)
+        self.dist = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).ravel()
+        self._maps = None
+
+    @classmethod
+    def from_config(cls, cfg) -> "ViewMapping":
+        intr = cfg.intrinsics
+        return cls(cfg.homography.matrix, cfg.homography.view_size_px,
+                   None if intr is None else intr.camera_matrix,
+                   None if intr is None else intr.dist_coeffs)
+
+    def view_to_camera(self, x, y):
+        """Camera pixel coordinates (u, v) of view points (x, y); arrays of any equal shape."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        H = self.H_inv
+        w = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        u = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w
+        v = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w
+        if self.K is not None:
+            u, v = self._distort(u, v)
+        return u, v
+
+    def camera_to_view(self, u, v):
+        """View coordinates (x, y) of camera pixels (u, v)."""
+        u = np.asarray(u, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
+        if self.K is not None:
+            pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+            und = cv2.undistortPoints(pts, self.K, self.dist, P=self.K).reshape(-1, 2)
+            u, v = und[:, 0].reshape(u.shape), und[:, 1].reshape(v.shape)
+        H = self.H
+        w = H[2, 0] * u + H[2, 1] * v + H[2, 2]
+        return (H[0, 0] * u + H[0, 1] * v + H[0, 2]) / w, (H[1, 0] * u + H[1, 1] * v + H[1, 2]) / w
+
+    def _distort(self, u, v):
+        """Apply the lens model to ideal pixel coordinates (OpenCV's rational/tangential model)."""
+        K, d = self.K, np.zeros(8)
+        d[: min(8, len(self.dist))] = self.dist[:8]
+        k1, k2, p1, p2, k3, k4, k5, k6 = d
+        xn = (u - K[0, 2]) / K[0, 0]
+        yn = (v - K[1, 2]) / K[1, 1]
+        r2 = xn * xn + yn * yn
+        radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+        xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+        yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+        return xd * K[0, 0] + K[0, 2], yd * K[1, 1] + K[1, 2]
+
+    def full_maps(self):
+        """Fixed-point remap tables for the whole view (built once, then cached)."""
+        if self._maps is None:
+            w, h = self.view_size_px
+            xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            u, v = self.view_to_camera(xs, ys)
+            self._maps = cv2.convertMaps(u.astype(np.float32), v.astype(np.float32), cv2.CV_16SC2)
+        return self._maps
+
+    def warp(self, frame, interpolation=cv2.INTER_LINEAR):
+        """The wheel-plane view of a camera frame (any channel count)."""
+        m1, m2 = self.full_maps()
+        return cv2.remap(frame, m1, m2, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    def sample(self, frame, x, y):
+        """Bilinear samples of ``frame`` at view points (x, y) (2-D arrays of equal shape).
+
+        Only the requested points are mapped and read, which is what makes tracking mode cheap.
+        Points that fall outside the camera frame come back as NaN.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        if x.size == 0:
+            return np.empty(x.shape + frame.shape[2:], dtype=np.float32)
+        u, v = self.view_to_camera(x, y)
+        out = cv2.remap(frame, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=0).astype(np.float32)
+        hf, wf = frame.shape[:2]
+        outside = (u < 0) | (v < 0) | (u > wf - 1) | (v > hf - 1)
+        if outside.any():
+            out[outside] = np.nan
+        return out

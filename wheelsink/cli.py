@@ -1,0 +1,113 @@
+"""The ``wheelsink`` command: a thin layer over the library.
+
+Heavy imports (OpenCV, casadi, pybullet) happen inside the subcommands that need them, so
+``wheelsink --help`` and ``wheelsink measure`` start quickly.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="wheelsink", description=(
+        "Probe-wheel sinkage from a monocular camera (WTB-WCP), for rover passability."))
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    m = sub.add_parser("measure", help="measure sinkage and contact angles in frames",
+                       description="Measure wheel sinkage z, entry angle theta1 and departure angle "
+                                   "theta2 in each frame; one CSV row per frame.")
+    m.add_argument("inputs", nargs="*", metavar="INPUT", help="image files, folders of images, videos")
+    m.add_argument("--camera", type=int, metavar="N", help="read from camera N instead of files")
+    m.add_argument("--config", metavar="CFG.yaml", help="measurement config (default: configs/default.yaml)")
+    m.add_argument("--out", required=True, metavar="results.csv", help="output CSV")
+    m.add_argument("--overlay", metavar="DIR", help="write an overlay image per frame into DIR")
+    m.add_argument("--method", default="wtb-wcp", help="wtb-wcp (default), vse, rim-intensity, algorithm1")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("calibrate", help="homography from a ChArUco board image",
+                       description="Detect a ChArUco board lying in the wheel plane and write the "
+                                   "camera -> wheel-plane homography as a config YAML block.")
+    c.add_argument("image", metavar="IMAGE")
+    c.add_argument("--board", required=True, metavar="BOARD.yaml", help="board description (configs/boards/)")
+    c.add_argument("--out", required=True, metavar="H.yaml", help="output YAML (camera.homography block)")
+    c.add_argument("--view-size", nargs=2, type=int, metavar=("W", "H"), help="wheel-plane view size in px")
+
+    b = sub.add_parser("bench", help="benchmarks (printed tables)")
+    b.add_argument("what", choices=["vision"], help="what to benchmark")
+    b.add_argument("--frames", type=int, default=40, help="frames per timing case")
+    b.add_argument("--accuracy-frames", type=int, default=200, help="frames in the accuracy set")
+    b.add_argument("--seed", type=int, default=7)
+
+    d = sub.add_parser("demo", help="the main job on a built-in default (writes out/)")
+    d.add_argument("--out", default="out", metavar="DIR")
+    d.add_argument("--frames", type=int, default=60)
+    d.add_argument("--seed", type=int, default=1)
+    return p
+
+
+def _err(msg: str) -> int:
+    print(f"wheelsink: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _measure(args) -> int:
+    from .config import ConfigError, load_config
+    from .io import InputError
+    from .pipeline import METHODS, measure_stream
+
+    if args.method not in METHODS:
+        return _err(f"--method: expected one of {', '.join(METHODS)}, got {args.method!r}")
+    if not args.inputs and args.camera is None:
+        return _err("give at least one INPUT or --camera N")
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        return _err(str(exc))
+    try:
+        summary = measure_stream(args.inputs, cfg, args.out, overlay_dir=args.overlay,
+                                 method=args.method, camera=args.camera,
+                                 progress=not args.no_progress)
+    except InputError as exc:
+        return _err(str(exc))
+    print(f"{args.out}: {summary.line()}")
+    return 130 if summary.interrupted else 0
+
+
+def _calibrate(args) -> int:
+    from .board import calibrate_file
+
+    try:
+        cal = calibrate_file(args.image, args.board, args.out,
+                             view_size_px=tuple(args.view_size) if args.view_size else None)
+    except ValueError as exc:
+        return _err(str(exc))
+    print(f"{args.out}: homography from {cal.n_corners} corners, reprojection RMS "
+          f"{cal.reprojection_rms_px:.3f} px")
+    return 0
+
+
+def _bench(args) -> int:
+    from .bench import run_vision_bench
+
+    run_vision_bench(frames=args.frames, accuracy_frames=args.accuracy_frames, seed=args.seed)
+    return 0
+
+
+def _demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(args.out, n_frames=args.frames, seed=args.seed)
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted)."""
+    args = _parser().parse_args(argv)
+    handler = {"measure": _measure, "calibrate": _calibrate, "bench": _bench, "demo": _demo}[args.command]
+    return handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,450 @@
+"""The WTB-WCP detector: camera frame in, sinkage and contact angles out.
+
+Pipeline per frame (seed paper section 2.3, Figure 4), done in two parallel stages:
+
+cold search (first frame, or when tracking fails its check)
+    grey (eq. 11) -> wheel-plane view -> Hough circle at reduced scale (eqs. 12-15)
+    stage 1, in parallel:  WCP: rim edges on rays over the whole radius window
+                           WTB: coarse column scan inside the Hough circle -> coarse line
+    stage 2, in parallel:  WCP: narrow rim rays on the visible arc -> sub-pixel circle
+                           WTB: fine column scan around the coarse line -> boundary line
+tracking (the camera is fixed to the limb, so the circle barely moves)
+    stage 2 only, seeded by the previous frame's circle and line; the result must pass the
+    same checks, else the frame is measured again by the cold search.
+
+Only the pixels each step needs are mapped from the camera frame (through the homography and
+the lens model), so tracking mode never warps the whole frame.
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from . import geometry
+from .calibration import ViewMapping
+from .config import Config
+from .types import CircleFit, LineFit, Measurement
+from .wcp import (edge_peaks, fit_circle, hough_candidates, outermost_coherent_edge, radial_gradient, ransac_circle,
+                  ray_directions, to_gray)
+from .wtb import ColourModel, colour_model, column_boundaries, fit_boundary_line
+
+__all__ = ["Detector", "check_frame"]
+
+
+def check_frame(frame) -> str:
+    """Why a frame cannot be measured ('' if it can): type, shape, dtype, blank or saturated."""
+    if not isinstance(frame, np.ndarray):
+        return f"frame is not an image array (got {type(frame).__name__})"
+    if frame.dtype != np.uint8:
+        return f"frame dtype is {frame.dtype}, expected uint8"
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        return f"frame shape is {frame.shape}, expected (H, W, 3) BGR"
+    if frame.shape[0] < 16 or frame.shape[1] < 16:
+        return f"frame is too small ({frame.shape[1]}x{frame.shape[0]})"
+    small = frame[::8, ::8]
+    if small.max() < 12:
+        return "frame is all black"
+    if small.min() > 243:
+        return "frame is saturated"
+    if float(small.std()) < 2.0:
+        return "frame has no contrast"
+    return ""
+
+
+@dataclass
+class _Track:
+    circle: CircleFit
+    line: LineFit
+    colours: ColourModel
+
+
+class Detector:
+    """Measures wheel sinkage and contact angles in camera frames (WTB-WCP method).
+
+    Parameters
+    ----------
+    config : Config
+        From :func:`wheelsink.load_config`.
+
+    Examples
+    --------
+    >>> det = Detector(load_config("configs/default.yaml"))     # doctest: +SKIP
+    >>> m = det.measure(frame_bgr)                                # doctest: +SKIP
+    >>> m.status, m.sinkage_m, m.entry_angle_rad                  # doctest: +SKIP
+    """
+
+    method = "wtb-wcp"
+
+    def __init__(self, config: Config):
+        self.config = config
+        self.mapping = ViewMapping.from_config(config)
+        d = config.detection
+        self.n_rays = d.n_rays
+        self.directions = ray_directions(d.n_rays)
+        self.ray_angles = 2 * np.pi * np.arange(d.n_rays) / d.n_rays  # from downward vertical
+        self.side = 1.0 if config.wheel.travel_direction == "right" else -1.0
+        self._track: _Track | None = None
+        self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
+
+    def reset(self):
+        """Forget the tracking state: the next frame gets a cold search."""
+        self._track = None
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- stages ------------------------------------------------------------------------------
+    def _run_pair(self, wtb_fn, wcp_fn):
+        """WTB and WCP of one stage, concurrently when configured (OpenCV drops the GIL)."""
+        if self._pool is None:
+            return wtb_fn(), wcp_fn()
+        fut = self._pool.submit(wtb_fn)
+        wcp = wcp_fn()
+        return fut.result(), wcp
+
+    def _gray_samples(self, frame, gray, x, y):
+        if gray is not None:
+            return self.mapping.sample(gray, x, y)
+        return to_gray(self.mapping.sample(frame, x, y))
+
+    def _ray_edges(self, frame, gray, center, r_lo, r_hi, step, rays=None, noise_factor=5.0, per_ray=None):
+        """Edge peaks on radial rays from ``center`` between radii r_lo and r_hi.
+
+        A narrow band across an edge cannot measure the noise (the edge fills it): pass
+        noise_factor=0 there. ``per_ray`` keeps only the strongest peaks of each ray.
+
+        Returns (ray index (M,), radius (M,), points (M, 2), strength (M,)).
+        """
+        idx = np.arange(self.n_rays) if rays is None else np.nonzero(rays)[0]
+        rs = np.arange(r_lo, r_hi + 1e-9, step)
+        if idx.size == 0:
+            return idx, np.empty(0), np.empty((0, 2)), np.empty(0)
+        D = self.directions[idx]
+        x = center[0] + D[:, :1] * rs
+        y = center[1] + D[:, 1:] * rs
+        ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor)
+        if per_ray is not None and ri.size:
+            order = np.lexsort((-strength, ri))
+            ri, pos, strength = ri[order], pos[order], strength[order]
+            start = np.searchsorted(ri, ri, side="left")
+            keep = (np.arange(ri.size) - start) < per_ray
+            ri, pos, strength = ri[keep], pos[keep], strength[keep]
+        rad = rs[0] + pos * step
+        pts = np.asarray(center) + D[ri] * rad[:, None]
+        return idx[ri], rad, pts, strength
+
+    def _nearest_per_ray(self, ray, pts, center, r_target, tol, *extra):
+        """Per ray, the edge point nearest the circle (center, r_target) within ``tol``;
+        arrays in ``extra`` are selected alongside."""
+        dist = np.abs(np.hypot(pts[:, 0] - center[0], pts[:, 1] - center[1]) - r_target)
+        sel = np.nonzero(dist <= tol)[0]
+        order = sel[np.lexsort((dist[sel], ray[sel]))]
+        first = order[np.unique(ray[order], return_index=True)[1]]
+        return (ray[first], pts[first]) + tuple(e[first] for e in extra)
+
+    def _coarse_circle(self, frame, gray, c0) -> CircleFit:
+        """Stage 1 WCP: the rim from rays over the whole radius window.
+
+        A RANSAC circle over the strong edge peaks gives an accurate centre (every concentric
+        ring shares it, whichever ring it is); rays from that centre then show the rim as the
+        outermost edge in their averaged gradient profile, and the per-ray edges nearest it
+        are fitted.
+        """
+        lo, hi = self.config.detection.radius_px
+        # any concentric ring fixes the centre: search radii well inside the window too
+        ray, _, pts, _ = self._ray_edges(frame, gray, c0, 0.6 * lo, hi + 12.0, 0.5, per_ray=6)
+        best = ransac_circle(pts, ray, self.n_rays, (0.6 * lo, hi), center_hint=c0)
+        if best is None:
+            return CircleFit(reason="no circle of the radius window is supported by enough rays")
+        c1 = best[:2]
+        rs = np.arange(lo - 6.0, hi + 14.0, 0.5)
+        x = c1[0] + self.directions[:, :1] * rs
+        y = c1[1] + self.directions[:, 1:] * rs
+        g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5)
+        r_rim = outermost_coherent_edge(g, valid, rs)
+        if not np.isfinite(r_rim):
+            return CircleFit(reason="no rim edge in the averaged radial profile")
+        ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0, r_rim + 4.0, 0.5, noise_factor=0.0)
+        ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, 2.0, st)
+        fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
+        return replace(fit, edge_strength=float(np.median(st))) if fit else fit
+
+    def _visible_rays(self, circle_c, r, line, margin_px=3.0):
+        """Rays whose rim segment lies above the boundary line (not covered by soil)."""
+        if line is None:
+            return np.ones(self.n_rays, dtype=bool)
+        a, b = line
+        ok = np.ones(self.n_rays, dtype=bool)
+        for rr in (r - 6.0, r + 6.0):
+            px = circle_c[0] + self.directions[:, 0] * rr
+            py = circle_c[1] + self.directions[:, 1] * rr
+            ok &= py < a * px + b - margin_px
+        return ok
+
+    def _colour_samples(self, frame, circle_c, r, line=None, covered_rays=None):
+        """Soil and wheel colour samples (N, 3) for the colour model.
+
+        Soil: below the boundary inside the wheel when a line is known; else just inside the rim
+        on the bottom rays whose rim edge is covered, plus the strip below the wheel. Wheel: the
+        upper face, which the soil never reaches at these sinkages.
+        """
+        cx, cy = circle_c
+        vw, vh = self.mapping.view_size_px
+        parts = []
+        if line is not None:
+            a, b = line
+            xs = cx + np.linspace(-0.6, 0.6, 40) * r
+            yl = a * xs + b
+            ybot = cy + np.sqrt(np.maximum(r * r - (xs - cx) ** 2, 0))
+            t = np.linspace(0, 1, 8)[:, None]
+            ys = (yl + 5) + t * (ybot - 6 - (yl + 5))
+            ok = (ybot - 6) > (yl + 5)
+            if ok.sum() >= 4:
+                X = np.broadcast_to(xs, ys.shape)[:, ok]
+                parts.append(self.mapping.sample(frame, X, ys[:, ok]).reshape(-1, 3))
+        if covered_rays is not None and covered_rays.any():
+            D = self.directions[covered_rays]
+            rr = r - np.arange(3.0, 9.0)
+            parts.append(self.mapping.sample(frame, cx + D[:, :1] * rr, cy + D[:, 1:] * rr).reshape(-1, 3))
+        if sum(len(p) for p in parts) < 40:
+            xs = cx + np.linspace(-0.4, 0.4, 60) * r
+            ys = cy + r + np.linspace(5, 5 + 0.08 * r, 10)
+            X, Y = np.meshgrid(xs, ys)
+            keep = Y < vh - 1
+            if keep.any():
+                parts.append(self.mapping.sample(frame, X[keep][None], Y[keep][None]).reshape(-1, 3))
+        soil = np.concatenate(parts) if parts else np.empty((0, 3))
+        ang = np.linspace(np.deg2rad(110), np.deg2rad(250), 48)
+        # the face, and the rim band densely enough to get a colour mode of its own
+        rad = np.concatenate([np.linspace(0.2, 0.93, 12), np.linspace(0.95, 0.985, 4)]) * r
+        A, Rr = np.meshgrid(ang, rad)
+        wheel = self.mapping.sample(frame, cx + np.sin(A) * Rr, cy + np.cos(A) * Rr).reshape(-1, 3)
+        return soil, wheel
+
+    def _scan(self, frame, model, xs, ys, circle_c, r):
+        """Boundary points from columns xs (n_cols,) sampled at rows ys (n_rows, n_cols)."""
+        X = np.broadcast_to(xs, ys.shape)
+        ybot = circle_c[1] + np.sqrt(np.maximum(r * r - (xs - circle_c[0]) ** 2, 0.0)) - 3.0
+        cols = self.mapping.sample(frame, X, ys)
+        invalid = ys > ybot
+        roi = self.config.detection.boundary_roi_px
+        if roi is not None:
+            invalid |= (X < roi[0]) | (X > roi[2]) | (ys < roi[1]) | (ys > roi[3])
+        cols[invalid] = np.nan
+        yb, _ = column_boundaries(cols, ys, model)
+        ok = np.isfinite(yb)
+        return np.column_stack([xs[ok], yb[ok]])
+
+    def _coarse_boundary(self, frame, model, circle_c, r) -> LineFit:
+        cx, cy = circle_c
+        xs = cx + np.arange(-0.98 * r, 0.98 * r, 8.0)
+        y0 = max(cy - 0.05 * r, 0.0)
+        ys = np.arange(y0, cy + r, 1.0)[:, None] + np.zeros_like(xs)
+        pts = self._scan(frame, model, xs, ys, circle_c, r)
+        return fit_boundary_line(pts, min_points=max(4, self.config.detection.min_boundary_points // 3))
+
+    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8) -> LineFit:
+        a, b = line
+        inter = geometry.line_circle_intersections(circle_c, r, line)
+        if inter is None:
+            return LineFit(reason="boundary does not cut the wheel circle")
+        step = self.config.detection.column_step_px
+        xs = np.arange(math.ceil(inter[0, 0]) + 1, inter[1, 0] - 1, step, dtype=np.float64)
+        if xs.size < 3:
+            return LineFit(reason="contact chord too short to measure")
+        ys = (a * xs + b)[None, :] + np.arange(-half_band, half_band + 1, 1.0)[:, None]
+        pts = self._scan(frame, model, xs, ys, circle_c, r)
+        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points)
+        if fit:
+            # the band must hold the boundary: points at its edge mean it moved out of it
+            res = pts[:, 1] - (a * pts[:, 0] + b)
+            if np.mean(np.abs(res) > half_band - 2) > 0.3:
+                return replace(fit, reason="boundary left the search band")
+        return fit
+
+    def _fine_circle(self, frame, gray, circle_c, r, line):
+        """Stage 2 WCP: narrow rays across the rim on the arc the soil does not cover."""
+        vis = self._visible_rays(circle_c, r, line)
+        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 5.0, r + 5.0, 0.25, rays=vis, noise_factor=0.0)
+        ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, 2.5)
+        fit = fit_circle(pts, init=(circle_c[0], circle_c[1], r))
+        if not fit:
+            return fit, vis
+        n_vis = max(int(vis.sum()), 1)
+        return replace(fit, inlier_fraction=len(fit.points_px) / n_vis), vis
+
+    def _circle_in_view(self, c: CircleFit) -> str:
+        vw, vh = self.mapping.view_size_px
+        (cx, cy), r = c.center_px, c.radius_px
+        if cx - r < -2 or cy - r < -2 or cx + r > vw + 1 or cy + r > vh + 1:
+            return "wheel circle extends outside the view"
+        lo, hi = self.config.detection.radius_px
+        if not (lo - 3 <= r <= hi + 3):
+            return f"rim radius {r:.1f} px outside the window [{lo:g}, {hi:g}]"
+        return ""
+
+    # -- measurement -------------------------------------------------------------------------
+    def measure(self, frame_bgr) -> Measurement:
+        """Measure one camera frame.
+
+        Parameters
+        ----------
+        frame_bgr : ndarray (H, W, 3), uint8, BGR
+            A camera frame (before the homography).
+
+        Returns
+        -------
+        Measurement with ``status`` one of ok, not_in_contact, no_wheel, no_boundary,
+        bad_frame and a ``reason`` for every status but ok. Never raises on bad pixels.
+        """
+        t0 = time.perf_counter()
+        reason = check_frame(frame_bgr)
+        if reason:
+            self._track = None
+            return Measurement(status="bad_frame", reason=reason, time_ms=_ms(t0))
+        m = None
+        if self._track is not None and self.config.detection.tracking:
+            m = self._measure_tracking(frame_bgr)
+        if m is None:
+            m = self._measure_cold(frame_bgr)
+        return replace(m, time_ms=_ms(t0))
+
+    def _measure_tracking(self, frame):
+        tr = self._track
+        c, r = tr.circle.center_px, tr.circle.radius_px
+        soil, _ = self._colour_samples(frame, c, r, (tr.line.a, tr.line.b))
+        model = _refresh_soil(tr.colours, soil)
+        if model is None:
+            return None
+        line, (circle, vis) = self._run_pair(
+            lambda: self._fine_boundary(frame, model, c, r, (tr.line.a, tr.line.b), half_band=10),
+            lambda: self._fine_circle(frame, None, c, r, (tr.line.a, tr.line.b)))
+        if not line or not circle:
+            return None
+        moved = math.hypot(circle.center_px[0] - c[0], circle.center_px[1] - c[1])
+        if (moved > 3.0 or abs(circle.radius_px - r) > 2.0
+                or circle.inlier_fraction < self.config.detection.min_rim_support):
+            return None
+        return self._finish(circle, line, model, tracking=True)
+
+    def _measure_cold(self, frame):
+        self._track = None
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)  # eq. (11)
+        d = self.config.detection
+        cands = hough_candidates(self.mapping.warp(gray), d.radius_px, scale=d.hough_scale)
+        if len(cands) == 0:
+            return Measurement(status="no_wheel", reason="no circle in the radius window")
+        last = None
+        # the Hough radius may belong to an inner ring: stage 1 takes only the centre from it
+        for cx, cy, _ in cands[:3]:
+            circle0 = self._coarse_circle(frame, gray, (float(cx), float(cy)))
+            if not circle0 or len(circle0.points_px) < 0.25 * self.n_rays:
+                last = Measurement(status="no_wheel", reason="no rim edge supported by enough rays"
+                                   + (f" ({circle0.reason})" if circle0.reason else ""))
+                continue
+            why = self._circle_in_view(circle0)
+            if why:
+                last = Measurement(status="no_wheel", reason=why)
+                continue
+            return self._cold_boundary(frame, gray, circle0)
+        return last
+
+    def _bottom_rays(self, frame, gray, circle, half_angle_deg=20.0):
+        """Rays within ``half_angle_deg`` of straight down, and which of them see the rim edge."""
+        ang = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles)
+        bottom = ang <= np.deg2rad(half_angle_deg) + 1e-9
+        c, r = circle.center_px, circle.radius_px
+        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=bottom, noise_factor=0.0)
+        ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
+        seen = np.zeros(self.n_rays, dtype=bool)
+        # an edge as strong as the rim elsewhere, not soil texture that happens to lie there
+        seen[ray[st >= 0.35 * circle.edge_strength]] = True
+        return bottom, seen
+
+    def _cold_boundary(self, frame, gray, circle0):
+        """Contact check, colour model, coarse boundary, then stage 2 (WTB || WCP)."""
+        c, r = circle0.center_px, circle0.radius_px
+        bottom, seen = self._bottom_rays(frame, gray, circle0)
+        # soil 1 mm deep already hides the rim on >= 45 % of these rays; grousers hide ~10 %
+        if seen[bottom].mean() >= 0.75:
+            return self._not_in_contact(circle0, None, "rim visible at the bottom: no soil on the wheel")
+        covered = bottom & ~seen
+        soil, wheel = self._colour_samples(frame, c, r, covered_rays=covered)
+        model = colour_model(soil, wheel)
+        if model is None:
+            return Measurement(status="no_boundary", reason="too few soil or wheel colour samples in view",
+                               center_px=c, radius_px=r)
+        line0 = self._coarse_boundary(frame, model, c, r)
+        if not line0:
+            return Measurement(status="no_boundary", reason=line0.reason, center_px=c, radius_px=r,
+                               rim_inlier_fraction=circle0.inlier_fraction, rim_residual_px=circle0.residual_px)
+        if geometry.signed_line_distance(c, (line0.a, line0.b)) >= r:
+            return self._not_in_contact(circle0, line0, "boundary passes below the wheel")
+        soil, wheel = self._colour_samples(frame, c, r, (line0.a, line0.b))
+        model = colour_model(soil, wheel) or model
+        line, (circle, vis) = self._run_pair(
+            lambda: self._fine_boundary(frame, model, c, r, (line0.a, line0.b)),
+            lambda: self._fine_circle(frame, gray, c, r, (line0.a, line0.b)))
+        if not circle or circle.inlier_fraction < self.config.detection.min_rim_support:
+            return Measurement(status="no_wheel", reason="rim fit not supported by the visible rays"
+                               + (f" ({circle.reason})" if circle.reason else ""))
+        why = self._circle_in_view(circle)
+        if why:
+            return Measurement(status="no_wheel", reason=why)
+        if not line:
+            return Measurement(status="no_boundary", reason=line.reason, center_px=circle.center_px,
+                               radius_px=circle.radius_px, rim_inlier_fraction=circle.inlier_fraction,
+                               rim_residual_px=circle.residual_px)
+        return self._finish(circle, line, model, tracking=False)
+
+    def _not_in_contact(self, circle, line, reason):
+        return Measurement(status="not_in_contact", reason=reason, center_px=circle.center_px,
+                           radius_px=circle.radius_px,
+                           line=(line.a, line.b) if line else (float("nan"), float("nan")),
+                           rim_inlier_fraction=circle.inlier_fraction, rim_residual_px=circle.residual_px)
+
+    def _finish(self, circle: CircleFit, line: LineFit, model, tracking: bool) -> Measurement:
+        R = self.config.wheel.radius_m
+        ab = (line.a, line.b)
+        z = geometry.sinkage_from_fit(circle.center_px, circle.radius_px, ab, R)
+        common = dict(center_px=circle.center_px, radius_px=circle.radius_px, line=ab,
+                      rim_inlier_fraction=circle.inlier_fraction, rim_residual_px=circle.residual_px,
+                      line_residual_px=line.residual_px, boundary_points=line.n_inliers,
+                      tracking=tracking, boundary_polyline_px=line.polyline_px)
+        ang = geometry.contact_angles(circle.center_px, circle.radius_px, ab,
+                                      self.config.wheel.travel_direction)
+        if z <= 0 or ang is None:
+            self._track = None
+            return Measurement(status="not_in_contact", reason="boundary does not cut the wheel", **common)
+        self._track = _Track(circle, line, model)
+        th1, th2, pe, pd = ang
+        return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
+                           entry_point_px=pe, departure_point_px=pd, **common)
+
+
+def _refresh_soil(model: ColourModel, soil_samples) -> ColourModel | None:
+    """The tracked colour model with the soil part re-estimated from this frame."""
+    from .wtb import _soil_gaussian
+
+    soil_samples = soil_samples[np.all(np.isfinite(soil_samples), axis=1)]
+    if len(soil_samples) < 10:
+        return None
+    mean, W, logdet = _soil_gaussian(soil_samples)
+    return replace(model, soil_mean=mean, soil_whitener=W, soil_logdet=logdet)
+
+
+def _ms(t0):
+    return (time.perf_counter() - t0) * 1e3

@@ -1,0 +1,120 @@
+"""Accuracy of a method against generated ground truth (the checks and the benchmark share it)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Config, config_from_dict
+
+__all__ = ["FrameError", "AccuracySummary", "config_for_camera", "evaluate_method", "summarise"]
+
+
+@dataclass(frozen=True)
+class FrameError:
+    """One frame's measurement against its truth. Errors are NaN unless both are valid."""
+
+    truth_contact: bool  #: wheel in view and in contact
+    truth_sinkage_m: float
+    status: str
+    sinkage_err_m: float
+    center_err_px: float
+    entry_err_rad: float
+    departure_err_rad: float
+    time_ms: float
+
+
+@dataclass(frozen=True)
+class AccuracySummary:
+    method: str
+    frames: int
+    contact_frames: int
+    detected: int  #: ok rows among in-contact frames
+    false_ok: int  #: ok rows on frames out of contact or out of view
+    mean_abs_sinkage_err_mm: float
+    max_rel_err_pct_8mm: float  #: worst relative error over frames with z >= 8 mm
+    frames_8mm: int
+    frames_8mm_within_1pct: int
+    mean_center_err_px: float
+    max_center_err_px: float
+    mean_angle_err_deg: float  #: mean over entry and departure
+    mean_time_ms: float
+
+    def row(self) -> list[str]:
+        f = lambda v, nd=2: "-" if not math.isfinite(v) else f"{v:.{nd}f}"
+        return [self.method, f"{self.detected}/{self.contact_frames}", str(self.false_ok),
+                f(self.mean_abs_sinkage_err_mm, 3), f(self.max_rel_err_pct_8mm),
+                f"{self.frames_8mm_within_1pct}/{self.frames_8mm}", f(self.mean_center_err_px),
+                f(self.max_center_err_px), f(self.mean_angle_err_deg), f(self.mean_time_ms, 1)]
+
+    HEADER = ["method", "ok/contact", "false ok", "mean |dz| mm", "max rel % (z>=8mm)",
+              "<=1 % (z>=8mm)", "mean centre px", "max centre px", "mean angle deg", "ms/frame"]
+
+
+def config_for_camera(camera, *, wheel_radius_m=0.08, radius_px=(350.0, 400.0), travel="right",
+                      **detection) -> Config:
+    """A measurement config for a generated camera (its exact homography)."""
+    return config_from_dict({
+        "wheel": {"radius_m": wheel_radius_m, "travel_direction": travel},
+        "camera": {"homography": camera.homography_config()},
+        "detection": {"radius_px": list(radius_px), **detection},
+    }, source="<generated camera>")
+
+
+def _angle_err(a, b):
+    return abs(math.atan2(math.sin(a - b), math.cos(a - b)))
+
+
+def evaluate_method(method: str, dataset, *, config_kwargs=None) -> list[FrameError]:
+    """Run ``method`` cold on each (frame, truth, camera) triple; per-frame errors.
+
+    Each frame is measured from a fresh state (cold search), since the frames of a generated
+    set are independent scenes.
+    """
+    from .pipeline import make_detector
+
+    config_kwargs = config_kwargs or {}
+    out = []
+    cache = {}
+    for frame, truth, camera in dataset:
+        key = id(camera)
+        if key not in cache:
+            cache.clear()
+            cache[key] = make_detector(config_for_camera(camera, **config_kwargs), method)
+        det = cache[key]
+        if hasattr(det, "reset"):
+            det.reset()
+        m = det.measure(frame)
+        contact = bool(truth.in_view and truth.in_contact)
+        nan = float("nan")
+        if m.ok and contact:
+            out.append(FrameError(contact, truth.sinkage_m, m.status, m.sinkage_m - truth.sinkage_m,
+                                  math.hypot(m.center_px[0] - truth.center_px[0], m.center_px[1] - truth.center_px[1]),
+                                  _angle_err(m.entry_angle_rad, truth.entry_angle_rad),
+                                  _angle_err(m.departure_angle_rad, truth.departure_angle_rad), m.time_ms))
+        else:
+            out.append(FrameError(contact, truth.sinkage_m if contact else nan, m.status, nan, nan, nan, nan,
+                                  m.time_ms))
+    return out
+
+
+def summarise(method: str, errors: list[FrameError]) -> AccuracySummary:
+    contact = [e for e in errors if e.truth_contact]
+    ok = [e for e in contact if e.status == "ok"]
+    false_ok = sum(1 for e in errors if not e.truth_contact and e.status == "ok")
+    dz = np.array([abs(e.sinkage_err_m) for e in ok])
+    deep = [e for e in ok if e.truth_sinkage_m >= 0.008]
+    rel = np.array([abs(e.sinkage_err_m) / e.truth_sinkage_m for e in deep])
+    n_deep_truth = sum(1 for e in contact if e.truth_sinkage_m >= 0.008)
+    cen = np.array([e.center_err_px for e in ok])
+    ang = np.array([e.entry_err_rad for e in ok] + [e.departure_err_rad for e in ok])
+    times = np.array([e.time_ms for e in errors], dtype=float)
+    mean = lambda a: float(np.mean(a)) if a.size else float("nan")
+    return AccuracySummary(
+        method=method, frames=len(errors), contact_frames=len(contact), detected=len(ok), false_ok=false_ok,
+        mean_abs_sinkage_err_mm=mean(dz) * 1e3, max_rel_err_pct_8mm=float(rel.max() * 100) if rel.size else float("nan"),
+        frames_8mm=n_deep_truth, frames_8mm_within_1pct=int((rel <= 0.01).sum()),
+        mean_center_err_px=mean(cen), max_center_err_px=float(cen.max()) if cen.size else float("nan"),
+        mean_angle_err_deg=math.degrees(mean(ang)) if ang.size else float("nan"),
+        mean_time_ms=float(np.nanmean(times)) if np.isfinite(times).any() else float("nan"))

@@ -1,0 +1,196 @@
+"""Frame sources (images, folders, videos, cameras) and the per-frame CSV writer.
+
+A source never raises on one bad frame: an unreadable image, or a video that ends early,
+becomes an item with an error, and the stream goes on.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from .types import Measurement
+
+__all__ = ["InputError", "FrameItem", "expand_inputs", "iter_frames", "count_frames",
+           "CSV_COLUMNS", "measurement_row", "MeasurementWriter", "IMAGE_EXTENSIONS",
+           "VIDEO_EXTENSIONS"]
+
+IMAGE_EXTENSIONS = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm"}
+VIDEO_EXTENSIONS = {".avi", ".mp4", ".mov", ".mkv", ".mjpg", ".mjpeg", ".webm", ".m4v", ".mpg", ".mpeg"}
+
+
+class InputError(ValueError):
+    """An input path that cannot be used at all (missing, empty folder, unknown kind)."""
+
+
+@dataclass(frozen=True)
+class FrameItem:
+    index: int  #: running frame number over all inputs
+    source: str  #: file name, "file.avi#12" for video frames, "camera:0#12"
+    frame: np.ndarray | None
+    error: str = ""
+
+
+def expand_inputs(inputs) -> list[tuple[str, Path]]:
+    """(kind, path) for each input; folders expand to their images sorted by name.
+
+    Raises InputError naming the path when it does not exist or holds no images.
+    """
+    out = []
+    for item in inputs:
+        p = Path(item)
+        if not p.exists():
+            raise InputError(f"{p}: no such file or folder")
+        if p.is_dir():
+            files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_EXTENSIONS)
+            if not files:
+                raise InputError(f"{p}: folder holds no images ({', '.join(sorted(IMAGE_EXTENSIONS))})")
+            out.extend(("image", f) for f in files)
+        elif p.suffix.lower() in VIDEO_EXTENSIONS:
+            out.append(("video", p))
+        else:
+            out.append(("image", p))
+    return out
+
+
+def count_frames(expanded) -> int | None:
+    """Total frame count for a progress bar, or None when a video does not say."""
+    total = 0
+    for kind, p in expanded:
+        if kind == "image":
+            total += 1
+            continue
+        cap = cv2.VideoCapture(str(p))
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+        cap.release()
+        if n <= 0:
+            return None
+        total += n
+    return total
+
+
+def _video_frames(path: Path, start: int) -> Iterator[FrameItem]:
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        yield FrameItem(start, str(path), None, "cannot open video (unknown codec, empty or corrupt file)")
+        return
+    expected = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    n = 0
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield FrameItem(start + n, f"{path}#{n}", frame)
+            n += 1
+    finally:
+        cap.release()
+    if n == 0:
+        yield FrameItem(start, str(path), None, "video has no readable frames (empty or truncated)")
+    elif expected > 0 and n < expected:
+        yield FrameItem(start + n, f"{path}#{n}", None,
+                        f"video ended after {n} of {expected} frames (truncated or corrupt)")
+
+
+def _camera_frames(index: int) -> Iterator[FrameItem]:
+    cap = cv2.VideoCapture(index)
+    if not cap.isOpened():
+        raise InputError(f"camera {index}: cannot be opened")
+    n = 0
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                yield FrameItem(n, f"camera:{index}#{n}", None, "camera stopped delivering frames")
+                return
+            yield FrameItem(n, f"camera:{index}#{n}", frame)
+            n += 1
+    finally:
+        cap.release()
+
+
+def iter_frames(inputs=(), camera: int | None = None) -> Iterator[FrameItem]:
+    """Frames from image files, folders of images, videos, or a camera, in order."""
+    if camera is not None:
+        yield from _camera_frames(camera)
+        return
+    n = 0
+    for kind, p in expand_inputs(inputs):
+        if kind == "image":
+            frame = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            if frame is None:
+                yield FrameItem(n, str(p), None, "cannot read image (unreadable, corrupt or not an image)")
+            else:
+                if frame.ndim == 2:
+                    frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+                elif frame.shape[2] == 4:
+                    frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
+                yield FrameItem(n, str(p), frame)
+            n += 1
+        else:
+            last = n - 1
+            for item in _video_frames(p, n):
+                last = item.index
+                yield item
+            n = last + 1
+
+
+#: CSV columns: mm and degrees at this edge only, as the names say
+CSV_COLUMNS = [
+    "frame", "source", "method", "status", "reason", "sinkage_mm", "entry_angle_deg",
+    "departure_angle_deg", "center_x_px", "center_y_px", "radius_px", "line_a", "line_b",
+    "rim_inlier_fraction", "rim_residual_px", "line_residual_px", "boundary_points", "tracking",
+    "time_ms",
+]
+
+
+def _fmt(v, nd=4):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    return f"{v:.{nd}f}"
+
+
+def measurement_row(index: int, source: str, method: str, m: Measurement) -> dict:
+    """One CSV row (strings) for a measurement."""
+    ok = m.status == "ok"
+    return {
+        "frame": index, "source": source, "method": method, "status": m.status, "reason": m.reason,
+        "sinkage_mm": _fmt(m.sinkage_m * 1e3) if ok else "",
+        "entry_angle_deg": _fmt(math.degrees(m.entry_angle_rad), 3) if ok else "",
+        "departure_angle_deg": _fmt(math.degrees(m.departure_angle_rad), 3) if ok else "",
+        "center_x_px": _fmt(m.center_px[0], 3), "center_y_px": _fmt(m.center_px[1], 3),
+        "radius_px": _fmt(m.radius_px, 3), "line_a": _fmt(m.line[0], 6), "line_b": _fmt(m.line[1], 3),
+        "rim_inlier_fraction": _fmt(m.rim_inlier_fraction, 3),
+        "rim_residual_px": _fmt(m.rim_residual_px, 3), "line_residual_px": _fmt(m.line_residual_px, 3),
+        "boundary_points": m.boundary_points, "tracking": int(m.tracking), "time_ms": _fmt(m.time_ms, 3),
+    }
+
+
+class MeasurementWriter:
+    """Writes one CSV row per frame and flushes it, so an interrupted run keeps valid rows."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "w", newline="")
+        self._w = csv.DictWriter(self._fh, fieldnames=CSV_COLUMNS)
+        self._w.writeheader()
+        self._fh.flush()
+
+    def write(self, row: dict):
+        self._w.writerow(row)
+        self._fh.flush()
+
+    def close(self):
+        self._fh.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,339 @@
+"""Wheel centre position (WCP): coarse Hough search, then a sub-pixel rim fit.
+
+The Hough gradient method (seed paper eqs. 11-15) finds the centre roughly but, where edges are
+concentric (rim band, sticker ring, hub), often the wrong radius. So the Hough result only seeds
+a second stage: radial rays from its centre, edge peaks along each ray, a RANSAC circle over the
+peaks for an accurate centre (every concentric ring shares it), the outermost edge that the rays
+see together from there (the rim, never an inner ring), and a robust geometric circle fit on
+the per-ray edge points.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .types import CircleFit
+
+__all__ = [
+    "GRAY_WEIGHTS_BGR",
+    "to_gray",
+    "hough_candidates",
+    "ray_directions",
+    "edge_peaks",
+    "radial_gradient",
+    "outermost_coherent_edge",
+    "ransac_circle",
+    "fit_circle",
+    "fit_circle_algebraic",
+]
+
+#: eq. (11): H_Y = 0.299 R + 0.587 G + 0.114 B, in OpenCV's B, G, R order
+GRAY_WEIGHTS_BGR = np.array([0.114, 0.587, 0.299], dtype=np.float32)
+
+
+def to_gray(samples_bgr: np.ndarray) -> np.ndarray:
+    """Grey values (eq. 11) of BGR samples, shape (..., 3) -> (...), float32."""
+    return samples_bgr @ GRAY_WEIGHTS_BGR
+
+
+def hough_candidates(gray_view: np.ndarray, radius_px, *, scale=0.5, max_candidates=5):
+    """Coarse wheel circles by the Hough gradient method (seed paper eqs. 13-15).
+
+    Parameters
+    ----------
+    gray_view : ndarray (H, W), uint8
+        Grey wheel-plane view.
+    radius_px : (float, float)
+        Radius search window in view pixels.
+    scale : float
+        The search runs on the view downscaled by this factor (pyrDown steps), which both
+        smooths (eq. 12) and speeds it up; the candidates are returned at full scale.
+
+    Returns
+    -------
+    ndarray of shape (K, 3): (cx, cy, r) in view pixels, best first; K may be 0. Detections
+    with a non-positive radius or a centre outside the view are dropped (HoughCircles can
+    return [0, 0, 0]).
+    """
+    img = gray_view
+    s = 1.0
+    while s * 0.5 >= scale - 1e-9:
+        img = cv2.pyrDown(img)
+        s *= 0.5
+    if s == 1.0:
+        img = cv2.GaussianBlur(img, (3, 3), 0)  # eq. (12)
+    rmin = max(1, int(np.floor(radius_px[0] * s)))
+    rmax = int(np.ceil(radius_px[1] * s))
+    circles = cv2.HoughCircles(img, cv2.HOUGH_GRADIENT, dp=1, minDist=max(8, rmin // 4),
+                               param1=80, param2=20, minRadius=rmin, maxRadius=rmax)
+    if circles is None:
+        return np.empty((0, 3))
+    c = circles.reshape(-1, circles.shape[-1])[:, :3].astype(np.float64)
+    # pyrDown maps full-scale x to (x + 0.5) * s - 0.5 at pixel centres
+    c[:, :2] = (c[:, :2] + 0.5) / s - 0.5
+    c[:, 2] /= s
+    h, w = gray_view.shape[:2]
+    keep = (c[:, 2] > 0) & (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+    return c[keep][:max_candidates]
+
+
+def ray_directions(n_rays: int) -> np.ndarray:
+    """Unit vectors (n_rays, 2) at evenly spaced angles; angle 0 points down (+y), then
+    towards +x. Ray k has angle 2 pi k / n from the downward vertical."""
+    phi = 2 * np.pi * np.arange(n_rays) / n_rays
+    return np.stack([np.sin(phi), np.cos(phi)], axis=1)
+
+
+def radial_gradient(profiles: np.ndarray, step_px: float, *, smooth_px=1.0):
+    """|d profile / dr| in grey levels per pixel after Gaussian smoothing along each ray.
+
+    Returns (g, valid): arrays of the profiles' shape; g is 0 where not valid (near NaN).
+    """
+    valid = np.isfinite(profiles)
+    prof = np.where(valid, profiles, 0.0).astype(np.float32)
+    sigma = smooth_px / step_px
+    if sigma > 0.3:
+        k = int(np.ceil(3 * sigma)) * 2 + 1
+        prof = cv2.GaussianBlur(prof, (k, 1), sigmaX=sigma, sigmaY=0, borderType=cv2.BORDER_REPLICATE)
+        valid = cv2.erode(valid.astype(np.uint8), np.ones((1, k), np.uint8)).astype(bool)
+    g = np.abs(np.gradient(prof, axis=1)) / step_px
+    g[~valid] = 0.0
+    return g, valid
+
+
+def outermost_coherent_edge(g: np.ndarray, valid: np.ndarray, radii: np.ndarray, *, rel_height=0.15,
+                            min_share=0.5, band_px=1.5, noise_factor=2.0):
+    """Radius of the outermost edge that the rays see together.
+
+    With the centre known, a circle's edge adds up coherently in the ray-averaged gradient
+    profile while noise and texture average out. The wheel rim is the outermost peak of that
+    profile whose height above the baseline is at least ``rel_height`` of the highest and that
+    at least ``min_share`` of the rays see as an edge of their own within ``band_px``:
+    concentric inner rings are higher but lie inside, grouser tips outside the rim are strong
+    but seen by few rays.
+
+    Parameters
+    ----------
+    g, valid : ndarray (n_rays, n_samples), from :func:`radial_gradient`.
+    radii : ndarray (n_samples,), radius of each sample, px.
+
+    Returns the radius (sub-sample, parabolic) or NaN.
+    """
+    n_valid = valid.sum(axis=0)
+    mean = g.sum(axis=0) / np.maximum(n_valid, 1)
+    ok = n_valid >= 0.2 * g.shape[0]
+    if ok.sum() < 5:
+        return float("nan")
+    h = np.where(ok, mean - np.median(mean[ok]), 0.0)
+    top = h.max()
+    if top <= 0:
+        return float("nan")
+    step = radii[1] - radii[0]
+    thr = noise_factor * 1.4826 * np.median(g[valid])
+    ray_peak = np.zeros_like(valid)
+    ray_peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > thr)
+    w = max(1, int(round(band_px / step)))
+    near = cv2.dilate(ray_peak.astype(np.uint8), np.ones((1, 2 * w + 1), np.uint8)).astype(bool)
+    share = near.sum(axis=0) / np.maximum(n_valid, 1)
+    is_peak = np.zeros_like(ok)
+    is_peak[1:-1] = ((h[1:-1] >= h[:-2]) & (h[1:-1] > h[2:]) & (h[1:-1] >= rel_height * top) & ok[1:-1]
+                     & (share[1:-1] >= min_share))
+    idx = np.nonzero(is_peak)[0]
+    if idx.size == 0:
+        return float("nan")
+    k = idx[-1]
+    l, m, r = h[k - 1], h[k], h[k + 1]
+    denom = l - 2 * m + r
+    delta = 0.5 * (l - r) / denom if abs(denom) > 1e-12 else 0.0
+    return float(radii[k] + np.clip(delta, -0.5, 0.5) * step)
+
+
+def edge_peaks(profiles: np.ndarray, step_px: float, *, smooth_px=1.0, min_gradient=4.0,
+               noise_factor=5.0, rel_gradient=0.0):
+    """Sub-pixel gradient peaks along radial intensity profiles.
+
+    Parameters
+    ----------
+    profiles : ndarray (n_rays, n_samples)
+        Grey values sampled along each ray at spacing ``step_px``; NaN where not sampled.
+    smooth_px : float
+        Gaussian smoothing along the ray before differencing (symmetric, so it does not move
+        an edge); keeps pixel noise from making peaks.
+    min_gradient : float
+        Smallest edge strength kept, grey levels per pixel.
+    noise_factor : float
+        ... and at least this many robust sigmas of all gradient values (mostly flat regions,
+        so this measures the noise of this frame).
+    rel_gradient : float
+        Peaks weaker than this share of the ray's strongest peak are dropped.
+
+    Returns
+    -------
+    ray_index (M,), position (M,) in samples (sub-sample, parabolic), strength (M,) in grey
+    levels per pixel.
+    """
+    g, valid = radial_gradient(profiles, step_px, smooth_px=smooth_px)
+    noise = 1.4826 * np.median(g[valid]) if valid.any() else 0.0
+    thr = max(min_gradient, noise_factor * noise)
+    left, mid, right = g[:, :-2], g[:, 1:-1], g[:, 2:]
+    ray_max = mid.max(axis=1, keepdims=True)
+    is_peak = (mid >= left) & (mid > right) & (mid >= thr) & (mid >= rel_gradient * ray_max)
+    ri, si = np.nonzero(is_peak)
+    l, m, r = left[ri, si], mid[ri, si], right[ri, si]
+    denom = l - 2 * m + r
+    delta = np.where(np.abs(denom) > 1e-12, 0.5 * (l - r) / np.where(denom == 0, 1, denom), 0.0)
+    return ri, si + 1 + np.clip(delta, -0.5, 0.5), m
+
+
+def _circles_through(p1, p2, p3):
+    """Centres (T, 2) and radii (T,) of the circles through point triples (T, 2) each."""
+    ax, ay = p1[:, 0], p1[:, 1]
+    bx, by = p2[:, 0], p2[:, 1]
+    cx, cy = p3[:, 0], p3[:, 1]
+    d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    d = np.where(np.abs(d) < 1e-9, np.nan, d)
+    a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
+    ux = (a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d
+    uy = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d
+    return np.column_stack([ux, uy]), np.hypot(ax - ux, ay - uy)
+
+
+def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius_px, *, center_hint=None,
+                  max_center_shift=20.0, band_px=1.5, n_trials=300, min_share=0.25, seed=0):
+    """The best-supported circle among edge points on radial rays, refined.
+
+    A 3-point RANSAC over all edge points; support is the number of distinct rays with an
+    edge within ``band_px``. Whichever concentric ring wins (sticker outline, face rings, the
+    rim), its centre is the wheel centre, which is what this stage is for; the rim radius is
+    chosen afterwards (:func:`outermost_coherent_edge`).
+
+    Parameters
+    ----------
+    points : ndarray (M, 2), (x, y) edge points; ``ray_index`` (M,) says which ray each is on.
+    radius_px : (float, float) radii to consider.
+    center_hint : (x, y), optional; circles whose centre is farther than ``max_center_shift``
+        from it are not considered.
+    min_share : float
+        Least share of the rays that must support the circle.
+
+    Returns
+    -------
+    (cx, cy, r, support) or None.
+    """
+    m = len(points)
+    if m < 3:
+        return None
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, m, (n_trials, 3))
+    distinct = ((ray_index[idx[:, 0]] != ray_index[idx[:, 1]]) & (ray_index[idx[:, 1]] != ray_index[idx[:, 2]])
+                & (ray_index[idx[:, 0]] != ray_index[idx[:, 2]]))
+    idx = idx[distinct]
+    c, r = _circles_through(points[idx[:, 0]], points[idx[:, 1]], points[idx[:, 2]])
+    ok = np.isfinite(r) & (r >= radius_px[0] - 3) & (r <= radius_px[1] + 3)
+    if center_hint is not None:
+        ok &= np.hypot(c[:, 0] - center_hint[0], c[:, 1] - center_hint[1]) <= max_center_shift
+    c, r = c[ok], r[ok]
+    if len(r) == 0:
+        return None
+    d = np.abs(np.hypot(points[None, :, 0] - c[:, :1], points[None, :, 1] - c[:, 1:]) - r[:, None])
+    near = d <= band_px
+    # distinct rays with support: one vote per ray per circle
+    votes = np.zeros((len(r), n_rays), dtype=bool)
+    t_idx, p_idx = np.nonzero(near)
+    votes[t_idx, ray_index[p_idx]] = True
+    support = votes.sum(axis=1)
+    k = int(np.argmax(support))
+    if support[k] < min_share * n_rays:
+        return None
+    cx, cy, rk = float(c[k, 0]), float(c[k, 1]), float(r[k])
+    # a 3-point circle is noisy: refit it on all edge points near it (both edges of a thin
+    # dark ring, so neither is preferred on one side of the wheel, which would shift the centre)
+    for band in (2.0 * band_px, 2.0 * band_px):
+        d = np.abs(np.hypot(points[:, 0] - cx, points[:, 1] - cy) - rk)
+        sel = d <= band
+        if sel.sum() < 5:
+            break
+        fit = fit_circle(points[sel], init=(cx, cy, rk), inlier_px=band)
+        if not fit:
+            break
+        (cx, cy), rk = fit.center_px, fit.radius_px
+    return cx, cy, rk, int(support[k])
+
+
+def fit_circle_algebraic(points: np.ndarray):
+    """Kasa algebraic circle fit: minimises sum (x^2 + y^2 + A x + B y + C)^2.
+
+    Parameters
+    ----------
+    points : ndarray (N, 2), N >= 3, (x, y)
+
+    Returns
+    -------
+    (cx, cy, r), or None for degenerate input.
+    """
+    if len(points) < 3:
+        return None
+    mean = points.mean(axis=0)
+    p = points - mean
+    A = np.column_stack([p, np.ones(len(p))])
+    rhs = -(p ** 2).sum(axis=1)
+    sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    cx, cy = -sol[0] / 2, -sol[1] / 2
+    r2 = cx * cx + cy * cy - sol[2]
+    if not np.isfinite(r2) or r2 <= 0:
+        return None
+    return cx + mean[0], cy + mean[1], float(np.sqrt(r2))
+
+
+def fit_circle(points: np.ndarray, *, init=None, n_iter=12, inlier_px=1.0) -> CircleFit:
+    """Robust geometric circle fit (Gauss-Newton on ||p - c|| - r with Huber weights).
+
+    Parameters
+    ----------
+    points : ndarray (N, 2), (x, y) edge points in pixels, N >= 5.
+    init : (cx, cy, r), optional
+        Starting circle; the algebraic fit when omitted.
+    inlier_px : float
+        Smallest inlier band; the band widens to 3 robust sigmas of the residuals.
+
+    Returns
+    -------
+    CircleFit; falsy with a reason when the points do not determine a circle.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 5:
+        return CircleFit(reason=f"too few rim edge points ({len(points)})", n_points=len(points))
+    c = init if init is not None else fit_circle_algebraic(points)
+    if c is None:
+        return CircleFit(reason="rim edge points are degenerate", n_points=len(points))
+    cx, cy, r = map(float, c)
+    w = np.ones(len(points))
+    for _ in range(n_iter):
+        dx, dy = points[:, 0] - cx, points[:, 1] - cy
+        d = np.hypot(dx, dy)
+        d = np.where(d < 1e-9, 1e-9, d)
+        res = d - r
+        sigma = max(1.4826 * np.median(np.abs(res)), 0.05)
+        k = 1.5 * sigma
+        w = np.where(np.abs(res) <= k, 1.0, k / np.maximum(np.abs(res), 1e-12))  # Huber IRLS weights
+        w = np.where(np.abs(res) > max(6 * sigma, 3 * inlier_px), 0.0, w)
+        J = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
+        JW = J * w[:, None]
+        try:
+            step = np.linalg.solve(JW.T @ J + 1e-9 * np.eye(3), -JW.T @ res)
+        except np.linalg.LinAlgError:
+            return CircleFit(reason="circle fit is singular", n_points=len(points))
+        cx, cy, r = cx + step[0], cy + step[1], r + step[2]
+        if np.abs(step).max() < 1e-6:
+            break
+    res = np.hypot(points[:, 0] - cx, points[:, 1] - cy) - r
+    sigma = max(1.4826 * np.median(np.abs(res)), 0.05)
+    inl = np.abs(res) <= max(inlier_px, 3 * sigma)
+    if not np.isfinite(r) or r <= 0 or inl.sum() < 5:
+        return CircleFit(reason="circle fit did not converge", n_points=len(points))
+    if r > 50 * np.ptp(points, axis=0).max():
+        return CircleFit(reason="rim edge points are nearly collinear", n_points=len(points))
+    return CircleFit(center_px=(float(cx), float(cy)), radius_px=float(r),
+                     inlier_fraction=float(inl.mean()),
+                     residual_px=float(np.sqrt(np.mean(res[inl] ** 2))),
+                     n_points=len(points), points_px=points[inl])
