@@ -20,6 +20,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/wheelsink bench vision
+	$(BIN)/wheelsink bench terramech
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -17,10 +17,12 @@ camera:
   #   dist_coeffs: [k1, k2, p1, p2, k3]
 detection:
   radius_px: [350, 400]      # wheel radius search window in the view (seed paper section 2.2)
-  n_rays: 256                # radial rays for the sub-pixel rim fit
-  hough_scale: 0.5           # the coarse Hough search runs at half resolution
-  column_step_px: 2          # spacing of boundary columns in the fine pass
+  n_rays: 192                # radial rays for the sub-pixel rim fit
+  hough_scale: 0.25          # the coarse Hough search runs at quarter resolution
+  column_step_px: 3          # spacing of boundary columns in the fine pass
   min_rim_support: 0.4       # share of visible rim rays that must agree with the circle
+  max_rim_residual_px: 1.0   # a rim fit with a larger RMS residual is not the wheel
   min_boundary_points: 12
+  max_sinkage_frac: 0.75     # deepest sinkage a cold search looks for, fraction of R
   tracking: true             # search near the last fit in streams, full search when it fails
   parallel: true             # WTB and WCP concurrently (two-stage parallel computation)

@@ -64,18 +64,21 @@ class _HoughBaseline:
         view, gray, circle = self._circle(frame)
         if circle is None:
             return Measurement(status="no_wheel", reason="no Hough circle in the radius window", time_ms=_ms(t0))
-        cx, cy, r = circle
         line, reason = self._boundary(view, gray, circle)
-        common = dict(center_px=(cx, cy), radius_px=r, time_ms=_ms(t0))
         if line is None:
-            return Measurement(status="no_boundary", reason=reason, **common)
+            return Measurement(status="no_boundary", reason=reason, center_px=circle[:2], radius_px=circle[2],
+                               time_ms=_ms(t0))
+        return self._result(circle, line, _ms(t0))
+
+    def _result(self, circle, line, time_ms) -> Measurement:
+        cx, cy, r = circle
+        common = dict(center_px=(cx, cy), radius_px=r, line=line, time_ms=time_ms)
         ang = geometry.contact_angles((cx, cy), r, line, self.config.wheel.travel_direction)
         z = geometry.sinkage_from_fit((cx, cy), r, line, self.config.wheel.radius_m)
         if ang is None or z <= 0:
-            return Measurement(status="not_in_contact", reason="boundary does not cut the wheel",
-                               line=line, **common)
+            return Measurement(status="not_in_contact", reason="boundary does not cut the wheel", **common)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=ang[0], departure_angle_rad=ang[1],
-                           entry_point_px=ang[2], departure_point_px=ang[3], line=line, **common)
+                           entry_point_px=ang[2], departure_point_px=ang[3], **common)
 
     def _boundary(self, view, gray, circle):
         raise NotImplementedError
@@ -143,13 +146,22 @@ class VSEDetector(_HoughBaseline):
         cx, cy, r = circle
         phi = np.linspace(0, 2 * np.pi, 1440, endpoint=False)
         g = gray.astype(np.float32)
-        pts = []
+        up = np.abs(np.angle(np.exp(1j * (phi - np.pi)))) < np.deg2rad(60)  # the face above the hub
+        pts, scale = [], []
         for f in self.ring_fractions:
-            rho = f * r
+            # the ring itself: the darkest circle near its nominal radius on the upper face
+            # (the Hough radius may be an inner edge's, so the search is wide)
+            cand = f * r * (1 + np.arange(-0.12, 0.1201, 0.003))
+            means = [_ring_samples(g, cx, cy, rr, phi[up]).mean() for rr in cand]
+            rho = float(cand[int(np.argmin(means))])
             ring = np.minimum.reduce([_ring_samples(g, cx, cy, rho + d, phi) for d in (-1.5, 0, 1.5)])
             ref = 0.5 * (_ring_samples(g, cx, cy, rho - 6, phi) + _ring_samples(g, cx, cy, rho + 6, phi))
-            present = (ref - ring) > 25
-            arc = _arc_around_bottom(present, phi)
+            contrast = ref - ring
+            typical = float(np.median(contrast[up]))  # the ring's own contrast where no soil is
+            if typical < 15:
+                continue
+            scale.append(rho / f)
+            arc = _arc_around_bottom(contrast > 0.5 * typical, phi, run=12)
             if arc is None:
                 continue
             for a in (arc[0], -arc[1]):
@@ -159,7 +171,17 @@ class VSEDetector(_HoughBaseline):
         pts = np.array(pts)
         if np.ptp(pts[:, 0]) < 1:
             return None, "contact points are degenerate"
+        # the rings are a calibrated pattern: they give the wheel radius in pixels too
+        self._radius_px = float(np.median(scale))
         return _ls_line(pts[:, 0], pts[:, 1]), ""
+
+    def measure(self, frame):
+        self._radius_px = None
+        m = super().measure(frame)
+        if self._radius_px is None or not m.ok:
+            return m
+        circle = (m.center_px[0], m.center_px[1], self._radius_px)
+        return self._result(circle, m.line, m.time_ms)
 
 
 class RimIntensityDetector(_HoughBaseline):

@@ -40,19 +40,22 @@ def format_table(header, rows) -> str:
     return "\n".join([line(cells[0]), sep] + [line(r) for r in cells[1:]])
 
 
-def rolling_stream(n, camera, seed=0):
-    """Frames of a wheel rolling into deepening soil, seen by a fixed ``camera``."""
+def rolling_stream(n, camera, seed=0, with_truth=False):
+    """Frames of a wheel rolling into deepening soil, seen by a fixed ``camera`` (and their
+    :class:`wheelsink.synth.FrameTruth` when ``with_truth``)."""
     from . import synth
 
     rng = np.random.default_rng(seed)
     base = synth.random_scene(rng, sinkage_frac=(0.2, 0.2), tilt_deg=(-6, -6), out_of_contact_prob=0.0,
                               out_of_view_prob=0.0)
-    frames = []
+    frames, truths = [], []
     for k in range(n):
         s = replace(base, sinkage_px=base.radius_px * (0.1 + 0.25 * k / max(n - 1, 1)),
                     wheel_angle_rad=base.wheel_angle_rad + 0.02 * k, seed=seed * 1000 + k)
-        frames.append(synth.render(s, camera)[0])
-    return frames
+        frame, truth = synth.render(s, camera)
+        frames.append(frame)
+        truths.append(truth)
+    return (frames, truths) if with_truth else frames
 
 
 def _time_per_frame(fn, frames, repeat=1):

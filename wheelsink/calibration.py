@@ -73,6 +73,7 @@ class ViewMapping:
         self.K = None if camera_matrix is None else np.asarray(camera_matrix, dtype=np.float64)
         self.dist = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).ravel()
         self._maps = None
+        self._scaled_maps = {}
 
     @classmethod
     def from_config(cls, cfg) -> "ViewMapping":
@@ -126,6 +127,27 @@ class ViewMapping:
             u, v = self.view_to_camera(xs, ys)
             self._maps = cv2.convertMaps(u.astype(np.float32), v.astype(np.float32), cv2.CV_16SC2)
         return self._maps
+
+    def warp_scaled(self, image, scale: float):
+        """The view at a reduced ``scale`` (0 < scale <= 1): pixel (i, j) is the view point
+        ((i + 0.5) / scale - 0.5, (j + 0.5) / scale - 0.5).
+
+        The camera image is first reduced by pyramid steps (Gaussian smoothing, so the
+        resampling does not alias), then only the small view is mapped.
+        """
+        n = max(0, int(np.floor(np.log2(1.0 / scale) + 1e-9)))
+        key = (round(scale, 6), n, image.shape[:2])
+        if key not in self._scaled_maps:
+            w, h = (max(1, int(round(v * scale))) for v in self.view_size_px)
+            i, j = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            u, v = self.view_to_camera((i + 0.5) / scale - 0.5, (j + 0.5) / scale - 0.5)
+            f = 2.0 ** n  # pyrDown maps x to (x + 0.5) / 2 - 0.5
+            self._scaled_maps[key] = cv2.convertMaps(((u + 0.5) / f - 0.5).astype(np.float32),
+                                                     ((v + 0.5) / f - 0.5).astype(np.float32), cv2.CV_16SC2)
+        for _ in range(n):
+            image = cv2.pyrDown(image)
+        m1, m2 = self._scaled_maps[key]
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
     def warp(self, frame, interpolation=cv2.INTER_LINEAR):
         """The wheel-plane view of a camera frame (any channel count)."""

@@ -35,8 +35,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, metavar="H.yaml", help="output YAML (camera.homography block)")
     c.add_argument("--view-size", nargs=2, type=int, metavar=("W", "H"), help="wheel-plane view size in px")
 
-    b = sub.add_parser("bench", help="benchmarks (printed tables)")
-    b.add_argument("what", choices=["vision"], help="what to benchmark")
+    b = sub.add_parser("bench", help="benchmarks (printed tables)",
+                       description="vision: speed (cold / tracking, one core) and accuracy of every "
+                                   "method on generated frames; terramech: the wheel-soil model's speed.")
+    b.add_argument("what", choices=["vision", "terramech"], help="what to benchmark")
     b.add_argument("--frames", type=int, default=40, help="frames per timing case")
     b.add_argument("--accuracy-frames", type=int, default=200, help="frames in the accuracy set")
     b.add_argument("--seed", type=int, default=7)
@@ -90,6 +92,11 @@ def _calibrate(args) -> int:
 
 
 def _bench(args) -> int:
+    if args.what == "terramech":
+        from terramech import bench
+
+        print(bench.format_table(bench.run()))
+        return 0
     from .bench import run_vision_bench
 
     run_vision_bench(frames=args.frames, accuracy_frames=args.accuracy_frames, seed=args.seed)

@@ -143,12 +143,14 @@ class IntrinsicsConfig:
 @dataclass(frozen=True)
 class DetectionConfig:
     radius_px: tuple[float, float]  #: search window for the wheel radius in the view
-    n_rays: int = 256  #: radial rays sampled for the rim edge
-    hough_scale: float = 0.5  #: image scale at which the coarse Hough search runs
-    column_step_px: int = 2  #: spacing of the boundary columns in the fine pass
+    n_rays: int = 192  #: radial rays sampled for the rim edge
+    hough_scale: float = 0.25  #: image scale at which the coarse Hough search runs
+    column_step_px: int = 3  #: spacing of the boundary columns in the fine pass
     boundary_roi_px: tuple[float, float, float, float] | None = None  #: x0, y0, x1, y1 (view)
     min_rim_support: float = 0.4  #: fraction of visible rim rays that must agree with the circle
+    max_rim_residual_px: float = 1.0  #: RMS residual above which a rim fit is rejected
     min_boundary_points: int = 12
+    max_sinkage_frac: float = 0.75  #: deepest sinkage searched in a cold search, fraction of R
     tracking: bool = True
     parallel: bool = True  #: run WTB and WCP concurrently (OpenCV and numpy release the GIL)
 
@@ -277,12 +279,14 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         roi = tuple(float(v) for v in roi)
     detection = DetectionConfig(
         radius_px=(float(rad[0]), float(rad[1])),
-        n_rays=d.number("n_rays", 256, integer=True, low=32, high=4096),
-        hough_scale=d.number("hough_scale", 0.5, low=0.1, high=1.0),
-        column_step_px=d.number("column_step_px", 2, integer=True, low=1, high=16),
+        n_rays=d.number("n_rays", 192, integer=True, low=32, high=4096),
+        hough_scale=d.number("hough_scale", 0.25, low=0.1, high=1.0),
+        column_step_px=d.number("column_step_px", 3, integer=True, low=1, high=16),
         boundary_roi_px=roi,
         min_rim_support=d.number("min_rim_support", 0.4, low=0.05, high=1.0),
+        max_rim_residual_px=d.number("max_rim_residual_px", 1.0, positive=True),
         min_boundary_points=d.number("min_boundary_points", 12, integer=True, low=3),
+        max_sinkage_frac=d.number("max_sinkage_frac", 0.75, low=0.05, high=1.0),
         tracking=d.boolean("tracking", True),
         parallel=d.boolean("parallel", True),
     )

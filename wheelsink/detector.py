@@ -31,7 +31,7 @@ from .config import Config
 from .types import CircleFit, LineFit, Measurement
 from .wcp import (edge_peaks, fit_circle, hough_candidates, outermost_coherent_edge, radial_gradient, ransac_circle,
                   ray_directions, to_gray)
-from .wtb import ColourModel, colour_model, column_boundaries, fit_boundary_line
+from .wtb import ColourModel, _soil_gaussian, colour_model, column_boundaries, fit_boundary_line
 
 __all__ = ["Detector", "check_frame"]
 
@@ -46,7 +46,7 @@ def check_frame(frame) -> str:
         return f"frame shape is {frame.shape}, expected (H, W, 3) BGR"
     if frame.shape[0] < 16 or frame.shape[1] < 16:
         return f"frame is too small ({frame.shape[1]}x{frame.shape[0]})"
-    small = frame[::8, ::8]
+    small = frame[::16, ::16]
     if small.max() < 12:
         return "frame is all black"
     if small.min() > 243:
@@ -165,7 +165,7 @@ class Detector:
         """
         lo, hi = self.config.detection.radius_px
         # any concentric ring fixes the centre: search radii well inside the window too
-        ray, _, pts, _ = self._ray_edges(frame, gray, c0, 0.6 * lo, hi + 12.0, 0.5, per_ray=6)
+        ray, _, pts, _ = self._ray_edges(frame, gray, c0, 0.6 * lo, hi + 12.0, 1.0, per_ray=6)
         best = ransac_circle(pts, ray, self.n_rays, (0.6 * lo, hi), center_hint=c0)
         if best is None:
             return CircleFit(reason="no circle of the radius window is supported by enough rays")
@@ -234,8 +234,9 @@ class Detector:
         wheel = self.mapping.sample(frame, cx + np.sin(A) * Rr, cy + np.cos(A) * Rr).reshape(-1, 3)
         return soil, wheel
 
-    def _scan(self, frame, model, xs, ys, circle_c, r):
-        """Boundary points from columns xs (n_cols,) sampled at rows ys (n_rows, n_cols)."""
+    def _columns(self, frame, xs, ys, circle_c, r):
+        """BGR samples (n_rows, n_cols, 3) of columns xs at rows ys, NaN past the rim (3 px
+        inside it) and outside the configured ROI."""
         X = np.broadcast_to(xs, ys.shape)
         ybot = circle_c[1] + np.sqrt(np.maximum(r * r - (xs - circle_c[0]) ** 2, 0.0)) - 3.0
         cols = self.mapping.sample(frame, X, ys)
@@ -244,41 +245,80 @@ class Detector:
         if roi is not None:
             invalid |= (X < roi[0]) | (X > roi[2]) | (ys < roi[1]) | (ys > roi[3])
         cols[invalid] = np.nan
-        yb, _ = column_boundaries(cols, ys, model)
+        return cols
+
+    def _scan(self, frame, model, xs, ys, circle_c, r):
+        """Boundary points (M, 2) from columns xs (n_cols,) sampled at rows ys (n_rows, n_cols)."""
+        yb, _ = column_boundaries(self._columns(frame, xs, ys, circle_c, r), ys, model)
         ok = np.isfinite(yb)
         return np.column_stack([xs[ok], yb[ok]])
 
     def _coarse_boundary(self, frame, model, circle_c, r) -> LineFit:
+        """Stage 1 WTB: sparse columns over the wheel's lower part, down to max_sinkage."""
         cx, cy = circle_c
-        xs = cx + np.arange(-0.98 * r, 0.98 * r, 8.0)
-        y0 = max(cy - 0.05 * r, 0.0)
+        xs = cx + np.arange(-0.98 * r, 0.98 * r, 12.0)
+        # 6 rows above the deepest boundary searched hold the wheel-side colour window
+        y0 = max(cy + (1.0 - self.config.detection.max_sinkage_frac) * r - 7.0, 0.0)
         ys = np.arange(y0, cy + r, 1.0)[:, None] + np.zeros_like(xs)
         pts = self._scan(frame, model, xs, ys, circle_c, r)
         return fit_boundary_line(pts, min_points=max(4, self.config.detection.min_boundary_points // 3))
 
-    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8) -> LineFit:
+    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8, refresh_soil=False) -> LineFit:
+        """Boundary line from columns in a band of +-``half_band`` px around ``line``.
+
+        With ``refresh_soil`` the soil colour is re-estimated from the band's own rows well
+        below ``line`` (tracking: soil and illumination drift between frames) before the scan.
+        Returns (LineFit, the colour model used).
+        """
         a, b = line
         inter = geometry.line_circle_intersections(circle_c, r, line)
         if inter is None:
-            return LineFit(reason="boundary does not cut the wheel circle")
+            return LineFit(reason="boundary does not cut the wheel circle"), model
         step = self.config.detection.column_step_px
         xs = np.arange(math.ceil(inter[0, 0]) + 1, inter[1, 0] - 1, step, dtype=np.float64)
         if xs.size < 3:
-            return LineFit(reason="contact chord too short to measure")
-        ys = (a * xs + b)[None, :] + np.arange(-half_band, half_band + 1, 1.0)[:, None]
-        pts = self._scan(frame, model, xs, ys, circle_c, r)
-        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points)
+            return LineFit(reason="contact chord too short to measure"), model
+        # rows beyond +-half_band hold the colour windows on either side of the crossing
+        offsets = np.arange(-half_band - 7, half_band + 5, 1.0)
+        ys = (a * xs + b)[None, :] + offsets[:, None]
+        cols = self._columns(frame, xs, ys, circle_c, r)
+        if refresh_soil:
+            below = cols[offsets >= half_band - 2].reshape(-1, 3)
+            model = _refresh_soil(model, below[np.isfinite(below[:, 0])])
+            if model is None:
+                return LineFit(reason="too few soil samples below the boundary"), None
+        yb, _ = column_boundaries(cols, ys, model)
+        ok = np.isfinite(yb)
+        pts = np.column_stack([xs[ok], yb[ok]])
+        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points, init=line)
         if fit:
             # the band must hold the boundary: points at its edge mean it moved out of it
             res = pts[:, 1] - (a * pts[:, 0] + b)
             if np.mean(np.abs(res) > half_band - 2) > 0.3:
-                return replace(fit, reason="boundary left the search band")
-        return fit
+                return replace(fit, reason="boundary left the search band"), model
+        return fit, model
+
+    def _refined_boundary(self, frame, model, circle_c, r, line0, max_passes=3) -> LineFit:
+        """Fine passes around the coarse line until the band is centred on the boundary (the
+        coarse line may be off at one end of the chord, where the band then misses it)."""
+        line = line0
+        for _ in range(max_passes):
+            fit, _ = self._fine_boundary(frame, model, circle_c, r, (line.a, line.b))
+            if not fit:
+                return fit
+            inter = geometry.line_circle_intersections(circle_c, r, (fit.a, fit.b))
+            if inter is None:
+                return fit
+            shift = np.abs((fit.a - line.a) * inter[:, 0] + (fit.b - line.b)).max()
+            line = fit
+            if shift < 2.0:
+                break
+        return line
 
     def _fine_circle(self, frame, gray, circle_c, r, line):
         """Stage 2 WCP: narrow rays across the rim on the arc the soil does not cover."""
         vis = self._visible_rays(circle_c, r, line)
-        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 5.0, r + 5.0, 0.25, rays=vis, noise_factor=0.0)
+        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0, r + 4.0, 0.5, rays=vis, noise_factor=0.0)
         ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, 2.5)
         fit = fit_circle(pts, init=(circle_c[0], circle_c[1], r))
         if not fit:
@@ -325,13 +365,10 @@ class Detector:
     def _measure_tracking(self, frame):
         tr = self._track
         c, r = tr.circle.center_px, tr.circle.radius_px
-        soil, _ = self._colour_samples(frame, c, r, (tr.line.a, tr.line.b))
-        model = _refresh_soil(tr.colours, soil)
-        if model is None:
-            return None
-        line, (circle, vis) = self._run_pair(
-            lambda: self._fine_boundary(frame, model, c, r, (tr.line.a, tr.line.b), half_band=10),
-            lambda: self._fine_circle(frame, None, c, r, (tr.line.a, tr.line.b)))
+        prev = (tr.line.a, tr.line.b)
+        (line, model), (circle, vis) = self._run_pair(
+            lambda: self._fine_boundary(frame, tr.colours, c, r, prev, half_band=8, refresh_soil=True),
+            lambda: self._fine_circle(frame, None, c, r, prev))
         if not line or not circle:
             return None
         moved = math.hypot(circle.center_px[0] - c[0], circle.center_px[1] - c[1])
@@ -344,7 +381,8 @@ class Detector:
         self._track = None
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)  # eq. (11)
         d = self.config.detection
-        cands = hough_candidates(self.mapping.warp(gray), d.radius_px, scale=d.hough_scale)
+        cands = hough_candidates(self.mapping.warp_scaled(gray, d.hough_scale), d.radius_px,
+                                 scale=d.hough_scale)
         if len(cands) == 0:
             return Measurement(status="no_wheel", reason="no circle in the radius window")
         last = None
@@ -362,22 +400,46 @@ class Detector:
             return self._cold_boundary(frame, gray, circle0)
         return last
 
-    def _bottom_rays(self, frame, gray, circle, half_angle_deg=20.0):
-        """Rays within ``half_angle_deg`` of straight down, and which of them see the rim edge."""
+    def _rim_seen(self, frame, gray, circle, half_angle_deg=100.0):
+        """Rays within ``half_angle_deg`` of straight down, and which of them see the rim edge
+        (an edge at the rim radius as strong as the rim elsewhere, not soil texture)."""
         ang = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles)
-        bottom = ang <= np.deg2rad(half_angle_deg) + 1e-9
+        lower = ang <= np.deg2rad(half_angle_deg) + 1e-9
         c, r = circle.center_px, circle.radius_px
-        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=bottom, noise_factor=0.0)
+        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=lower, noise_factor=0.0)
         ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
         seen = np.zeros(self.n_rays, dtype=bool)
-        # an edge as strong as the rim elsewhere, not soil texture that happens to lie there
         seen[ray[st >= 0.35 * circle.edge_strength]] = True
-        return bottom, seen
+        return lower, seen
+
+    def _arc_consistent(self, circle, line, lower, seen) -> bool:
+        """Does the soil arc that ``line`` implies agree with where the rim edge is hidden?
+
+        A gross-error check: soil texture makes edges at the rim radius on many covered rays,
+        so inside the implied arc (2 deg in from its ends) up to 70 % of the rays may "see" the
+        rim; in the 12 deg beyond each end, where the rim is above the soil, at least 30 % must
+        (grousers and rough soil hide some).
+        """
+        pts = geometry.line_circle_intersections(circle.center_px, circle.radius_px, (line.a, line.b))
+        if pts is None:
+            return True
+        c = np.asarray(circle.center_px)
+        phi = np.arctan2(pts[:, 0] - c[0], pts[:, 1] - c[1])  # ray angle: 0 down, + towards +x
+        lo_, hi_ = np.sort(phi)
+        a = np.arctan2(np.sin(self.ray_angles), np.cos(self.ray_angles))
+        inside = lower & (a > lo_ + np.deg2rad(2)) & (a < hi_ - np.deg2rad(2))
+        margin = np.deg2rad(12)
+        beyond = lower & (((a >= hi_ + np.deg2rad(2)) & (a <= hi_ + margin))
+                          | ((a <= lo_ - np.deg2rad(2)) & (a >= lo_ - margin)))
+        if inside.sum() >= 3 and seen[inside].mean() > 0.7:
+            return False
+        return not (beyond.sum() >= 4 and seen[beyond].mean() < 0.3)
 
     def _cold_boundary(self, frame, gray, circle0):
         """Contact check, colour model, coarse boundary, then stage 2 (WTB || WCP)."""
         c, r = circle0.center_px, circle0.radius_px
-        bottom, seen = self._bottom_rays(frame, gray, circle0)
+        lower, seen = self._rim_seen(frame, gray, circle0)
+        bottom = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles) <= np.deg2rad(20) + 1e-9
         # soil 1 mm deep already hides the rim on >= 45 % of these rays; grousers hide ~10 %
         if seen[bottom].mean() >= 0.75:
             return self._not_in_contact(circle0, None, "rim visible at the bottom: no soil on the wheel")
@@ -393,17 +455,26 @@ class Detector:
                                rim_inlier_fraction=circle0.inlier_fraction, rim_residual_px=circle0.residual_px)
         if geometry.signed_line_distance(c, (line0.a, line0.b)) >= r:
             return self._not_in_contact(circle0, line0, "boundary passes below the wheel")
-        soil, wheel = self._colour_samples(frame, c, r, (line0.a, line0.b))
-        model = colour_model(soil, wheel) or model
+        if not self._arc_consistent(circle0, line0, lower, seen):
+            return Measurement(status="no_boundary", reason="boundary disagrees with where the soil hides the rim",
+                               center_px=c, radius_px=r)
+        # the soil right below the coarse boundary, nearer the edge than the rim samples
+        soil, _ = self._colour_samples(frame, c, r, (line0.a, line0.b))
+        model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
-            lambda: self._fine_boundary(frame, model, c, r, (line0.a, line0.b)),
+            lambda: self._refined_boundary(frame, model, c, r, line0),
             lambda: self._fine_circle(frame, gray, c, r, (line0.a, line0.b)))
         if not circle or circle.inlier_fraction < self.config.detection.min_rim_support:
             return Measurement(status="no_wheel", reason="rim fit not supported by the visible rays"
                                + (f" ({circle.reason})" if circle.reason else ""))
+        if circle.residual_px > self.config.detection.max_rim_residual_px:
+            return Measurement(status="no_wheel", reason=f"rim fit residual {circle.residual_px:.2f} px: "
+                               "the edge found is not a circle")
         why = self._circle_in_view(circle)
         if why:
             return Measurement(status="no_wheel", reason=why)
+        if line and not self._arc_consistent(circle, line, lower, seen):
+            line = replace(line, reason="boundary disagrees with where the soil hides the rim")
         if not line:
             return Measurement(status="no_boundary", reason=line.reason, center_px=circle.center_px,
                                radius_px=circle.radius_px, rim_inlier_fraction=circle.inlier_fraction,
@@ -437,9 +508,6 @@ class Detector:
 
 def _refresh_soil(model: ColourModel, soil_samples) -> ColourModel | None:
     """The tracked colour model with the soil part re-estimated from this frame."""
-    from .wtb import _soil_gaussian
-
-    soil_samples = soil_samples[np.all(np.isfinite(soil_samples), axis=1)]
     if len(soil_samples) < 10:
         return None
     mean, W, logdet = _soil_gaussian(soil_samples)

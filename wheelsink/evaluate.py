@@ -33,6 +33,7 @@ class AccuracySummary:
     detected: int  #: ok rows among in-contact frames
     false_ok: int  #: ok rows on frames out of contact or out of view
     mean_abs_sinkage_err_mm: float
+    median_abs_sinkage_err_mm: float
     max_rel_err_pct_8mm: float  #: worst relative error over frames with z >= 8 mm
     frames_8mm: int
     frames_8mm_within_1pct: int
@@ -44,11 +45,11 @@ class AccuracySummary:
     def row(self) -> list[str]:
         f = lambda v, nd=2: "-" if not math.isfinite(v) else f"{v:.{nd}f}"
         return [self.method, f"{self.detected}/{self.contact_frames}", str(self.false_ok),
-                f(self.mean_abs_sinkage_err_mm, 3), f(self.max_rel_err_pct_8mm),
+                f(self.mean_abs_sinkage_err_mm, 3), f(self.median_abs_sinkage_err_mm, 3), f(self.max_rel_err_pct_8mm),
                 f"{self.frames_8mm_within_1pct}/{self.frames_8mm}", f(self.mean_center_err_px),
                 f(self.max_center_err_px), f(self.mean_angle_err_deg), f(self.mean_time_ms, 1)]
 
-    HEADER = ["method", "ok/contact", "false ok", "mean |dz| mm", "max rel % (z>=8mm)",
+    HEADER = ["method", "ok/contact", "false ok", "mean |dz| mm", "median |dz| mm", "max rel % (z>=8mm)",
               "<=1 % (z>=8mm)", "mean centre px", "max centre px", "mean angle deg", "ms/frame"]
 
 
@@ -113,7 +114,8 @@ def summarise(method: str, errors: list[FrameError]) -> AccuracySummary:
     mean = lambda a: float(np.mean(a)) if a.size else float("nan")
     return AccuracySummary(
         method=method, frames=len(errors), contact_frames=len(contact), detected=len(ok), false_ok=false_ok,
-        mean_abs_sinkage_err_mm=mean(dz) * 1e3, max_rel_err_pct_8mm=float(rel.max() * 100) if rel.size else float("nan"),
+        mean_abs_sinkage_err_mm=mean(dz) * 1e3,
+        median_abs_sinkage_err_mm=float(np.median(dz)) * 1e3 if dz.size else float("nan"), max_rel_err_pct_8mm=float(rel.max() * 100) if rel.size else float("nan"),
         frames_8mm=n_deep_truth, frames_8mm_within_1pct=int((rel <= 0.01).sum()),
         mean_center_err_px=mean(cen), max_center_err_px=float(cen.max()) if cen.size else float("nan"),
         mean_angle_err_deg=math.degrees(mean(ang)) if ang.size else float("nan"),

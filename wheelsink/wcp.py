@@ -36,44 +36,38 @@ def to_gray(samples_bgr: np.ndarray) -> np.ndarray:
     return samples_bgr @ GRAY_WEIGHTS_BGR
 
 
-def hough_candidates(gray_view: np.ndarray, radius_px, *, scale=0.5, max_candidates=5):
+def hough_candidates(gray_view: np.ndarray, radius_px, *, scale=1.0, max_candidates=5):
     """Coarse wheel circles by the Hough gradient method (seed paper eqs. 13-15).
 
     Parameters
     ----------
     gray_view : ndarray (H, W), uint8
-        Grey wheel-plane view.
+        Grey wheel-plane view sampled at ``scale``: its pixel (i, j) is the view point
+        ((i + 0.5) / scale - 0.5, (j + 0.5) / scale - 0.5), as
+        :meth:`wheelsink.calibration.ViewMapping.warp_scaled` makes it. A reduced scale both
+        smooths (the role of eq. 12) and speeds the search up.
     radius_px : (float, float)
-        Radius search window in view pixels.
-    scale : float
-        The search runs on the view downscaled by this factor (pyrDown steps), which both
-        smooths (eq. 12) and speeds it up; the candidates are returned at full scale.
+        Radius search window in full-scale view pixels.
 
     Returns
     -------
-    ndarray of shape (K, 3): (cx, cy, r) in view pixels, best first; K may be 0. Detections
-    with a non-positive radius or a centre outside the view are dropped (HoughCircles can
-    return [0, 0, 0]).
+    ndarray of shape (K, 3): (cx, cy, r) in full-scale view pixels, best first; K may be 0.
+    Detections with a non-positive radius or a centre outside the view are dropped
+    (HoughCircles can return [0, 0, 0]).
     """
-    img = gray_view
-    s = 1.0
-    while s * 0.5 >= scale - 1e-9:
-        img = cv2.pyrDown(img)
-        s *= 0.5
-    if s == 1.0:
-        img = cv2.GaussianBlur(img, (3, 3), 0)  # eq. (12)
-    rmin = max(1, int(np.floor(radius_px[0] * s)))
-    rmax = int(np.ceil(radius_px[1] * s))
+    img = cv2.GaussianBlur(gray_view, (3, 3), 0) if scale >= 1.0 else gray_view  # eq. (12)
+    rmin = max(1, int(np.floor(radius_px[0] * scale)))
+    rmax = int(np.ceil(radius_px[1] * scale))
     circles = cv2.HoughCircles(img, cv2.HOUGH_GRADIENT, dp=1, minDist=max(8, rmin // 4),
-                               param1=80, param2=20, minRadius=rmin, maxRadius=rmax)
+                               param1=80, param2=max(12, int(80 * scale)), minRadius=rmin, maxRadius=rmax)
     if circles is None:
         return np.empty((0, 3))
     c = circles.reshape(-1, circles.shape[-1])[:, :3].astype(np.float64)
-    # pyrDown maps full-scale x to (x + 0.5) * s - 0.5 at pixel centres
-    c[:, :2] = (c[:, :2] + 0.5) / s - 0.5
-    c[:, 2] /= s
+    c[:, :2] = (c[:, :2] + 0.5) / scale - 0.5
+    c[:, 2] /= scale
     h, w = gray_view.shape[:2]
-    keep = (c[:, 2] > 0) & (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+    W, H = w / scale, h / scale
+    keep = (c[:, 2] > 0) & (c[:, 0] >= 0) & (c[:, 0] < W) & (c[:, 1] >= 0) & (c[:, 1] < H)
     return c[keep][:max_candidates]
 
 
@@ -199,7 +193,7 @@ def _circles_through(p1, p2, p3):
 
 
 def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius_px, *, center_hint=None,
-                  max_center_shift=20.0, band_px=1.5, n_trials=300, min_share=0.25, seed=0):
+                  max_center_shift=40.0, band_px=1.5, n_trials=300, min_share=0.25, seed=0):
     """The best-supported circle among edge points on radial rays, refined.
 
     A 3-point RANSAC over all edge points; support is the number of distinct rays with an
@@ -285,7 +279,7 @@ def fit_circle_algebraic(points: np.ndarray):
     return cx + mean[0], cy + mean[1], float(np.sqrt(r2))
 
 
-def fit_circle(points: np.ndarray, *, init=None, n_iter=12, inlier_px=1.0) -> CircleFit:
+def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> CircleFit:
     """Robust geometric circle fit (Gauss-Newton on ||p - c|| - r with Huber weights).
 
     Parameters
@@ -307,24 +301,24 @@ def fit_circle(points: np.ndarray, *, init=None, n_iter=12, inlier_px=1.0) -> Ci
     if c is None:
         return CircleFit(reason="rim edge points are degenerate", n_points=len(points))
     cx, cy, r = map(float, c)
-    w = np.ones(len(points))
+    px, py = points[:, 0].copy(), points[:, 1].copy()
     for _ in range(n_iter):
-        dx, dy = points[:, 0] - cx, points[:, 1] - cy
-        d = np.hypot(dx, dy)
-        d = np.where(d < 1e-9, 1e-9, d)
+        dx, dy = px - cx, py - cy
+        d = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
         res = d - r
-        sigma = max(1.4826 * np.median(np.abs(res)), 0.05)
+        ares = np.abs(res)
+        sigma = max(1.4826 * np.median(ares), 0.05)
         k = 1.5 * sigma
-        w = np.where(np.abs(res) <= k, 1.0, k / np.maximum(np.abs(res), 1e-12))  # Huber IRLS weights
-        w = np.where(np.abs(res) > max(6 * sigma, 3 * inlier_px), 0.0, w)
-        J = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
-        JW = J * w[:, None]
+        w = np.where(ares <= k, 1.0, k / np.maximum(ares, 1e-12))  # Huber IRLS weights
+        w[ares > max(6 * sigma, 3 * inlier_px)] = 0.0
+        J = np.stack([-dx / d, -dy / d, -np.ones_like(d)])  # (3, N)
+        JW = J * w
         try:
-            step = np.linalg.solve(JW.T @ J + 1e-9 * np.eye(3), -JW.T @ res)
+            step = np.linalg.solve(JW @ J.T + 1e-9 * np.eye(3), -(JW @ res))
         except np.linalg.LinAlgError:
             return CircleFit(reason="circle fit is singular", n_points=len(points))
         cx, cy, r = cx + step[0], cy + step[1], r + step[2]
-        if np.abs(step).max() < 1e-6:
+        if abs(step).max() < 1e-3:
             break
     res = np.hypot(points[:, 0] - cx, points[:, 1] - cy) - r
     sigma = max(1.4826 * np.median(np.abs(res)), 0.05)

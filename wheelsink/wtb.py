@@ -59,7 +59,7 @@ def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0):
 
 
 def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes=6, floor_sd=4.0,
-                 brightness_rel_sd=0.15):
+                 brightness_rel_sd=0.15, min_mode_d2=4.0):
     """Build the soil / wheel colour model.
 
     Parameters
@@ -68,6 +68,8 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     wheel_samples : ndarray (M, 3), BGR of pixels on the visible upper wheel face.
     n_modes : int
         Wheel colour modes (k-means): sticker, spokes and rings, rim band, hub, logo...
+    min_mode_d2 : float
+        Wheel modes closer than this (squared Mahalanobis distance) to the soil are dropped.
 
     Returns
     -------
@@ -89,8 +91,15 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
         if len(member) < 3:
             continue
         m = member.mean(axis=0)
+        zm = (m - mean) @ W.T
+        if zm @ zm < min_mode_d2:
+            # a wheel colour that the soil model explains (a grey rim band on grey regolith)
+            # cannot be told from soil by colour; as a mode it would claim the soil itself
+            continue
         Wk, ld = _gaussian(m, np.cov(member.T), brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
         Ws.append(Wk), logdets.append(ld), means.append(m)
+    if not means:
+        return None
     return ColourModel(mean, W, logdet, np.array(means), np.array(Ws), np.array(logdets))
 
 
@@ -101,14 +110,19 @@ def soil_log_ratio(colours: np.ndarray, model: ColourModel, *, max_soil_d2=16.0)
     quantile of chi-square with 3 degrees of freedom) from the soil model is never soil, even
     when it is farther still from every wheel mode (a face lit differently from the samples).
     """
-    flat = colours.reshape(-1, 3).astype(np.float32)
-    z = (flat - model.soil_mean.astype(np.float32)) @ model.soil_whitener.T.astype(np.float32)
-    d2_soil = np.einsum("ij,ij->i", z, z)
+    # channels-first (3, N) layout: numpy reduces fast over a leading axis, slowly over a
+    # trailing axis of 3
+    cT = np.ascontiguousarray(colours.reshape(-1, 3).T, dtype=np.float32)
+    zs = model.soil_whitener.astype(np.float32) @ cT - (model.soil_whitener @ model.soil_mean).astype(np.float32)[:, None]
+    d2_soil = (zs * zs).sum(axis=0)
     ll_soil = -0.5 * d2_soil - 0.5 * model.soil_logdet
-    ll_wheel = np.full(len(flat), -np.inf, dtype=np.float32)
-    for m, Wk, ld in zip(model.wheel_means, model.wheel_whiteners, model.wheel_logdets):
-        zk = (flat - m.astype(np.float32)) @ Wk.T.astype(np.float32)
-        ll_wheel = np.maximum(ll_wheel, -0.5 * np.einsum("ij,ij->i", zk, zk) - 0.5 * ld)
+    # every wheel mode in one product: z_k = W_k c - W_k m_k, stacked (3K, N)
+    K = len(model.wheel_means)
+    Wk = model.wheel_whiteners.reshape(3 * K, 3).astype(np.float32)
+    off = np.einsum("kdc,kc->kd", model.wheel_whiteners, model.wheel_means).reshape(-1, 1).astype(np.float32)
+    zk = Wk @ cT - off
+    d2k = (zk * zk).reshape(K, 3, -1).sum(axis=1)
+    ll_wheel = (-0.5 * d2k - 0.5 * model.wheel_logdets.astype(np.float32)[:, None]).max(axis=0)
     llr = ll_wheel - ll_soil
     llr = np.where(d2_soil > max_soil_d2, np.maximum(llr, 1.0), llr)
     return llr.reshape(colours.shape[:-1])
@@ -135,55 +149,67 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
     y_boundary (n_cols,) in view px (NaN where no boundary), contrast (n_cols,).
     """
     n_rows, n_cols = colours.shape[:2]
-    valid = np.all(np.isfinite(colours), axis=2)
-    llr = soil_log_ratio(np.where(valid[..., None], colours, 0.0), model)
+    valid = np.isfinite(colours[..., 0])  # samples are NaN in all channels or none
+    filled = np.nan_to_num(colours)
+    llr = soil_log_ratio(filled, model)
     # a 3-row running mean: one noisy pixel does not make or break a run of soil
-    filled = np.where(valid, llr, 0.0)
-    pad_v = np.pad(valid.astype(np.float64), ((1, 1), (0, 0)))
-    pad_l = np.pad(filled, ((1, 1), (0, 0)))
-    smooth = (pad_l[:-2] + pad_l[1:-1] + pad_l[2:]) / np.maximum(pad_v[:-2] + pad_v[1:-1] + pad_v[2:], 1)
-    soil = valid & (smooth < 0)
-    wheel = valid & (smooth >= 0)
+    lv = np.where(valid, llr, 0.0)
+    acc = lv.copy()
+    acc[1:] += lv[:-1]
+    acc[:-1] += lv[1:]
+    vf = valid.astype(np.float32)
+    cnt = vf.copy()
+    cnt[1:] += vf[:-1]
+    cnt[:-1] += vf[1:]
+    smooth_soil = acc < 0
+    soil = valid & smooth_soil
+    wheel = valid & ~smooth_soil
     # soil share from each row down to the last valid row of the column
-    n_valid_below = np.cumsum(valid[::-1], axis=0)[::-1]
+    n_valid_below = np.cumsum(vf[::-1], axis=0)[::-1]
     n_soil_below = np.cumsum(soil[::-1], axis=0)[::-1]
-    share = n_soil_below / np.maximum(n_valid_below, 1)
-    above1 = np.zeros_like(wheel)
-    above1[1:] = wheel[:-1]
-    above2 = np.zeros_like(wheel)
-    above2[2:] = wheel[:-2]
-    below = np.zeros_like(soil)
-    below[:-1] = soil[1:]
-    cand = soil & below & above1 & above2 & (share >= below_soil_share) & (n_valid_below >= 3)
+    cand = soil & (n_soil_below >= below_soil_share * np.maximum(n_valid_below, 1)) & (n_valid_below >= 3)
+    cand[:-1] &= soil[1:]
+    cand[-1] = False
+    cand[1:] &= wheel[:-1]
+    cand[2:] &= wheel[:-2]
+    cand[:2] = False
     has = cand.any(axis=0)
     i0 = np.argmax(cand, axis=0)
 
     y_out = np.full(n_cols, np.nan)
     contrast = np.zeros(n_cols)
-    cols = np.nonzero(has & (i0 >= 7) & (i0 <= n_rows - 4))[0]
+    cols = np.nonzero(has & (i0 >= 5) & (i0 <= n_rows - 4))[0]
     if cols.size == 0:
         return y_out, contrast
     rows = i0[cols]
-    # colour on each side, away from the blurred edge (the smoothed classification may put
-    # i0 one row into the transition): wheel from 3-6 rows above, soil from the soil-classified
-    # pixels 2-5 rows below, else the soil model's mean
-    cw = np.nanmean(colours[rows[:, None] + np.arange(-6, -2), cols[:, None]], axis=1)
+    # colour on each side of the edge. Soil: the soil-classified pixels 2-5 rows below, else
+    # the soil model's mean. Wheel: rows i0-4 and i0-3, clear of the blurred edge (the smoothed
+    # classification may put i0 one row into the transition) -- unless the colour changes
+    # between them and row i0-2: then a dark ring or the sticker outline runs just above the
+    # soil, and its colour (row i0-2), not the face's beyond it, is what the soil meets
+    c4 = filled[rows - 4, cols]
+    c3 = filled[rows - 3, cols]
+    c2 = filled[rows - 2, cols]
+    cw_ok = valid[rows - 4, cols] & valid[rows - 3, cols] & valid[rows - 2, cols]
     off_s = np.arange(2, 6)
     rs = np.minimum(rows[:, None] + off_s, n_rows - 1)
     raw_soil = (llr[rs, cols[:, None]] < 0) & valid[rs, cols[:, None]]
-    cs_sum = np.where(raw_soil[..., None], np.nan_to_num(colours[rs, cols[:, None]]), 0.0).sum(axis=1)
+    cs_sum = (filled[rs, cols[:, None]] * raw_soil[..., None]).sum(axis=1)
     n_s = raw_soil.sum(axis=1)
     cs = np.where(n_s[:, None] > 0, cs_sum / np.maximum(n_s, 1)[:, None], model.soil_mean)
+    far = 0.5 * (c3 + c4)
+    step_above = ((far - c2) ** 2).sum(axis=1) > 0.25 * ((c2 - cs) ** 2).sum(axis=1)
+    cw = np.where(step_above[:, None], c2, far)
     u = cw - cs
-    norm = np.linalg.norm(u, axis=1)
-    ok = np.isfinite(norm) & (norm >= min_contrast)
+    norm = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2 + u[:, 2] ** 2)
+    ok = cw_ok & (norm >= min_contrast)
     u = u / np.maximum(norm, 1e-9)[:, None]
     # profile projected on the colour difference, normalised: 0 at soil, 1 at wheel;
     # the 0.5 crossing is the edge for any symmetric blur
     win = np.arange(-4, 4)
     rw = np.minimum(rows[:, None] + win, n_rows - 1)
     prof = colours[rw, cols[:, None]]
-    t = ((prof - cs[:, None, :]) * u[:, None, :]).sum(axis=2) / np.maximum(norm, 1e-9)[:, None]
+    t = ((prof - cs[:, None, :]) @ u[:, :, None])[..., 0] / np.maximum(norm, 1e-9)[:, None]
     yw = ys[rw, cols[:, None]]
     # downward crossings of 0.5; the one nearest the classified edge
     cross = (t[:, :-1] >= 0.5) & (t[:, 1:] < 0.5)
@@ -200,17 +226,17 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
     return y_out, contrast
 
 
-def _ls_line(x, y, w=None):
-    """Least-squares y = a x + b (eq. 10), optionally weighted."""
-    if w is None:
-        w = np.ones_like(x)
-    A = np.column_stack([x, np.ones_like(x)]) * np.sqrt(w)[:, None]
-    sol, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
-    return float(sol[0]), float(sol[1])
+def _ls_line(x, y):
+    """Least-squares y = a x + b (eq. 10), by the 2x2 normal equations on centred x."""
+    xm, ym = x.mean(), y.mean()
+    dx = x - xm
+    sxx = float(dx @ dx)
+    a = float(dx @ (y - ym)) / sxx if sxx > 0 else 0.0
+    return a, float(ym - a * xm)
 
 
 def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_trials=64, seed=0,
-                      max_roughness_px=8.0) -> LineFit:
+                      max_roughness_px=8.0, init=None) -> LineFit:
     """Robust straight-line fit to boundary points.
 
     A 2-point RANSAC finds the consensus line (the outliers from rim, grouser and pebble edges
@@ -226,6 +252,8 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
     max_roughness_px : float
         Largest undulation of the boundary about its mean line that is still boundary; the
         inlier scale is estimated from the points within this distance.
+    init : (a, b), optional
+        A line known to be near (tracking: the last frame's); replaces the RANSAC stage.
 
     Returns
     -------
@@ -237,6 +265,8 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
     if n < min_points:
         return LineFit(reason=f"too few boundary points ({n} < {min_points})", n_points=n)
     x, y = pts[:, 0], pts[:, 1]
+    if init is not None:
+        return _banded_ls(x, y, pts, *init, min_points=min_points, max_roughness_px=max_roughness_px)
     rng = np.random.default_rng(seed)
     i = rng.integers(0, n, n_trials)
     j = rng.integers(0, n, n_trials)
@@ -254,7 +284,12 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
             best = _ls_line(x[inl], y[inl])
     if best is None:
         best = _ls_line(x, y)
-    a, b = best
+    return _banded_ls(x, y, pts, *best, min_points=min_points, max_roughness_px=max_roughness_px)
+
+
+def _banded_ls(x, y, pts, a, b, *, min_points, max_roughness_px) -> LineFit:
+    """Least squares (eq. 10) on the points inside a max(2 px, 3 MAD sigma) band, three times."""
+    n = len(x)
     for _ in range(3):
         res = (y - a * x - b) / np.sqrt(1 + a * a)
         # scale of the points near the line; far one-sided outliers must not set it

@@ -3,7 +3,8 @@ import cv2
 import numpy as np
 import pytest
 
-from wheelsink.wcp import edge_peaks, fit_circle, fit_circle_algebraic, hough_candidates, outer_rim_radius
+from wheelsink.wcp import (edge_peaks, fit_circle, fit_circle_algebraic, hough_candidates, outermost_coherent_edge,
+                           radial_gradient, ransac_circle)
 
 
 def _arc_points(rng, c, r, n, start, stop, noise):
@@ -42,25 +43,52 @@ def test_fit_failure_is_falsy_with_reason():
     assert not fit and fit.reason
 
 
+def _ring_profiles(rng, n_rays, radii, edges):
+    """Radial profiles of concentric steps: edges = [(radius, step, share of rays)]."""
+    prof = np.full((n_rays, radii.size), 100.0)
+    for r0, step, share in edges:
+        seen = rng.random(n_rays) < share
+        prof[seen] += step / (1 + np.exp((radii - r0) / 0.7))[None, :].repeat(seen.sum(), 0)
+    return prof + rng.normal(0, 2.0, prof.shape)
+
+
 def test_outer_rim_chosen_over_stronger_inner_rings():
-    # every ray sees the inner ring; the rim is seen by 60 % (the rest are under soil);
-    # grouser tips outside it by 5 %
+    # every ray sees a strong inner ring (rim band inner edge, 22 px in); the rim, the
+    # outermost edge, is seen by 60 % (the rest are under soil); grouser tips outside it by 10 %
     rng = np.random.default_rng(2)
-    n = 256
-    ri, rad = [], []
+    radii = np.arange(340.0, 410.0, 0.5)
+    prof = _ring_profiles(rng, 192, radii, [(356.0, 120.0, 1.0), (378.3, 60.0, 0.6), (390.0, 80.0, 0.1)])
+    g, valid = radial_gradient(prof, 0.5)
+    assert outermost_coherent_edge(g, valid, radii) == pytest.approx(378.3, abs=0.15)
+
+
+def test_outer_rim_needs_shared_support():
+    # an edge that only grouser-like few rays see is not a rim
+    rng = np.random.default_rng(3)
+    radii = np.arange(340.0, 410.0, 0.5)
+    prof = _ring_profiles(rng, 192, radii, [(356.0, 120.0, 1.0), (390.0, 80.0, 0.15)])
+    g, valid = radial_gradient(prof, 0.5)
+    assert outermost_coherent_edge(g, valid, radii) == pytest.approx(356.0, abs=0.15)
+
+
+def test_ransac_circle_centre_from_any_ring():
+    # points on a ring (both edges of a thin dark line), plus clutter: the centre comes back
+    rng = np.random.default_rng(4)
+    n = 192
+    phi = 2 * np.pi * np.arange(n) / n
+    c = np.array([431.7, 402.2])
+    pts, ray = [], []
     for k in range(n):
-        ri.append(k), rad.append(355 + rng.normal(0, 0.3))  # rim band inner edge
-        ri.append(k), rad.append(60 + rng.normal(0, 0.3))  # hub
-        if k < 0.6 * n:
-            ri.append(k), rad.append(378 + rng.normal(0, 0.3))
-        if k % 20 == 0:
-            ri.append(k), rad.append(390 + rng.normal(0, 0.3))
-    r = outer_rim_radius(np.array(rad), np.array(ri), n)
-    assert r == pytest.approx(378, abs=0.5)
-
-
-def test_outer_rim_needs_support():
-    assert np.isnan(outer_rim_radius(np.array([378.0, 379.0]), np.array([0, 1]), 256))
+        for rr in (306.5, 309.5):  # both edges of a thin ring
+            pts.append(c + rr * np.array([np.sin(phi[k]), np.cos(phi[k])]) + rng.normal(0, 0.2, 2))
+            ray.append(k)
+        for rr in rng.uniform(220, 410, 3):  # clutter
+            pts.append(c + rr * np.array([np.sin(phi[k]), np.cos(phi[k])]))
+            ray.append(k)
+    got = ransac_circle(np.array(pts), np.array(ray), n, (200, 400), center_hint=(436, 398))
+    assert got is not None
+    assert np.hypot(got[0] - c[0], got[1] - c[1]) < 0.2
+    assert got[2] == pytest.approx(308.0, abs=0.3)
 
 
 def test_edge_peak_subpixel_on_ramp():
@@ -75,7 +103,7 @@ def test_edge_peak_subpixel_on_ramp():
 def test_hough_finds_drawn_circle_and_validates():
     img = np.full((860, 860), 60, np.uint8)
     cv2.circle(img, (409, 381), 378, 200, -1, cv2.LINE_AA)
-    c = hough_candidates(img, (350, 400), scale=0.5)
+    c = hough_candidates(cv2.resize(img, (430, 430), interpolation=cv2.INTER_AREA), (350, 400), scale=0.5)
     assert len(c) >= 1
     assert np.hypot(c[0, 0] - 409, c[0, 1] - 381) < 3
     blank = np.full((860, 860), 60, np.uint8)

@@ -1,0 +1,195 @@
+"""The ``wheelsink`` command as a user runs it: inputs, CSV, overlays, errors, interruption."""
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from wheelsink import synth
+from wheelsink.cli import main
+from wheelsink.io import CSV_COLUMNS, FrameItem
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Six frames of one oblique camera, with truth.csv and the matching config.yaml."""
+    folder = tmp_path_factory.mktemp("frames")
+    cam = synth.oblique_camera((860, 860), (1280, 960), tilt_deg=18.0)
+    synth.write_dataset(folder, 6, seed=3, camera=cam, sinkage_frac=(0.1, 0.4))
+    return folder
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_measure_folder_writes_one_row_per_frame(dataset, tmp_path, capsys):
+    out = tmp_path / "results.csv"
+    code = main(["measure", str(dataset), "--config", str(dataset / "config.yaml"), "--out", str(out),
+                 "--overlay", str(tmp_path / "ov"), "--no-progress"])
+    assert code == 0
+    rows = _rows(out)
+    assert len(rows) == 6
+    assert list(rows[0]) == CSV_COLUMNS
+    truth = _rows(dataset / "truth.csv")
+    for r, t in zip(rows, truth):
+        assert Path(r["source"]).name == t["frame"]
+        if t["in_contact"] == "1" and float(t["sinkage_mm"]) > 2:
+            assert r["status"] == "ok", r["reason"]
+            assert float(r["sinkage_mm"]) == pytest.approx(float(t["sinkage_mm"]), abs=0.3)
+            assert float(r["entry_angle_deg"]) == pytest.approx(float(t["entry_angle_deg"]), abs=1.0)
+    assert len(list((tmp_path / "ov").glob("*.png"))) == 6
+    assert "6 frames" in capsys.readouterr().out
+
+
+def test_corrupt_and_wrong_images_are_rows_and_the_stream_goes_on(dataset, tmp_path):
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    frames = sorted(dataset.glob("frame_*.png"))
+    (folder / "a.png").write_bytes(frames[0].read_bytes())
+    (folder / "b.png").write_bytes(b"\x89PNG\r\n\x1a\n not really a png")
+    cv2.imwrite(str(folder / "c.png"), np.zeros((960, 1280, 3), np.uint8))  # all black
+    (folder / "d.png").write_bytes(frames[1].read_bytes())
+    out = tmp_path / "r.csv"
+    assert main(["measure", str(folder), "--config", str(dataset / "config.yaml"), "--out", str(out),
+                 "--no-progress"]) == 0
+    rows = _rows(out)
+    assert [r["status"] for r in rows][1:3] == ["bad_frame", "bad_frame"]
+    assert "cannot read image" in rows[1]["reason"]
+    assert "all black" in rows[2]["reason"]
+    assert rows[0]["status"] == rows[3]["status"] == "ok"
+
+
+def _write_video(path, frames):
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (frames[0].shape[1], frames[0].shape[0]))
+    for f in frames:
+        w.write(f)
+    w.release()
+
+
+def test_video_empty_and_truncated(dataset, tmp_path):
+    frames = [cv2.imread(str(p)) for p in sorted(dataset.glob("frame_*.png"))]
+    good = tmp_path / "run.avi"
+    _write_video(good, frames)
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    empty = tmp_path / "empty.avi"
+    empty.write_bytes(b"")
+    out = tmp_path / "v.csv"
+    assert main(["measure", str(good), str(cut), str(empty), "--config", str(dataset / "config.yaml"),
+                 "--out", str(out), "--no-progress"]) == 0
+    rows = _rows(out)
+    n_good = sum(r["source"].startswith(str(good)) for r in rows)
+    assert n_good == 6
+    cut_rows = [r for r in rows if r["source"].startswith(str(cut))]
+    assert 1 <= len(cut_rows) <= 6
+    assert "truncated" in cut_rows[-1]["reason"]
+    assert "cannot open video" in rows[-1]["reason"] and rows[-1]["source"] == str(empty)
+    assert [int(r["frame"]) for r in rows] == list(range(len(rows)))
+
+
+def test_config_errors_exit_2_with_one_line(dataset, tmp_path, capsys):
+    cfg = yaml.safe_load((dataset / "config.yaml").read_text())
+    del cfg["wheel"]["radius_m"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    code = main(["measure", str(dataset), "--config", str(bad), "--out", str(tmp_path / "x.csv")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.count("\n") == 0
+    assert str(bad) in err and "wheel.radius_m" in err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_missing_input_and_bad_method(dataset, tmp_path, capsys):
+    assert main(["measure", str(tmp_path / "nope"), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "no such file or folder" in capsys.readouterr().err
+    assert main(["measure", str(dataset), "--method", "magic", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--method" in capsys.readouterr().err
+
+
+def test_interrupted_stream_keeps_valid_rows(dataset, tmp_path, monkeypatch):
+    from wheelsink import pipeline
+
+    frames = [cv2.imread(str(p)) for p in sorted(dataset.glob("frame_*.png"))]
+
+    def stream(inputs, camera=None):
+        for k, f in enumerate(frames[:3]):
+            yield FrameItem(k, f"f{k}", f)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "iter_frames", stream)
+    out = tmp_path / "int.csv"
+    code = main(["measure", str(dataset), "--config", str(dataset / "config.yaml"), "--out", str(out),
+                 "--no-progress"])
+    assert code == 130
+    rows = _rows(out)
+    assert len(rows) == 3 and all(r["status"] for r in rows)
+    assert out.read_text().endswith("\n")
+
+
+def test_measure_starts_without_heavy_imports(dataset, tmp_path):
+    code = (
+        "import sys\n"
+        "from wheelsink.cli import main\n"
+        f"main(['measure', {str(dataset)!r}, '--config', {str(dataset / 'config.yaml')!r}, "
+        f"'--out', {str(tmp_path / 'c.csv')!r}, '--no-progress'])\n"
+        "print(sorted(m for m in ('pybullet', 'casadi', 'filterpy', 'matplotlib') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_calibrate_from_rendered_board(tmp_path, capsys):
+    from wheelsink.board import load_board, render_board, render_transform
+
+    board_path = REPO / "configs" / "boards" / "charuco_5x7.yaml"
+    spec = load_board(board_path)
+    img = render_board(spec, px_per_m=2000, margin_px=20)
+    # board image px -> board metres -> view px (the board's placement), then an oblique camera
+    T_img = render_transform(2000, 20)  # board metres -> board image px
+    S = np.array([[spec.view_px_per_m, 0, spec.origin_view_px[0]], [0, spec.view_px_per_m, spec.origin_view_px[1]],
+                  [0, 0, 1.0]])
+    H_cam_to_view = np.array([[1.05, 0.08, -60.0], [-0.02, 1.12, -40.0], [1e-5, 9e-5, 1.0]])
+    H_img_to_cam = np.linalg.inv(H_cam_to_view) @ S @ np.linalg.inv(T_img)
+    cam = cv2.warpPerspective(img, H_img_to_cam, (1280, 960), flags=cv2.INTER_LINEAR, borderValue=255)
+    cam = cv2.cvtColor(cam, cv2.COLOR_GRAY2BGR) if cam.ndim == 2 else cam
+    cv2.imwrite(str(tmp_path / "board.png"), cam)
+    out = tmp_path / "H.yaml"
+    assert main(["calibrate", str(tmp_path / "board.png"), "--board", str(board_path), "--out", str(out)]) == 0
+    assert "homography from" in capsys.readouterr().out
+    H = np.array(yaml.safe_load(out.read_text())["camera"]["homography"]["matrix"])
+    pts = np.array([[300.0, 250.0, 1], [600, 300, 1], [450, 500, 1]])
+    a = pts @ H.T
+    b = pts @ H_cam_to_view.T
+    np.testing.assert_allclose(a[:, :2] / a[:, 2:], b[:, :2] / b[:, 2:], atol=0.3)
+    assert main(["calibrate", str(tmp_path / "nothing.png"), "--board", str(board_path), "--out", str(out)]) == 2
+
+
+@pytest.mark.slow
+def test_bench_runs_and_prints_tables(capsys):
+    assert main(["bench", "vision", "--frames", "4", "--accuracy-frames", "8"]) == 0
+    text = capsys.readouterr().out
+    assert "| camera frame | mode" in text and "tracking" in text and "algorithm 1" in text
+    for method in ("wtb-wcp", "vse", "rim-intensity", "algorithm1"):
+        assert f"| {method}" in text
+
+
+@pytest.mark.slow
+def test_demo_writes_its_outputs(tmp_path, capsys):
+    import json
+
+    assert main(["demo", "--out", str(tmp_path), "--frames", "14"]) == 0
+    d = tmp_path / "demo"
+    for name in ("measurements.csv", "sinkage.png", "summary.json", "frames/truth.csv"):
+        assert (d / name).exists(), name
+    s = json.loads((d / "summary.json").read_text())
+    assert s["false_ok"] == 0
+    assert s["mean_abs_sinkage_err_mm"] < 0.3
