@@ -46,7 +46,7 @@ def check_frame(frame) -> str:
         return f"frame shape is {frame.shape}, expected (H, W, 3) BGR"
     if frame.shape[0] < 16 or frame.shape[1] < 16:
         return f"frame is too small ({frame.shape[1]}x{frame.shape[0]})"
-    small = frame[::16, ::16]
+    small = cv2.resize(frame, (64, 48), interpolation=cv2.INTER_NEAREST)  # a sparse look, in C
     if small.max() < 12:
         return "frame is all black"
     if small.min() > 243:
@@ -194,12 +194,13 @@ class Detector:
             ok &= py < a * px + b - margin_px
         return ok
 
-    def _colour_samples(self, frame, circle_c, r, line=None, covered_rays=None):
+    def _colour_samples(self, frame, circle_c, r, line=None, covered_rays=None, fallback=True):
         """Soil and wheel colour samples (N, 3) for the colour model.
 
         Soil: below the boundary inside the wheel when a line is known; else just inside the rim
-        on the bottom rays whose rim edge is covered, plus the strip below the wheel. Wheel: the
-        upper face, which the soil never reaches at these sinkages.
+        on the bottom rays whose rim edge is covered; the strip below the wheel when those are
+        too few and ``fallback``. Wheel: the upper face, which the soil never reaches at these
+        sinkages.
         """
         cx, cy = circle_c
         vw, vh = self.mapping.view_size_px
@@ -219,7 +220,7 @@ class Detector:
             D = self.directions[covered_rays]
             rr = r - np.arange(3.0, 9.0)
             parts.append(self.mapping.sample(frame, cx + D[:, :1] * rr, cy + D[:, 1:] * rr).reshape(-1, 3))
-        if sum(len(p) for p in parts) < 40:
+        if fallback and sum(len(p) for p in parts) < 40:
             xs = cx + np.linspace(-0.4, 0.4, 60) * r
             ys = cy + r + np.linspace(5, 5 + 0.08 * r, 10)
             X, Y = np.meshgrid(xs, ys)
@@ -315,9 +316,12 @@ class Detector:
                 break
         return line
 
-    def _fine_circle(self, frame, gray, circle_c, r, line):
-        """Stage 2 WCP: narrow rays across the rim on the arc the soil does not cover."""
+    def _fine_circle(self, frame, gray, circle_c, r, line, ray_stride=1):
+        """Stage 2 WCP: narrow rays across the rim on the arc the soil does not cover (every
+        ``ray_stride``-th ray: tracking refines a circle that is already close)."""
         vis = self._visible_rays(circle_c, r, line)
+        if ray_stride > 1:
+            vis &= np.arange(self.n_rays) % ray_stride == 0
         ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0, r + 4.0, 0.5, rays=vis, noise_factor=0.0)
         ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, 2.5)
         fit = fit_circle(pts, init=(circle_c[0], circle_c[1], r))
@@ -368,7 +372,7 @@ class Detector:
         prev = (tr.line.a, tr.line.b)
         (line, model), (circle, vis) = self._run_pair(
             lambda: self._fine_boundary(frame, tr.colours, c, r, prev, half_band=8, refresh_soil=True),
-            lambda: self._fine_circle(frame, None, c, r, prev))
+            lambda: self._fine_circle(frame, None, c, r, prev, ray_stride=2))
         if not line or not circle:
             return None
         moved = math.hypot(circle.center_px[0] - c[0], circle.center_px[1] - c[1])
@@ -459,7 +463,7 @@ class Detector:
             return Measurement(status="no_boundary", reason="boundary disagrees with where the soil hides the rim",
                                center_px=c, radius_px=r)
         # the soil right below the coarse boundary, nearer the edge than the rim samples
-        soil, _ = self._colour_samples(frame, c, r, (line0.a, line0.b))
+        soil, _ = self._colour_samples(frame, c, r, (line0.a, line0.b), fallback=False)
         model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
             lambda: self._refined_boundary(frame, model, c, r, line0),
@@ -510,7 +514,7 @@ def _refresh_soil(model: ColourModel, soil_samples) -> ColourModel | None:
     """The tracked colour model with the soil part re-estimated from this frame."""
     if len(soil_samples) < 10:
         return None
-    mean, W, logdet = _soil_gaussian(soil_samples)
+    mean, W, logdet = _soil_gaussian(soil_samples, prior=model)
     return replace(model, soil_mean=mean, soil_whitener=W, soil_logdet=logdet)
 
 

@@ -47,11 +47,21 @@ def _gaussian(mean, cov, *, brightness_rel_sd, floor_sd):
     return np.linalg.inv(L), float(2 * np.log(np.diag(L)).sum())
 
 
-def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0):
-    """Mean, whitener and log-determinant of the soil colour, robust to pebbles."""
-    med = np.median(samples, axis=0)
-    d = np.linalg.norm(samples - med, axis=1)
-    core = samples[d <= np.quantile(d, 0.9)] if len(samples) > 20 else samples
+def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0, prior=None):
+    """Mean, whitener and log-determinant of the soil colour, robust to pebbles.
+
+    Pebbles and stray wheel pixels are trimmed: with a ``prior`` model (tracking) those its
+    Gaussian puts beyond 5 sigma, else the 10 % farthest from the median colour.
+    """
+    if prior is not None:
+        z = (samples - prior.soil_mean) @ prior.soil_whitener.T
+        core = samples[(z * z).sum(axis=1) < 25.0]
+        if len(core) < 10:
+            core = samples
+    else:
+        med = np.median(samples, axis=0)
+        d = np.linalg.norm(samples - med, axis=1)
+        core = samples[d <= np.quantile(d, 0.9)] if len(samples) > 20 else samples
     mean = core.mean(axis=0)
     cov = np.cov(core.T) if len(core) > 3 else np.zeros((3, 3))
     W, logdet = _gaussian(mean, cov, brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
@@ -59,7 +69,7 @@ def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0):
 
 
 def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes=6, floor_sd=4.0,
-                 brightness_rel_sd=0.15, min_mode_d2=4.0):
+                 brightness_rel_sd=0.15, min_mode_d2=1.0):
     """Build the soil / wheel colour model.
 
     Parameters
@@ -69,7 +79,7 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     n_modes : int
         Wheel colour modes (k-means): sticker, spokes and rings, rim band, hub, logo...
     min_mode_d2 : float
-        Wheel modes closer than this (squared Mahalanobis distance) to the soil are dropped.
+        Wheel modes closer than this (squared Mahalanobis distance) to the soil mean are dropped.
 
     Returns
     -------
@@ -80,10 +90,13 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     if len(soil_samples) < 10 or len(wheel_samples) < 4 * n_modes:
         return None
     mean, W, logdet = _soil_gaussian(soil_samples, floor_sd=floor_sd)
-    cv2.setRNGSeed(12345)  # kmeans draws its initial centres from OpenCV's global RNG
+    # k-means from brightness-quantile labels: deterministic whatever the state of OpenCV's
+    # (thread-local) random generator
+    brightness = wheel_samples.sum(axis=1)
+    init = np.minimum((np.argsort(np.argsort(brightness)) * n_modes) // len(brightness), n_modes - 1)
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
-    _, labels, centres = cv2.kmeans(wheel_samples.astype(np.float32), n_modes, None, crit, 2,
-                                    cv2.KMEANS_PP_CENTERS)
+    _, labels, centres = cv2.kmeans(wheel_samples.astype(np.float32), n_modes,
+                                    init.astype(np.int32).reshape(-1, 1), crit, 1, cv2.KMEANS_USE_INITIAL_LABELS)
     labels = labels.ravel()
     Ws, logdets, means = [], [], []
     for k in range(n_modes):
@@ -91,9 +104,9 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
         if len(member) < 3:
             continue
         m = member.mean(axis=0)
-        zm = (m - mean) @ W.T
+        zm = W @ (m - mean)
         if zm @ zm < min_mode_d2:
-            # a wheel colour that the soil model explains (a grey rim band on grey regolith)
+            # a wheel colour inside the soil's own spread (a grey rim band on grey regolith)
             # cannot be told from soil by colour; as a mode it would claim the soil itself
             continue
         Wk, ld = _gaussian(m, np.cov(member.T), brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
@@ -265,8 +278,8 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
     if n < min_points:
         return LineFit(reason=f"too few boundary points ({n} < {min_points})", n_points=n)
     x, y = pts[:, 0], pts[:, 1]
-    if init is not None:
-        return _banded_ls(x, y, pts, *init, min_points=min_points, max_roughness_px=max_roughness_px)
+    if init is not None:  # already near: two banded passes settle it
+        return _banded_ls(x, y, pts, *init, min_points=min_points, max_roughness_px=max_roughness_px, passes=2)
     rng = np.random.default_rng(seed)
     i = rng.integers(0, n, n_trials)
     j = rng.integers(0, n, n_trials)
@@ -287,10 +300,10 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
     return _banded_ls(x, y, pts, *best, min_points=min_points, max_roughness_px=max_roughness_px)
 
 
-def _banded_ls(x, y, pts, a, b, *, min_points, max_roughness_px) -> LineFit:
-    """Least squares (eq. 10) on the points inside a max(2 px, 3 MAD sigma) band, three times."""
+def _banded_ls(x, y, pts, a, b, *, min_points, max_roughness_px, passes=3) -> LineFit:
+    """Least squares (eq. 10) on the points inside a max(2 px, 3 MAD sigma) band, ``passes`` times."""
     n = len(x)
-    for _ in range(3):
+    for _ in range(passes):
         res = (y - a * x - b) / np.sqrt(1 + a * a)
         # scale of the points near the line; far one-sided outliers must not set it
         near = np.abs(res) < max_roughness_px
