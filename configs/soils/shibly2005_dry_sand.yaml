@@ -1,0 +1,20 @@
+description: "Dry sand"
+citation: "Shibly, Iagnemma and Dubowsky (2005), J. Terramechanics 42(1): rounded Wong values with K (soils.md)"
+form: "bekker"
+category: "sand"
+units:
+  kc: "kN/m^(n+1)"
+  kphi: "kN/m^(n+2)"
+  c: "kPa"
+  phi: "deg"
+  K: "m"
+n: 1.1
+kc: 0.9
+kphi: 1523.4
+c: 1.0
+phi: 30
+K: 0.025
+K_source: "published"
+c1: 0.43
+c2: 0.32
+c1_c2_source: "default: not given by the source; c1 = 0.43, c2 = 0.32 from Wong and Reece 1967 (compact sand fit, soils.md)"

@@ -1,0 +1,113 @@
+"""Speed of the vectorised model against case-by-case scipy ``quad`` + ``brentq``.
+
+Guards the two budgets of issue 3: W, DP, T for 100 000 (theta1, s) pairs in <= 50 ms, and the
+inverse for 10 000 loads in <= 0.5 s. The reference (:mod:`terramech.reference`) is timed on a
+subset and extrapolated linearly when the full run would take long; the table says so. Wall-clock
+numbers depend on the machine and its load; this is not a test.
+
+    python -c "from terramech import bench; print(bench.format_table(bench.run()))"
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .forces import wheel_forces
+from .library import load_soil, load_wheel
+from .reference import reference_forces, reference_solve_load
+from .solve import solve_load
+
+__all__ = ["run", "format_table"]
+
+SOIL = "wong2008_dry_sand_lll"
+WHEEL = "probe_wheel"
+
+
+def _best_time(fn, repeats: int) -> tuple[float, object]:
+    best, result = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def run(quick: bool = False, seed: int = 0) -> list[dict]:
+    """Time the forward and inverse model against the scipy reference.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repeats and smaller reference subsets (for smoke runs); the vectorised cases keep
+        their full size.
+    seed : int
+        Seed of the random cases.
+
+    Returns
+    -------
+    list of dict
+        One row per task: task, cases, time_s, target_s, reference_s, reference_cases_timed,
+        reference_extrapolated, speedup, max_rel_diff (vectorised vs reference on the timed subset).
+    """
+    rng = np.random.default_rng(seed)
+    soil, wheel = load_soil(SOIL), load_wheel(WHEEL)
+    radius, width = float(wheel.radius_m), float(wheel.width_m)
+    repeats = 2 if quick else 5
+    rows = []
+
+    n_forward = 100_000
+    theta1 = rng.uniform(0.05, np.pi / 2, n_forward)
+    slip = rng.uniform(0.0, 0.9, n_forward)
+    t_vec, f = _best_time(lambda: wheel_forces(theta1_rad=theta1, slip=slip, soil=soil, wheel=wheel), repeats)
+    subset = 100 if quick else 1000
+    start = time.perf_counter()
+    ref = np.array([reference_forces(theta1[i], slip[i], 0.0, soil, radius, width) for i in range(subset)])
+    t_ref = (time.perf_counter() - start) * n_forward / subset
+    vec = np.stack([f.load_n[:subset], f.drawbar_pull_n[:subset], f.torque_nm[:subset]], axis=1)
+    scale = np.stack([ref[:, 0], ref[:, 0], ref[:, 2]], axis=1)  # DP relative to W: DP crosses zero
+    rows.append(_row("forward W, DP, T", n_forward, t_vec, 0.05, t_ref, subset,
+                     float(np.max(np.abs(vec - ref) / scale))))
+
+    n_inverse = 10_000
+    load = rng.uniform(5.0, 60.0, n_inverse)
+    slip = rng.uniform(0.0, 0.9, n_inverse)
+    t_vec, r = _best_time(lambda: solve_load(load_n=load, slip=slip, soil=soil, wheel=wheel), repeats)
+    subset = 10 if quick else 50
+    start = time.perf_counter()
+    ref_theta1 = np.array([reference_solve_load(load[i], slip[i], 0.0, soil, radius, width) for i in range(subset)])
+    t_ref = (time.perf_counter() - start) * n_inverse / subset
+    rows.append(_row("inverse theta1 from W", n_inverse, t_vec, 0.5, t_ref, subset,
+                     float(np.max(np.abs(r.theta1_rad[:subset] - ref_theta1) / ref_theta1))))
+    return rows
+
+
+def _row(task, cases, time_s, target_s, reference_s, timed, max_rel_diff) -> dict:
+    return {
+        "task": task,
+        "cases": cases,
+        "time_s": time_s,
+        "target_s": target_s,
+        "reference_s": reference_s,
+        "reference_cases_timed": timed,
+        "reference_extrapolated": timed < cases,
+        "speedup": reference_s / time_s,
+        "max_rel_diff": max_rel_diff,
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """A markdown table of :func:`run`'s rows."""
+    lines = [
+        f"soil {SOIL}, wheel {WHEEL}; best of several runs; reference = scipy quad (+ brentq), case by case",
+        "",
+        "| task | cases | vectorised (ms) | target (ms) | reference (s) | speed-up | max rel. diff |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        note = (f" (timed {row['reference_cases_timed']}, extrapolated)" if row["reference_extrapolated"] else "")
+        lines.append(
+            f"| {row['task']} | {row['cases']} | {row['time_s'] * 1e3:.1f} | {row['target_s'] * 1e3:.0f} | "
+            f"{row['reference_s']:.1f}{note} | {row['speedup']:.0f}x | {row['max_rel_diff']:.1e} |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,199 @@
+"""The Wong-Reece rigid-wheel equations, written once for any math namespace.
+
+Every function takes ``xp``, a namespace with ``sin``, ``cos``, ``tan``, ``exp``, ``sqrt`` and
+``fmax``:
+:mod:`numpy` for arrays (all arguments broadcast) or :mod:`casadi` for symbolic expressions
+(:mod:`terramech.symbolic`). Nothing here validates its inputs; the public functions do.
+The public numpy functions evaluate :func:`contact_forces` through :mod:`terramech._fast`, the
+same equations in a cheaper order (tests hold the two to 1e-12); this body stays the one
+definition, and the one casadi uses.
+
+Angles follow the project's wheel frame: theta from the downward vertical, positive towards the
+front; the contact runs from -theta2 (rear) to theta1 (front).
+
+Quadrature
+----------
+The normal stress behaves like (theta1 - theta)^n at the entry angle and like (theta + theta2)^n
+at the departure angle, so plain Gauss-Legendre converges only algebraically there. Each of the
+two regions (split at theta_m, where the stress profile has its kink) is mapped onto u in [0, 1]
+with the end point of vanishing stress at u = 0 and theta - end = span u^3, which turns the
+(end distance)^n factor into u^(3n + 2) times a smooth function. With the same u in both regions
+the rear region's equivalent angle equals the front angle at that u, so one normal-stress value
+serves both nodes. ``DEFAULT_NODES`` nodes per region is the smallest count that meets the
+convergence test in ``tests/terramech/test_terramech_quadrature.py`` (tolerance 1e-7
+against adaptive quad over the soil library, including axle-deep, high-slip corners).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_NODES",
+    "SUBSTITUTION_POWER",
+    "quadrature_nodes",
+    "sinkage_exponent",
+    "pressure_modulus",
+    "max_stress_angle",
+    "rim_terms",
+    "half_angle_cos_sin",
+    "normal_stress",
+    "shear_displacement",
+    "shear_stress",
+    "contact_forces",
+]
+
+#: Gauss-Legendre nodes per contact region (front and rear of theta_m).
+DEFAULT_NODES = 16
+#: Exponent m of the end-point substitution theta - end = span u^m.
+SUBSTITUTION_POWER = 3
+
+
+@lru_cache(maxsize=16)
+def quadrature_nodes(nodes: int = DEFAULT_NODES) -> tuple[tuple[float, float], ...]:
+    """Nodes u^m and weights of the substituted Gauss-Legendre rule on [0, 1].
+
+    Returns
+    -------
+    tuple of (q, w)
+        ``q = u^m`` at each Gauss-Legendre node u on [0, 1] and ``w = m u^(m-1) w_GL``, so that
+        the integral of g over [end, end + span] is ``span * sum(w * g(end + span * q))``.
+    """
+    if not isinstance(nodes, (int, np.integer)) or nodes < 1:
+        raise ValueError(f"nodes = {nodes!r} must be a positive integer")
+    x, w = np.polynomial.legendre.leggauss(int(nodes))
+    u = 0.5 * (x + 1.0)
+    m = SUBSTITUTION_POWER
+    return tuple(zip((u**m).tolist(), (0.5 * w * m * u ** (m - 1)).tolist()))
+
+
+def sinkage_exponent(soil: Any, slip):
+    """Sinkage exponent n = n0 + n1 s (slip-sinkage), -."""
+    return soil.n0 + soil.n1 * slip  # slip-sinkage, n = n0 + n1 s (soils.md, Zhou et al. 2023)
+
+
+def pressure_modulus(soil: Any, width_m, n):
+    """k such that the plate pressure is p = k z^n, N/m^(n+2), for plate (wheel) width b."""
+    if soil.form == "bekker":
+        return soil.kc / width_m + soil.kphi  # Bekker 1956 / Wong 2008: p = (kc / b + kphi) z^n
+    return (soil.k1 + soil.k2 * width_m) / width_m**n  # Reece 1965: p = (k1 + k2 b) (z / b)^n
+
+
+def max_stress_angle(soil: Any, theta1_rad, slip):
+    """Angle of maximum normal stress theta_m, rad."""
+    return (soil.c1 + soil.c2 * slip) * theta1_rad  # Wong & Reece 1967: theta_m = (c1 + c2 s) theta1
+
+
+def rim_terms(sin1, cos1, delta, xp):
+    """Trigonometry of the rim point theta = theta1 - delta, 0 <= delta <= theta1 <= pi/2.
+
+    Returns ``(cos theta, sin theta, cos theta - cos theta1, sin theta1 - sin theta)`` from
+    sin(theta1), cos(theta1) and one sine of the half angle. The two differences come from
+    half-angle products, so they keep full relative precision next to theta1 where a direct
+    subtraction would cancel; and trig calls dominate the run time, so one replaces four.
+    """
+    sh = xp.sin(0.5 * delta)
+    ch = xp.sqrt(1.0 - sh * sh)  # cos(d/2) >= cos(pi/4): the root is well conditioned
+    sh2 = 2.0 * sh
+    gap = sh2 * (sin1 * ch - cos1 * sh)  # cos(t1 - d) - cos t1 = 2 sin(d/2) sin(t1 - d/2)
+    drop = sh2 * (cos1 * ch + sin1 * sh)  # sin t1 - sin(t1 - d) = 2 sin(d/2) cos(t1 - d/2)
+    return cos1 + gap, sin1 - drop, gap, drop
+
+
+def half_angle_cos_sin(theta, xp):
+    """cos(theta) and sin(theta) for |theta| <= pi/2 from one sine call (see :func:`rim_terms`)."""
+    sg = xp.sin(0.5 * theta)
+    cg = xp.sqrt(1.0 - sg * sg)  # cos(theta/2) >= cos(pi/4)
+    return 1.0 - 2.0 * sg * sg, 2.0 * sg * cg
+
+
+def normal_stress(k_rn, n, gap, xp):
+    """Normal stress on the rim, Pa.
+
+    ``k_rn`` is k R^n (k from :func:`pressure_modulus`) and ``gap`` = cos(theta_eq) - cos(theta1);
+    in front of theta_m theta_eq = theta, behind it theta_eq is the Wong-Reece equivalent angle.
+    """
+    return k_rn * xp.fmax(gap, 0.0) ** n  # Wong & Reece 1967: sigma = k (R (cos t - cos t1))^n
+
+
+def shear_displacement(radius_m, theta1_minus_theta, sin1_minus_sin, one_minus_slip):
+    """Shear displacement j along the rim of a driven wheel (s >= 0), in the unit of ``radius_m``.
+
+    Passing R / K for ``radius_m`` gives j / K directly, which is what :func:`shear_stress` takes.
+    """
+    # Wong & Reece 1967: j = R [(theta1 - theta) - (1 - s)(sin theta1 - sin theta)]
+    return radius_m * (theta1_minus_theta - one_minus_slip * sin1_minus_sin)
+
+
+def shear_stress(strength, j_over_k, xp):
+    """Janosi-Hanamoto shear stress, Pa, for shear strength ``strength`` = c + sigma tan(phi)."""
+    return strength * (1.0 - xp.exp(-j_over_k))  # Janosi & Hanamoto 1961: tau = (c + sigma tan phi)(1 - e^(-j/K))
+
+
+def contact_forces(theta1_rad, slip, theta2_rad, soil: Any, radius_m, width_m, xp, nodes: int = DEFAULT_NODES):
+    """Normal load, drawbar pull and driving torque of a rigid driven wheel.
+
+    Parameters
+    ----------
+    theta1_rad, slip, theta2_rad : array_like or casadi expression
+        Entry angle (rad), slip in [0, 1) and departure angle (rad); broadcast together.
+    soil : object
+        Anything with the :class:`terramech.Soil` attributes (form, kc/kphi or k1/k2, n0, n1, c,
+        phi_rad, K, c1, c2); numeric arrays or casadi expressions.
+    radius_m, width_m : array_like or casadi expression
+        Wheel radius R and width b, m.
+    xp : module
+        :mod:`numpy` or :mod:`casadi`.
+    nodes : int
+        Gauss-Legendre nodes per region.
+
+    Returns
+    -------
+    load_n, drawbar_pull_n, torque_nm
+        W, DP (N) and T (N m), each of the broadcast shape (or casadi expressions).
+    """
+    n = sinkage_exponent(soil, slip)
+    k_rn = pressure_modulus(soil, width_m, n) * radius_m**n
+    theta_m = max_stress_angle(soil, theta1_rad, slip)
+    span_front = theta1_rad - theta_m
+    span_rear = theta_m + theta2_rad
+    tan_phi = xp.tan(soil.phi_rad)
+    one_minus_slip = 1.0 - slip
+    radius_over_k = radius_m / soil.K
+    sin1 = xp.sin(theta1_rad)
+    cos1 = xp.cos(theta1_rad)
+    # Per-region sums of the integrands over the substituted nodes; spans multiply at the end.
+    w_front = dp_front = tau_front = 0.0
+    w_rear = dp_rear = tau_rear = 0.0
+    for q, weight in quadrature_nodes(nodes):
+        # Front region theta in [theta_m, theta1]: theta = theta1 - span_front q.
+        delta = span_front * q
+        cos_f, sin_f, gap, drop_f = rim_terms(sin1, cos1, delta, xp)
+        # Rear region theta in [-theta2, theta_m]: theta = -theta2 + span_rear q, where the
+        # Wong & Reece 1967 equivalent angle theta1 - (theta + theta2)/(theta_m + theta2)
+        # (theta1 - theta_m) equals the front angle at the same q: one sigma for both nodes.
+        # Stresses below carry the node weight (suffix _w) so each sum term costs one product less.
+        sigma_w = weight * normal_stress(k_rn, n, gap, xp)
+        strength_w = weight * soil.c + sigma_w * tan_phi
+        tau_fw = shear_stress(strength_w, shear_displacement(radius_over_k, delta, drop_f, one_minus_slip), xp)
+        theta_r = span_rear * q - theta2_rad
+        cos_r, sin_r = half_angle_cos_sin(theta_r, xp)
+        j_over_k_r = shear_displacement(radius_over_k, theta1_rad - theta_r, sin1 - sin_r, one_minus_slip)
+        tau_rw = shear_stress(strength_w, j_over_k_r, xp)
+        # Wong & Reece 1967: W = R b int (sigma cos t + tau sin t) dt
+        w_front = w_front + (sigma_w * cos_f + tau_fw * sin_f)
+        w_rear = w_rear + (sigma_w * cos_r + tau_rw * sin_r)
+        # Wong & Reece 1967: DP = R b int (tau cos t - sigma sin t) dt
+        dp_front = dp_front + (tau_fw * cos_f - sigma_w * sin_f)
+        dp_rear = dp_rear + (tau_rw * cos_r - sigma_w * sin_r)
+        # Wong & Reece 1967: T = R^2 b int tau dt
+        tau_front = tau_front + tau_fw
+        tau_rear = tau_rear + tau_rw
+    rb = radius_m * width_m
+    return (
+        rb * (span_front * w_front + span_rear * w_rear),
+        rb * (span_front * dp_front + span_rear * dp_rear),
+        rb * radius_m * (span_front * tau_front + span_rear * tau_rear),
+    )
