@@ -228,9 +228,9 @@ class Detector:
             if keep.any():
                 parts.append(self.mapping.sample(frame, X[keep][None], Y[keep][None]).reshape(-1, 3))
         soil = np.concatenate(parts) if parts else np.empty((0, 3))
-        ang = np.linspace(np.deg2rad(110), np.deg2rad(250), 48)
+        ang = np.linspace(np.deg2rad(110), np.deg2rad(250), 32)
         # the face, and the rim band densely enough to get a colour mode of its own
-        rad = np.concatenate([np.linspace(0.2, 0.93, 12), np.linspace(0.95, 0.985, 4)]) * r
+        rad = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)]) * r
         A, Rr = np.meshgrid(ang, rad)
         wheel = self.mapping.sample(frame, cx + np.sin(A) * Rr, cy + np.cos(A) * Rr).reshape(-1, 3)
         return soil, wheel
@@ -257,7 +257,7 @@ class Detector:
     def _coarse_boundary(self, frame, model, circle_c, r) -> LineFit:
         """Stage 1 WTB: sparse columns over the wheel's lower part, down to max_sinkage."""
         cx, cy = circle_c
-        xs = cx + np.arange(-0.98 * r, 0.98 * r, 12.0)
+        xs = cx + np.arange(-0.98 * r, 0.98 * r, 16.0)
         # 6 rows above the deepest boundary searched hold the wheel-side colour window
         y0 = max(cy + (1.0 - self.config.detection.max_sinkage_frac) * r - 7.0, 0.0)
         ys = np.arange(y0, cy + r, 1.0)[:, None] + np.zeros_like(xs)
@@ -329,6 +329,19 @@ class Detector:
             return fit, vis
         n_vis = max(int(vis.sum()), 1)
         return replace(fit, inlier_fraction=len(fit.points_px) / n_vis), vis
+
+    def _refit_visible(self, circle: CircleFit, line):
+        """Stage 2 WCP of a cold search: the stage 1 rim points refitted without those the soil
+        covers (stage 1 sampled the same narrow band around the same rim, so no new rays)."""
+        vis = self._visible_rays(circle.center_px, circle.radius_px, line)
+        pts = circle.points_px
+        a, b = line
+        keep = pts[:, 1] < a * pts[:, 0] + b - 3.0
+        fit = fit_circle(pts[keep], init=(*circle.center_px, circle.radius_px))
+        if not fit:
+            return fit, vis
+        return replace(fit, inlier_fraction=len(fit.points_px) / max(int(vis.sum()), 1),
+                       edge_strength=circle.edge_strength), vis
 
     def _circle_in_view(self, c: CircleFit) -> str:
         vw, vh = self.mapping.view_size_px
@@ -467,7 +480,7 @@ class Detector:
         model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
             lambda: self._refined_boundary(frame, model, c, r, line0),
-            lambda: self._fine_circle(frame, gray, c, r, (line0.a, line0.b)))
+            lambda: self._refit_visible(circle0, (line0.a, line0.b)))
         if not circle or circle.inlier_fraction < self.config.detection.min_rim_support:
             return Measurement(status="no_wheel", reason="rim fit not supported by the visible rays"
                                + (f" ({circle.reason})" if circle.reason else ""))

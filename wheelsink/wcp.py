@@ -229,6 +229,11 @@ def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius
     c, r = c[ok], r[ok]
     if len(r) == 0:
         return None
+    # score every circle on a subset of the points, then the best few on all of them
+    sub = rng.choice(m, size=min(m, 256), replace=False)
+    d = np.abs(np.hypot(points[None, sub, 0] - c[:, :1], points[None, sub, 1] - c[:, 1:]) - r[:, None])
+    top = np.argsort(-(d <= band_px).sum(axis=1))[:8]
+    c, r = c[top], r[top]
     d = np.abs(np.hypot(points[None, :, 0] - c[:, :1], points[None, :, 1] - c[:, 1:]) - r[:, None])
     near = d <= band_px
     # distinct rays with support: one vote per ray per circle
@@ -242,7 +247,7 @@ def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius
     cx, cy, rk = float(c[k, 0]), float(c[k, 1]), float(r[k])
     # a 3-point circle is noisy: refit it on all edge points near it (both edges of a thin
     # dark ring, so neither is preferred on one side of the wheel, which would shift the centre)
-    for band in (2.0 * band_px, 2.0 * band_px):
+    for band in (2.0 * band_px,) * 4:
         d = np.abs(np.hypot(points[:, 0] - cx, points[:, 1] - cy) - rk)
         sel = d <= band
         if sel.sum() < 5:
