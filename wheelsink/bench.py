@@ -6,7 +6,6 @@ the same generated frames.
 """
 from __future__ import annotations
 
-import math
 import os
 import platform
 import time
@@ -86,16 +85,13 @@ def speed_table(n_frames=40, sizes=((1280, 960), (1920, 1080)), seed=3):
             det.reset(), det.measure(f), ref.measure(f)
         t_ref = np.median(_time_per_frame(ref.measure, frames))
 
-        def cold(f):
-            det.reset()
-            return det.measure(f)
-
-        t_cold = np.median(_time_per_frame(cold, frames))
+        t_cold = np.median(_time_per_frame(lambda f, d=det: (d.reset(), d.measure(f)), frames))
         det.reset()
         det.measure(frames[0])
-        statuses = []
-        t_track = np.median(_time_per_frame(lambda f: statuses.append(det.measure(f).tracking), frames))
-        tracked = sum(statuses) / len(statuses)
+        tracked_flags = []
+        t_track = np.median(_time_per_frame(
+            lambda f, d=det, out=tracked_flags: out.append(d.measure(f).tracking), frames))
+        tracked = sum(tracked_flags) / len(tracked_flags)
         label = f"{size[0]}x{size[1]}"
         for mode, t in (("algorithm 1 (straight)", t_ref), ("cold (full search)", t_cold),
                         (f"tracking ({tracked:.0%} tracked)", t_track)):

@@ -59,7 +59,7 @@ def hough_candidates(gray_view: np.ndarray, radius_px, *, scale=1.0, max_candida
     rmin = max(1, int(np.floor(radius_px[0] * scale)))
     rmax = int(np.ceil(radius_px[1] * scale))
     circles = cv2.HoughCircles(img, cv2.HOUGH_GRADIENT, dp=1, minDist=max(8, rmin // 4),
-                               param1=80, param2=max(12, int(80 * scale)), minRadius=rmin, maxRadius=rmax)
+                               param1=100, param2=max(12, int(80 * scale)), minRadius=rmin, maxRadius=rmax)
     if circles is None:
         return np.empty((0, 3))
     c = circles.reshape(-1, circles.shape[-1])[:, :3].astype(np.float64)
@@ -247,7 +247,7 @@ def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius
     cx, cy, rk = float(c[k, 0]), float(c[k, 1]), float(r[k])
     # a 3-point circle is noisy: refit it on all edge points near it (both edges of a thin
     # dark ring, so neither is preferred on one side of the wheel, which would shift the centre)
-    for band in (2.0 * band_px,) * 4:
+    for band in (2.0 * band_px,) * 3:
         d = np.abs(np.hypot(points[:, 0] - cx, points[:, 1] - cy) - rk)
         sel = d <= band
         if sel.sum() < 5:
