@@ -94,7 +94,7 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     # (thread-local) random generator
     brightness = wheel_samples.sum(axis=1)
     init = np.minimum((np.argsort(np.argsort(brightness)) * n_modes) // len(brightness), n_modes - 1)
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1.0)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
     _, labels, centres = cv2.kmeans(wheel_samples.astype(np.float32), n_modes,
                                     init.astype(np.int32).reshape(-1, 1), crit, 1, cv2.KMEANS_USE_INITIAL_LABELS)
     labels = labels.ravel()
