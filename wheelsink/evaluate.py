@@ -49,7 +49,7 @@ class AccuracySummary:
                 f"{self.frames_8mm_within_1pct}/{self.frames_8mm}", f(self.mean_center_err_px),
                 f(self.max_center_err_px), f(self.mean_angle_err_deg), f(self.mean_time_ms, 1)]
 
-    HEADER = ["method", "ok/contact", "false ok", "mean |dz| mm", "median |dz| mm", "max rel % (z>=8mm)",
+    HEADER = ["method", "ok/contact", "false ok", "mean abs dz mm", "median abs dz mm", "max rel % (z>=8mm)",
               "<=1 % (z>=8mm)", "mean centre px", "max centre px", "mean angle deg", "ms/frame"]
 
 
