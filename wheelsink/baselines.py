@@ -37,7 +37,6 @@ class _HoughBaseline:
     def __init__(self, config: Config):
         self.config = config
         self.mapping = ViewMapping.from_config(config)
-        self.side = 1.0 if config.wheel.travel_direction == "right" else -1.0
 
     def reset(self):
         pass

@@ -119,6 +119,24 @@ class ViewMapping:
         yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
         return xd * K[0, 0] + K[0, 2], yd * K[1, 1] + K[1, 2]
 
+    def frame_problem(self, frame_size_px) -> str:
+        """Why this mapping cannot work with camera frames of ``frame_size_px`` (w, h), or ''.
+
+        The view must lie in front of the camera (no horizon across it) and overlap the frame.
+        """
+        w, h = self.view_size_px
+        xs = np.array([0.0, w - 1, w - 1, 0.0, (w - 1) / 2])
+        ys = np.array([0.0, 0.0, h - 1, h - 1, (h - 1) / 2])
+        H = self.H_inv
+        den = H[2, 0] * xs + H[2, 1] * ys + H[2, 2]
+        if np.any(den <= 0) and np.any(den >= 0):
+            return "the homography puts the horizon across the wheel-plane view"
+        u, v = self.view_to_camera(xs, ys)
+        fw, fh = frame_size_px
+        if u.max() < 0 or v.max() < 0 or u.min() > fw - 1 or v.min() > fh - 1:
+            return f"the homography maps the wheel-plane view outside this {fw}x{fh} camera frame"
+        return ""
+
     def full_maps(self):
         """Fixed-point remap tables for the whole view (built once, then cached)."""
         if self._maps is None:
@@ -141,9 +159,9 @@ class ViewMapping:
             w, h = (max(1, int(round(v * scale))) for v in self.view_size_px)
             i, j = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
             u, v = self.view_to_camera((i + 0.5) / scale - 0.5, (j + 0.5) / scale - 0.5)
-            f = 2.0 ** n  # pyrDown maps x to (x + 0.5) / 2 - 0.5
-            self._scaled_maps[key] = cv2.convertMaps(((u + 0.5) / f - 0.5).astype(np.float32),
-                                                     ((v + 0.5) / f - 0.5).astype(np.float32), cv2.CV_16SC2)
+            f = 2.0 ** n  # pyrDown centres its output pixel j on input pixel 2 j
+            self._scaled_maps[key] = cv2.convertMaps((u / f).astype(np.float32), (v / f).astype(np.float32),
+                                                     cv2.CV_16SC2)
         for _ in range(n):
             image = cv2.pyrDown(image)
         m1, m2 = self._scaled_maps[key]

@@ -74,6 +74,8 @@ def _measure(args) -> int:
                                  progress=not args.no_progress)
     except InputError as exc:
         return _err(str(exc))
+    except OSError as exc:
+        return _err(f"{exc.filename or args.out}: {exc.strerror or exc}")
     print(f"{args.out}: {summary.line()}")
     return 130 if summary.interrupted else 0
 

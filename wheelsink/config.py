@@ -229,7 +229,9 @@ def _homography(sec: _Section) -> HomographyConfig:
         sec.fail(sec.path("matrix" if sec.has("matrix") else "src_px"), "homography is singular")
     scale = sec.number("view_px_per_m", None, positive=True)
     sec.finish()
-    return HomographyConfig(matrix=H / H[2, 2], view_size_px=view_size, view_px_per_m=scale)
+    # H[2, 2] = 1 where possible (the usual form); a homography may have H[2, 2] = 0
+    H = H / H[2, 2] if abs(H[2, 2]) > 1e-12 * np.abs(H).max() else H / np.linalg.norm(H)
+    return HomographyConfig(matrix=H, view_size_px=view_size, view_px_per_m=scale)
 
 
 def config_from_dict(data: Any, source: str = "<dict>") -> Config:
@@ -251,8 +253,9 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             i.fail(i.path("camera_matrix"), "expected positive focal lengths fx, fy")
         dist = i.array("dist_coeffs", (None,))
-        if len(dist) not in (4, 5, 8, 12, 14):
-            i.fail(i.path("dist_coeffs"), f"expected 4, 5, 8, 12 or 14 coefficients, got {len(dist)}")
+        if len(dist) not in (4, 5, 8):
+            i.fail(i.path("dist_coeffs"), f"expected 4, 5 or 8 coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6]]), "
+                   f"got {len(dist)}")
         i.finish()
         intrinsics = IntrinsicsConfig(camera_matrix=K, dist_coeffs=dist)
     cam.finish()
@@ -269,7 +272,7 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
                "camera.homography.view_px_per_m to derive it")
     if rad[0] >= rad[1]:
         d.fail(d.path("radius_px"), f"expected [min, max] with min < max, got {rad.tolist()}")
-    if 2 * rad[0] > max(vw, vh):
+    if 2 * rad[0] > min(vw, vh):
         d.fail(d.path("radius_px"), f"window {rad.tolist()} is larger than the {vw}x{vh} view")
     roi = d.array("boundary_roi_px", (4,), None)
     if roi is not None:

@@ -9,8 +9,10 @@ cold search (first frame, or when tracking fails its check)
     stage 2, in parallel:  WCP: narrow rim rays on the visible arc -> sub-pixel circle
                            WTB: fine column scan around the coarse line -> boundary line
 tracking (the camera is fixed to the limb, so the circle barely moves)
-    stage 2 only, seeded by the previous frame's circle and line; the result must pass the
-    same checks, else the frame is measured again by the cold search.
+    stage 2 only, seeded by the previous frame's circle and line; the circle must stay put
+    and pass the rim checks (support, residual, in view) and the boundary must stay in its
+    band, else the frame is measured again by the cold search. (The soil-arc cross-check of
+    the cold search costs a ring of rays and is not repeated per tracked frame.)
 
 Only the pixels each step needs are mapped from the camera frame (through the homography and
 the lens model), so tracking mode never warps the whole frame.
@@ -66,6 +68,9 @@ class _Track:
 class Detector:
     """Measures wheel sinkage and contact angles in camera frames (WTB-WCP method).
 
+    One detector per stream (it keeps the tracking state) and per thread; call ``close()``
+    (or use it as a context manager) to stop its worker thread.
+
     Parameters
     ----------
     config : Config
@@ -87,8 +92,9 @@ class Detector:
         self.n_rays = d.n_rays
         self.directions = ray_directions(d.n_rays)
         self.ray_angles = 2 * np.pi * np.arange(d.n_rays) / d.n_rays  # from downward vertical
-        self.side = 1.0 if config.wheel.travel_direction == "right" else -1.0
         self._track: _Track | None = None
+        self._frame_size = None
+        self._frame_problem = ""
         self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
 
     def reset(self):
@@ -169,18 +175,27 @@ class Detector:
         best = ransac_circle(pts, ray, self.n_rays, (0.6 * lo, hi), center_hint=c0)
         if best is None:
             return CircleFit(reason="no circle of the radius window is supported by enough rays")
-        c1 = best[:2]
-        rs = np.arange(lo - 6.0, hi + 14.0, 0.5)
-        x = c1[0] + self.directions[:, :1] * rs
-        y = c1[1] + self.directions[:, 1:] * rs
-        g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5)
-        r_rim = outermost_coherent_edge(g, valid, rs)
-        if not np.isfinite(r_rim):
-            return CircleFit(reason="no rim edge in the averaged radial profile")
-        ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0, r_rim + 4.0, 0.5, noise_factor=0.0)
-        ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, 2.0, st)
-        fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
-        return replace(fit, edge_strength=float(np.median(st))) if fit else fit
+        c1, fit, r_prev = best[:2], None, None
+        # twice: the rim's coherent peak is sharpest from an exact centre, and the first
+        # centre (from whichever ring RANSAC found) can be a pixel or two off
+        for _ in range(2):
+            rs = np.arange(lo - 6.0, hi + 14.0, 0.5)
+            x = c1[0] + self.directions[:, :1] * rs
+            y = c1[1] + self.directions[:, 1:] * rs
+            g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5)
+            r_rim = outermost_coherent_edge(g, valid, rs)
+            if not np.isfinite(r_rim):
+                return fit or CircleFit(reason="no rim edge in the averaged radial profile")
+            if r_prev is not None and abs(r_rim - r_prev) < 3.0:
+                break
+            ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0, r_rim + 4.0, 0.5, noise_factor=0.0)
+            ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, 2.0, st)
+            fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
+            if not fit:
+                return fit
+            fit = replace(fit, edge_strength=float(np.median(st)))
+            c1, r_prev = fit.center_px, fit.radius_px
+        return fit
 
     def _visible_rays(self, circle_c, r, line, margin_px=3.0):
         """Rays whose rim segment lies above the boundary line (not covered by soil)."""
@@ -203,7 +218,7 @@ class Detector:
         sinkages.
         """
         cx, cy = circle_c
-        vw, vh = self.mapping.view_size_px
+        vh = self.mapping.view_size_px[1]
         parts = []
         if line is not None:
             a, b = line
@@ -264,7 +279,7 @@ class Detector:
         pts = self._scan(frame, model, xs, ys, circle_c, r)
         return fit_boundary_line(pts, min_points=max(4, self.config.detection.min_boundary_points // 3))
 
-    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8, refresh_soil=False) -> LineFit:
+    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8, refresh_soil=False):
         """Boundary line from columns in a band of +-``half_band`` px around ``line``.
 
         With ``refresh_soil`` the soil colour is re-estimated from the band's own rows well
@@ -330,19 +345,6 @@ class Detector:
         n_vis = max(int(vis.sum()), 1)
         return replace(fit, inlier_fraction=len(fit.points_px) / n_vis), vis
 
-    def _refit_visible(self, circle: CircleFit, line):
-        """Stage 2 WCP of a cold search: the stage 1 rim points refitted without those the soil
-        covers (stage 1 sampled the same narrow band around the same rim, so no new rays)."""
-        vis = self._visible_rays(circle.center_px, circle.radius_px, line)
-        pts = circle.points_px
-        a, b = line
-        keep = pts[:, 1] < a * pts[:, 0] + b - 3.0
-        fit = fit_circle(pts[keep], init=(*circle.center_px, circle.radius_px))
-        if not fit:
-            return fit, vis
-        return replace(fit, inlier_fraction=len(fit.points_px) / max(int(vis.sum()), 1),
-                       edge_strength=circle.edge_strength), vis
-
     def _circle_in_view(self, c: CircleFit) -> str:
         vw, vh = self.mapping.view_size_px
         (cx, cy), r = c.center_px, c.radius_px
@@ -369,6 +371,11 @@ class Detector:
         """
         t0 = time.perf_counter()
         reason = check_frame(frame_bgr)
+        if not reason:
+            size = (frame_bgr.shape[1], frame_bgr.shape[0])
+            if size != self._frame_size:
+                self._frame_size, self._frame_problem = size, self.mapping.frame_problem(size)
+            reason = self._frame_problem
         if reason:
             self._track = None
             return Measurement(status="bad_frame", reason=reason, time_ms=_ms(t0))
@@ -389,8 +396,9 @@ class Detector:
         if not line or not circle:
             return None
         moved = math.hypot(circle.center_px[0] - c[0], circle.center_px[1] - c[1])
-        if (moved > 3.0 or abs(circle.radius_px - r) > 2.0
-                or circle.inlier_fraction < self.config.detection.min_rim_support):
+        d = self.config.detection
+        if (moved > 3.0 or abs(circle.radius_px - r) > 2.0 or circle.inlier_fraction < d.min_rim_support
+                or circle.residual_px > d.max_rim_residual_px or self._circle_in_view(circle)):
             return None
         return self._finish(circle, line, model, tracking=True)
 
@@ -480,7 +488,7 @@ class Detector:
         model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
             lambda: self._refined_boundary(frame, model, c, r, line0),
-            lambda: self._refit_visible(circle0, (line0.a, line0.b)))
+            lambda: self._fine_circle(frame, gray, c, r, (line0.a, line0.b)))
         if not circle or circle.inlier_fraction < self.config.detection.min_rim_support:
             return Measurement(status="no_wheel", reason="rim fit not supported by the visible rays"
                                + (f" ({circle.reason})" if circle.reason else ""))

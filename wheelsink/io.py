@@ -74,6 +74,19 @@ def count_frames(expanded) -> int | None:
     return total
 
 
+def _to_bgr8(frame: np.ndarray) -> np.ndarray:
+    """8-bit BGR from what image files hold: grey, grey + alpha, BGRA, 16-bit."""
+    if frame.dtype == np.uint16:  # machine-vision cameras: keep the top 8 bits
+        frame = (frame >> 8).astype(np.uint8)
+    if frame.ndim == 2:
+        return cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+    if frame.shape[2] == 2:
+        return cv2.cvtColor(np.ascontiguousarray(frame[..., 0]), cv2.COLOR_GRAY2BGR)
+    if frame.shape[2] == 4:
+        return cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
+    return frame
+
+
 def _video_frames(path: Path, start: int) -> Iterator[FrameItem]:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
@@ -126,11 +139,7 @@ def iter_frames(inputs=(), camera: int | None = None) -> Iterator[FrameItem]:
             if frame is None:
                 yield FrameItem(n, str(p), None, "cannot read image (unreadable, corrupt or not an image)")
             else:
-                if frame.ndim == 2:
-                    frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
-                elif frame.shape[2] == 4:
-                    frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
-                yield FrameItem(n, str(p), frame)
+                yield FrameItem(n, str(p), _to_bgr8(frame))
             n += 1
         else:
             last = n - 1
@@ -150,7 +159,7 @@ CSV_COLUMNS = [
 
 
 def _fmt(v, nd=4):
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    if v is None or (isinstance(v, (float, np.floating)) and not math.isfinite(v)):
         return ""
     return f"{v:.{nd}f}"
 

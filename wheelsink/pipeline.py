@@ -108,11 +108,16 @@ def measure_stream(inputs, config: Config, out_csv, *, overlay_dir=None, method=
 
 
 def _measure_item(detector, item: FrameItem) -> Measurement:
-    if item.frame is None:
-        if hasattr(detector, "reset"):
-            detector.reset()
-        return Measurement(status="bad_frame", reason=item.error)
-    return detector.measure(item.frame)
+    if item.frame is not None:
+        try:
+            return detector.measure(item.frame)
+        except Exception as exc:  # one frame never ends the stream; the row says what happened
+            error = f"internal error: {type(exc).__name__}: {exc}"
+    else:
+        error = item.error
+    if hasattr(detector, "reset"):
+        detector.reset()
+    return Measurement(status="bad_frame", reason=error)
 
 
 def _write_overlay(detector, item: FrameItem, m: Measurement, overlay_dir: Path):

@@ -193,3 +193,45 @@ def test_demo_writes_its_outputs(tmp_path, capsys):
     s = json.loads((d / "summary.json").read_text())
     assert s["false_ok"] == 0
     assert s["mean_abs_sinkage_err_mm"] < 0.3
+
+
+def test_a_failing_frame_is_a_row_not_a_crash(dataset, tmp_path, monkeypatch):
+    from wheelsink import detector
+
+    real = detector.Detector.measure
+    calls = {"n": 0}
+
+    def flaky(self, frame):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("simulated fault")
+        return real(self, frame)
+
+    monkeypatch.setattr(detector.Detector, "measure", flaky)
+    out = tmp_path / "f.csv"
+    assert main(["measure", str(dataset), "--config", str(dataset / "config.yaml"), "--out", str(out),
+                 "--no-progress"]) == 0
+    rows = _rows(out)
+    assert len(rows) == 6
+    assert rows[1]["status"] == "bad_frame" and "internal error: RuntimeError: simulated fault" in rows[1]["reason"]
+    assert rows[2]["status"] != "bad_frame"
+
+
+def test_sixteen_bit_images_are_read(dataset, tmp_path):
+    frame = cv2.imread(str(sorted(dataset.glob("frame_*.png"))[2]))
+    cv2.imwrite(str(tmp_path / "deep.png"), frame.astype(np.uint16) * 257)
+    out = tmp_path / "d.csv"
+    assert main(["measure", str(tmp_path / "deep.png"), "--config", str(dataset / "config.yaml"), "--out",
+                 str(out), "--no-progress"]) == 0
+    row8 = tmp_path / "e.csv"
+    cv2.imwrite(str(tmp_path / "flat.png"), frame)
+    main(["measure", str(tmp_path / "flat.png"), "--config", str(dataset / "config.yaml"), "--out", str(row8),
+          "--no-progress"])
+    assert _rows(out)[0]["sinkage_mm"] == _rows(row8)[0]["sinkage_mm"]
+
+
+def test_unwritable_output_is_an_error_line(dataset, tmp_path, capsys):
+    code = main(["measure", str(dataset), "--config", str(dataset / "config.yaml"), "--out", str(tmp_path),
+                 "--no-progress"])
+    assert code == 2
+    assert str(tmp_path) in capsys.readouterr().err

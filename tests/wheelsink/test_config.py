@@ -112,3 +112,26 @@ def test_every_measurement_config_in_configs_loads():
     assert files
     for f in files:
         assert load_config(f).wheel.radius_m > 0
+
+
+def test_homography_with_zero_corner_element_stays_finite():
+    data = _with(("camera", "homography", "src_px"), ...)
+    del data["camera"]["homography"]["dst_px"]
+    data["camera"]["homography"]["matrix"] = [[0, 0, 1], [0, 1, 0], [1, 0, 0]]
+    H = config_from_dict(data).homography.matrix
+    assert np.all(np.isfinite(H)) and np.linalg.norm(H) == pytest.approx(1.0)
+
+
+def test_distortion_model_limited_to_what_the_mapping_implements():
+    data = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    data["camera"]["intrinsics"] = {"camera_matrix": [[900, 0, 640], [0, 900, 480], [0, 0, 1]],
+                                    "dist_coeffs": [0.0] * 12}
+    with pytest.raises(ConfigError, match="camera.intrinsics.dist_coeffs.*4, 5 or 8"):
+        config_from_dict(data)
+
+
+def test_radius_window_checked_against_the_smaller_view_side():
+    data = _with(("camera", "homography", "view_size_px"), [860, 400])
+    data["camera"]["homography"]["dst_px"] = [[0, 0], [860, 0], [860, 400], [0, 400]]
+    with pytest.raises(ConfigError, match="larger than the 860x400 view"):
+        config_from_dict(data)

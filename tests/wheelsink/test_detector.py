@@ -136,3 +136,11 @@ def test_same_frame_same_result(rolling, demo_camera):
     a = Detector(config_for_camera(demo_camera)).measure(rolling[0][3])
     b = Detector(config_for_camera(demo_camera)).measure(rolling[0][3])
     assert (a.sinkage_m, a.center_px, a.line) == (b.sinkage_m, b.center_px, b.line)
+
+
+def test_homography_that_misses_the_frame_is_a_clear_status(rolling):
+    frames, _ = rolling
+    far = synth.CameraModel(H_cam_to_view=np.array([[1.0, 0, -5000.0], [0, 1.0, 0], [0, 0, 1.0]]),
+                            frame_size_px=(1280, 960), view_size_px=(860, 860))
+    m = Detector(config_for_camera(far)).measure(frames[0])
+    assert m.status == "bad_frame" and "outside this 1280x960 camera frame" in m.reason
