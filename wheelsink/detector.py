@@ -194,6 +194,8 @@ class Detector:
             if not fit:
                 return fit
             fit = replace(fit, edge_strength=float(np.median(st)))
+            if math.hypot(fit.center_px[0] - c1[0], fit.center_px[1] - c1[1]) < 0.5:
+                break  # the profile was taken from the right centre already
             c1, r_prev = fit.center_px, fit.radius_px
         return fit
 

@@ -59,7 +59,7 @@ def hough_candidates(gray_view: np.ndarray, radius_px, *, scale=1.0, max_candida
     rmin = max(1, int(np.floor(radius_px[0] * scale)))
     rmax = int(np.ceil(radius_px[1] * scale))
     circles = cv2.HoughCircles(img, cv2.HOUGH_GRADIENT, dp=1, minDist=max(8, rmin // 4),
-                               param1=100, param2=max(12, int(80 * scale)), minRadius=rmin, maxRadius=rmax)
+                               param1=100, param2=max(12, int(100 * scale)), minRadius=rmin, maxRadius=rmax)
     if circles is None:
         return np.empty((0, 3))
     c = circles.reshape(-1, circles.shape[-1])[:, :3].astype(np.float64)
