@@ -33,6 +33,14 @@ def _best_time(fn, repeats: int) -> tuple[float, object]:
     return best, result
 
 
+def _reference(case, subset: int, n: int):
+    """The case-by-case reference on the first ``subset`` cases, and its time extrapolated to
+    ``n`` cases, s."""
+    start = time.perf_counter()
+    out = np.array([case(i) for i in range(subset)])
+    return out, (time.perf_counter() - start) * n / subset
+
+
 def run(quick: bool = False, seed: int = 0) -> list[dict]:
     """Time the forward and inverse model against the scipy reference.
 
@@ -61,9 +69,8 @@ def run(quick: bool = False, seed: int = 0) -> list[dict]:
     slip = rng.uniform(0.0, 0.9, n_forward)
     t_vec, f = _best_time(lambda: wheel_forces(theta1_rad=theta1, slip=slip, soil=soil, wheel=wheel), repeats)
     subset = 100 if quick else 1000
-    start = time.perf_counter()
-    ref = np.array([reference_forces(theta1[i], slip[i], 0.0, soil, radius, width) for i in range(subset)])
-    t_ref = (time.perf_counter() - start) * n_forward / subset
+    ref, t_ref = _reference(lambda i: reference_forces(theta1[i], slip[i], 0.0, soil, radius, width),
+                            subset, n_forward)
     vec = np.stack([f.load_n[:subset], f.drawbar_pull_n[:subset], f.torque_nm[:subset]], axis=1)
     scale = np.stack([ref[:, 0], ref[:, 0], ref[:, 2]], axis=1)  # DP relative to W: DP crosses zero
     rows.append(_row("forward W, DP, T", n_forward, t_vec, 0.05, t_ref, subset,
@@ -74,9 +81,8 @@ def run(quick: bool = False, seed: int = 0) -> list[dict]:
     slip = rng.uniform(0.0, 0.9, n_inverse)
     t_vec, r = _best_time(lambda: solve_load(load_n=load, slip=slip, soil=soil, wheel=wheel), repeats)
     subset = 10 if quick else 50
-    start = time.perf_counter()
-    ref_theta1 = np.array([reference_solve_load(load[i], slip[i], 0.0, soil, radius, width) for i in range(subset)])
-    t_ref = (time.perf_counter() - start) * n_inverse / subset
+    ref_theta1, t_ref = _reference(lambda i: reference_solve_load(load[i], slip[i], 0.0, soil, radius, width),
+                                   subset, n_inverse)
     rows.append(_row("inverse theta1 from W", n_inverse, t_vec, 0.5, t_ref, subset,
                      float(np.max(np.abs(r.theta1_rad[:subset] - ref_theta1) / ref_theta1))))
     return rows

@@ -92,6 +92,7 @@ class Detector:
         self.n_rays = d.n_rays
         self.directions = ray_directions(d.n_rays)
         self.ray_angles = 2 * np.pi * np.arange(d.n_rays) / d.n_rays  # from downward vertical
+        self.ray_off_down = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles)  # either side
         self._track: _Track | None = None
         self._frame_size = None
         self._frame_problem = ""
@@ -430,8 +431,7 @@ class Detector:
     def _rim_seen(self, frame, gray, circle, half_angle_deg=100.0):
         """Rays within ``half_angle_deg`` of straight down, and which of them see the rim edge
         (an edge at the rim radius as strong as the rim elsewhere, not soil texture)."""
-        ang = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles)
-        lower = ang <= np.deg2rad(half_angle_deg) + 1e-9
+        lower = self.ray_off_down <= np.deg2rad(half_angle_deg) + 1e-9
         c, r = circle.center_px, circle.radius_px
         ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=lower, noise_factor=0.0)
         ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
@@ -466,7 +466,7 @@ class Detector:
         """Contact check, colour model, coarse boundary, then stage 2 (WTB || WCP)."""
         c, r = circle0.center_px, circle0.radius_px
         lower, seen = self._rim_seen(frame, gray, circle0)
-        bottom = np.minimum(self.ray_angles, 2 * np.pi - self.ray_angles) <= np.deg2rad(20) + 1e-9
+        bottom = self.ray_off_down <= np.deg2rad(20) + 1e-9
         # soil 1 mm deep already hides the rim on >= 45 % of these rays; grousers hide ~10 %
         if seen[bottom].mean() >= 0.75:
             return self._not_in_contact(circle0, None, "rim visible at the bottom: no soil on the wheel")
