@@ -1,0 +1,234 @@
+"""The probe's measurement stream: plain per-sample records, and a generator with exact truth.
+
+One :class:`ProbeSample` per camera frame joins the vision measurement (z, theta1, theta2 and
+their 1-sigma figures) with the limb's readings (normal load W, drawbar pull DP, wheel torque T)
+and the wheel slip s. Readings that a platform does not have are NaN (DP and T are only there
+where a wheel sensing subsystem is fitted, as in the seed paper); a frame the vision stage could
+not measure has NaN geometry and its vision ``status``.
+
+:func:`simulate_stream` produces such a stream from the terramech model itself, with noise,
+outliers and dropped frames, plus the noise-free truth, so filters and estimators can be checked
+against known values.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._checks import as_checked_array
+from .equations import pressure_modulus, sinkage_exponent
+from .errors import TerramechError
+from .params import Soil, Wheel
+from .solve import solve_load
+
+__all__ = ["ProbeSample", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule", "load_schedule"]
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True, slots=True)
+class ProbeSample:
+    """One frame time of the probe's stream, SI units; NaN where a reading is missing.
+
+    Attributes
+    ----------
+    time_s : float
+        Sample time, s.
+    sinkage_m, theta1_rad, theta2_rad : float
+        Vision measurement: sinkage z, entry and departure angle (magnitudes, DESIGN.md).
+    sinkage_std_m, theta1_std_rad, theta2_std_rad : float
+        1-sigma of the vision measurement (from its quality figures); NaN = use the consumer's
+        default.
+    load_n : float
+        Normal load W from the limb's force sensor, N.
+    slip : float
+        Slip s = 1 - v / (omega R), driving branch [0, 1).
+    drawbar_pull_n, torque_nm : float
+        DP (N) and wheel torque T (N m), NaN where not measured.
+    status : str
+        Vision status of the frame (``wheelsink`` statuses: ``ok``, ``not_in_contact``, ...).
+    """
+
+    time_s: float
+    sinkage_m: float
+    theta1_rad: float
+    theta2_rad: float
+    load_n: float
+    slip: float
+    drawbar_pull_n: float = NAN
+    torque_nm: float = NAN
+    sinkage_std_m: float = NAN
+    theta1_std_rad: float = NAN
+    theta2_std_rad: float = NAN
+    status: str = "ok"
+
+
+@dataclass(frozen=True)
+class StreamNoise:
+    """Noise of a simulated stream (1-sigma), outliers and drop-outs.
+
+    Attributes
+    ----------
+    sinkage_m, angle_rad : float
+        Vision noise on z and on both angles (issue 4: 0.3 mm, 0.5 deg).
+    force_frac : float
+        Relative noise on W, DP and T (2 %).
+    slip : float
+        Absolute noise on the slip reading.
+    outlier_frac : float
+        Fraction of frames whose geometry is replaced by a gross error (a wrong boundary).
+    outlier_sinkage_m : float
+        Scale of the gross sinkage error; the angles move consistently with it.
+    dropout_runs : int
+        Number of runs of dropped frames (status ``no_boundary``, NaN geometry).
+    dropout_length : int
+        Frames per drop-out run.
+    """
+
+    sinkage_m: float = 0.3e-3
+    angle_rad: float = float(np.radians(0.5))
+    force_frac: float = 0.02
+    slip: float = 0.005
+    outlier_frac: float = 0.05
+    outlier_sinkage_m: float = 8e-3
+    dropout_runs: int = 0
+    dropout_length: int = 20
+
+
+@dataclass(frozen=True)
+class StreamTruth:
+    """Noise-free values behind a simulated stream; arrays of one value per sample.
+
+    ``outlier`` and ``dropped`` mark the frames that were corrupted; ``pressure_modulus`` is the
+    true k_eq = kc / b + kphi at the probe width (the only modulus one wheel identifies).
+    """
+
+    time_s: np.ndarray
+    sinkage_m: np.ndarray
+    theta1_rad: np.ndarray
+    theta2_rad: np.ndarray
+    load_n: np.ndarray
+    slip: np.ndarray
+    drawbar_pull_n: np.ndarray
+    torque_nm: np.ndarray
+    outlier: np.ndarray
+    dropped: np.ndarray
+    soil: Soil
+    wheel: Wheel
+    pressure_modulus: float = field(default=NAN)
+
+
+def slip_schedule(n_samples: int, *, low: float = 0.05, high: float = 0.5, period: int = 40) -> np.ndarray:
+    """A triangle wave of slip between ``low`` and ``high`` with ``period`` samples, -."""
+    phase = (np.arange(n_samples) % period) / period
+    return low + (high - low) * (1.0 - np.abs(2.0 * phase - 1.0))
+
+
+def load_schedule(n_samples: int, base_n: float, *, step_frac: float = 0.3, period: int = 50) -> np.ndarray:
+    """Load steps base, base (1 + step), base, base (1 - step), ... every ``period`` samples, N."""
+    levels = np.array([1.0, 1.0 + step_frac, 1.0, 1.0 - step_frac])
+    return base_n * levels[(np.arange(n_samples) // period) % levels.size]
+
+
+def simulate_stream(
+    soil: Soil,
+    wheel: Wheel,
+    *,
+    load_n,
+    slip,
+    rate_hz: float = 10.0,
+    rebound_ratio: float = 0.2,
+    noise: StreamNoise | None = None,
+    with_drawbar_pull: bool = True,
+    seed: int = 0,
+) -> tuple[list[ProbeSample], StreamTruth]:
+    """A probe stream generated by the terramech model, with noise, outliers and drop-outs.
+
+    The true entry angle carries each sample's load at its slip (:func:`terramech.solve_load`,
+    theta2 following the rebound ratio); DP and T follow from the same solution.
+
+    Parameters
+    ----------
+    soil : Soil
+        True soil (scalar fields).
+    wheel : Wheel
+        Probe wheel.
+    load_n, slip : array_like
+        Per-sample normal load (N) and slip (driving branch), same length; see
+        :func:`load_schedule` and :func:`slip_schedule`.
+    rate_hz : float
+        Sample rate, Hz.
+    rebound_ratio : float
+        Rear contact height over sinkage, for the true theta2.
+    noise : StreamNoise, optional
+        Default: the issue's vision-like noise with 5 % outliers and no drop-outs.
+    with_drawbar_pull : bool
+        If False, DP and T are NaN (a limb without the wheel sensing subsystem).
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    samples : list of ProbeSample
+    truth : StreamTruth
+
+    Raises
+    ------
+    TerramechError
+        Loads or slips out of range, or a load the soil cannot carry at some sample.
+    """
+    noise = StreamNoise() if noise is None else noise
+    load = as_checked_array("load_n", load_n, low=0.0, low_open=True)
+    slip_true = as_checked_array("slip", slip, low=0.0, high=1.0, high_open=True)
+    if load.ndim != 1 or load.shape != slip_true.shape:
+        raise TerramechError(f"load_n and slip must be 1-D of one length, got {load.shape} and {slip_true.shape}")
+    rate = float(as_checked_array("rate_hz", rate_hz, low=0.0, low_open=True))
+    solution = solve_load(load_n=load, slip=slip_true, soil=soil, wheel=wheel, theta2_rad=None,
+                          rebound_ratio=rebound_ratio)
+    bad = np.flatnonzero(solution.status != "ok")
+    if bad.size:
+        raise TerramechError(f"load_n[{bad[0]}] = {load[bad[0]]:g} N: solve_load status "
+                             f"{solution.status[bad[0]]!s} on soil {soil.name or soil.form!r}")
+    n = load.size
+    rng = np.random.default_rng(seed)
+    time = np.arange(n) / rate
+    radius = wheel.radius_m
+
+    z = solution.sinkage_m + rng.normal(0.0, noise.sinkage_m, n)
+    theta1 = solution.theta1_rad + rng.normal(0.0, noise.angle_rad, n)
+    theta2 = solution.theta2_rad + rng.normal(0.0, noise.angle_rad, n)
+    outlier = rng.random(n) < noise.outlier_frac
+    if outlier.any():
+        # A wrong boundary moves z and both angles together: the line shifts by dz.
+        dz = rng.choice([-1.0, 1.0], outlier.sum()) * noise.outlier_sinkage_m * (1.0 + rng.random(outlier.sum()))
+        z_bad = np.clip(solution.sinkage_m[outlier] + dz, 1e-4, radius)
+        z[outlier] = z_bad
+        theta1[outlier] = np.arccos(1.0 - z_bad / radius)
+        theta2[outlier] = np.arccos(np.clip(1.0 - rebound_ratio * z_bad / radius, -1.0, 1.0))
+    dropped = np.zeros(n, dtype=bool)
+    if noise.dropout_runs:
+        starts = rng.choice(max(n - noise.dropout_length, 1), noise.dropout_runs, replace=False)
+        for start in starts:
+            dropped[start:start + noise.dropout_length] = True
+    load_meas = load * (1.0 + rng.normal(0.0, noise.force_frac, n))
+    dp_meas = solution.drawbar_pull_n + rng.normal(0.0, noise.force_frac, n) * np.abs(solution.drawbar_pull_n)
+    t_meas = solution.torque_nm * (1.0 + rng.normal(0.0, noise.force_frac, n))
+    slip_meas = np.clip(slip_true + rng.normal(0.0, noise.slip, n), 0.0, 0.999)
+
+    samples = []
+    for i in range(n):
+        geometry = (NAN, NAN, NAN) if dropped[i] else (float(z[i]), float(theta1[i]), float(theta2[i]))
+        samples.append(ProbeSample(
+            time_s=float(time[i]), sinkage_m=geometry[0], theta1_rad=geometry[1], theta2_rad=geometry[2],
+            load_n=float(load_meas[i]), slip=float(slip_meas[i]),
+            drawbar_pull_n=float(dp_meas[i]) if with_drawbar_pull else NAN,
+            torque_nm=float(t_meas[i]) if with_drawbar_pull else NAN,
+            sinkage_std_m=noise.sinkage_m, theta1_std_rad=noise.angle_rad, theta2_std_rad=noise.angle_rad,
+            status="no_boundary" if dropped[i] else "ok"))
+    k_eq = float(pressure_modulus(soil, wheel.width_m, sinkage_exponent(soil, 0.0)))
+    truth = StreamTruth(time_s=time, sinkage_m=solution.sinkage_m, theta1_rad=solution.theta1_rad,
+                        theta2_rad=solution.theta2_rad, load_n=load, slip=slip_true,
+                        drawbar_pull_n=solution.drawbar_pull_n, torque_nm=solution.torque_nm,
+                        outlier=outlier, dropped=dropped, soil=soil, wheel=wheel, pressure_modulus=k_eq)
+    return samples, truth
