@@ -53,6 +53,10 @@ def homography_from_points(src_px, dst_px) -> np.ndarray:
     return H / H[2, 2]
 
 
+def _is_float32(a) -> bool:
+    return isinstance(a, np.ndarray) and a.dtype == np.float32
+
+
 class ViewMapping:
     """Maps between camera pixels and wheel-plane view pixels.
 
@@ -74,6 +78,7 @@ class ViewMapping:
         self.dist = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).ravel()
         self._maps = None
         self._scaled_maps = {}
+        self._rois = {}
 
     @classmethod
     def from_config(cls, cfg) -> "ViewMapping":
@@ -84,12 +89,13 @@ class ViewMapping:
 
     def view_to_camera(self, x, y):
         """Camera pixel coordinates (u, v) of view points (x, y); arrays of any equal shape."""
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        H = self.H_inv
-        w = H[2, 0] * x + H[2, 1] * y + H[2, 2]
-        u = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / w
-        v = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / w
+        x = x if _is_float32(x) else np.asarray(x, dtype=np.float64)
+        y = y if _is_float32(y) else np.asarray(y, dtype=np.float64)
+        # Python floats, so float32 input stays float32 (NEP 50) and float64 stays float64
+        (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = self.H_inv.tolist()
+        w = h20 * x + h21 * y + h22
+        u = (h00 * x + h01 * y + h02) / w
+        v = (h10 * x + h11 * y + h12) / w
         if self.K is not None:
             u, v = self._distort(u, v)
         return u, v
@@ -108,16 +114,17 @@ class ViewMapping:
 
     def _distort(self, u, v):
         """Apply the lens model to ideal pixel coordinates (OpenCV's rational/tangential model)."""
-        K, d = self.K, np.zeros(8)
+        d = np.zeros(8)
         d[: min(8, len(self.dist))] = self.dist[:8]
-        k1, k2, p1, p2, k3, k4, k5, k6 = d
-        xn = (u - K[0, 2]) / K[0, 0]
-        yn = (v - K[1, 2]) / K[1, 1]
+        k1, k2, p1, p2, k3, k4, k5, k6 = d.tolist()
+        (fx, _, cx), (_, fy, cy), _ = self.K.tolist()
+        xn = (u - cx) / fx
+        yn = (v - cy) / fy
         r2 = xn * xn + yn * yn
         radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
         xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
         yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
-        return xd * K[0, 0] + K[0, 2], yd * K[1, 1] + K[1, 2]
+        return xd * fx + cx, yd * fy + cy
 
     def frame_problem(self, frame_size_px) -> str:
         """Why this mapping cannot work with camera frames of ``frame_size_px`` (w, h), or ''.
@@ -136,6 +143,46 @@ class ViewMapping:
         if u.max() < 0 or v.max() < 0 or u.min() > fw - 1 or v.min() > fh - 1:
             return f"the homography maps the wheel-plane view outside this {fw}x{fh} camera frame"
         return ""
+
+    def camera_roi(self, frame_size_px, margin_px=40.0):
+        """The camera-frame box (x0, y0, x1, y1) that holds the view, with ``margin_px`` view
+        pixels around it, clipped to a frame of ``frame_size_px`` (w, h); cached per size.
+
+        Whole-frame work (grey conversion, pyramids) needs only this part of the frame: an
+        oblique camera sees the wheel plane in 50-80 % of its pixels.
+        """
+        key = (int(frame_size_px[0]), int(frame_size_px[1]), float(margin_px))
+        if key not in self._rois:
+            w, h = self.view_size_px
+            t = np.linspace(0.0, 1.0, 65)
+            lo_x, hi_x, lo_y, hi_y = -margin_px, w - 1 + margin_px, -margin_px, h - 1 + margin_px
+            xs = np.concatenate([lo_x + t * (hi_x - lo_x), np.full_like(t, hi_x),
+                                 hi_x - t * (hi_x - lo_x), np.full_like(t, lo_x)])
+            ys = np.concatenate([np.full_like(t, lo_y), lo_y + t * (hi_y - lo_y),
+                                 np.full_like(t, hi_y), hi_y - t * (hi_y - lo_y)])
+            u, v = self.view_to_camera(xs, ys)
+            fw, fh = key[:2]
+            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+                self._rois[key] = (0, 0, fw, fh)
+            else:
+                x0 = int(np.clip(np.floor(u.min()) - 2, 0, fw))
+                y0 = int(np.clip(np.floor(v.min()) - 2, 0, fh))
+                x1 = int(np.clip(np.ceil(u.max()) + 3, x0, fw))
+                y1 = int(np.clip(np.ceil(v.max()) + 3, y0, fh))
+                self._rois[key] = (x0, y0, x1, y1)
+        return self._rois[key]
+
+    def cropped(self, x0: int, y0: int) -> "ViewMapping":
+        """The same mapping for the camera sub-image whose top-left pixel is (x0, y0)."""
+        shift = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])  # crop px -> frame px
+        if self.K is None:
+            return ViewMapping(self.H @ shift, self.view_size_px)
+        # the lens model works on frame pixels too: moving its principal point by the same
+        # offset keeps distortion and homography on the same (ideal) pixels
+        K = self.K.copy()
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        return ViewMapping(self.H @ shift, self.view_size_px, K, self.dist)
 
     def full_maps(self):
         """Fixed-point remap tables for the whole view (built once, then cached)."""
@@ -181,11 +228,13 @@ class ViewMapping:
         x = np.asarray(x, dtype=np.float64)
         if x.size == 0:
             return np.empty(x.shape + frame.shape[2:], dtype=np.float32)
-        u, v = self.view_to_camera(x, y)
-        out = cv2.remap(frame, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
+        # float32 is what remap takes, and it halves the cost of the projection (its rounding,
+        # 1e-4 px at 1000 px, is far below the bilinear interpolation's own error)
+        u, v = self.view_to_camera(x.astype(np.float32), np.asarray(y, dtype=np.float32))
+        out = cv2.remap(frame, u, v, cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_CONSTANT, borderValue=0).astype(np.float32)
         hf, wf = frame.shape[:2]
-        outside = (u < 0) | (v < 0) | (u > wf - 1) | (v > hf - 1)
-        if outside.any():
-            out[outside] = np.nan
+        # four reductions settle the common case (all inside) faster than the elementwise test
+        if u.min() < 0 or v.min() < 0 or u.max() > wf - 1 or v.max() > hf - 1:
+            out[(u < 0) | (v < 0) | (u > wf - 1) | (v > hf - 1)] = np.nan
         return out

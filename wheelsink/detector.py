@@ -23,6 +23,7 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -30,6 +31,7 @@ import numpy as np
 from . import geometry
 from .calibration import ViewMapping
 from .config import Config
+from ._stats import median
 from .types import CircleFit, LineFit, Measurement
 from .wcp import (edge_peaks, fit_circle, hough_candidates, outermost_coherent_edge, radial_gradient, ransac_circle,
                   ray_directions, to_gray)
@@ -56,6 +58,11 @@ def check_frame(frame) -> str:
     if float(small.std()) < 2.0:
         return "frame has no contrast"
     return ""
+
+
+class _Gray(NamedTuple):
+    image: np.ndarray
+    mapping: ViewMapping
 
 
 @dataclass
@@ -96,6 +103,10 @@ class Detector:
         self._track: _Track | None = None
         self._frame_size = None
         self._frame_problem = ""
+        self._gray_mapping = None  # ((x0, y0), the mapping of the grey crop at that offset)
+        ang = np.linspace(np.deg2rad(110), np.deg2rad(250), 32)
+        self._wheel_sample_dirs = np.stack([np.sin(ang), np.cos(ang)], axis=1)
+        self._wheel_sample_radii = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)])
         self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
 
     def reset(self):
@@ -124,7 +135,7 @@ class Detector:
 
     def _gray_samples(self, frame, gray, x, y):
         if gray is not None:
-            return self.mapping.sample(gray, x, y)
+            return gray.mapping.sample(gray.image, x, y)
         return to_gray(self.mapping.sample(frame, x, y))
 
     def _ray_edges(self, frame, gray, center, r_lo, r_hi, step, rays=None, noise_factor=5.0, per_ray=None):
@@ -194,7 +205,7 @@ class Detector:
             fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
             if not fit:
                 return fit
-            fit = replace(fit, edge_strength=float(np.median(st)))
+            fit = replace(fit, edge_strength=median(st))
             if math.hypot(fit.center_px[0] - c1[0], fit.center_px[1] - c1[1]) < 0.5:
                 break  # the profile was taken from the right centre already
             c1, r_prev = fit.center_px, fit.radius_px
@@ -212,14 +223,10 @@ class Detector:
             ok &= py < a * px + b - margin_px
         return ok
 
-    def _colour_samples(self, frame, circle_c, r, line=None, covered_rays=None, fallback=True):
-        """Soil and wheel colour samples (N, 3) for the colour model.
-
-        Soil: below the boundary inside the wheel when a line is known; else just inside the rim
-        on the bottom rays whose rim edge is covered; the strip below the wheel when those are
-        too few and ``fallback``. Wheel: the upper face, which the soil never reaches at these
-        sinkages.
-        """
+    def _soil_samples(self, frame, circle_c, r, line=None, covered_rays=None, fallback=True):
+        """Soil colour samples (N, 3) for the colour model: below the boundary inside the wheel
+        when a line is known; else just inside the rim on the bottom rays whose rim edge is
+        covered; the strip below the wheel when those are too few and ``fallback``."""
         cx, cy = circle_c
         vh = self.mapping.view_size_px[1]
         parts = []
@@ -245,13 +252,15 @@ class Detector:
             keep = Y < vh - 1
             if keep.any():
                 parts.append(self.mapping.sample(frame, X[keep][None], Y[keep][None]).reshape(-1, 3))
-        soil = np.concatenate(parts) if parts else np.empty((0, 3))
-        ang = np.linspace(np.deg2rad(110), np.deg2rad(250), 32)
-        # the face, and the rim band densely enough to get a colour mode of its own
-        rad = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)]) * r
-        A, Rr = np.meshgrid(ang, rad)
-        wheel = self.mapping.sample(frame, cx + np.sin(A) * Rr, cy + np.cos(A) * Rr).reshape(-1, 3)
-        return soil, wheel
+        return np.concatenate(parts) if parts else np.empty((0, 3))
+
+    def _wheel_samples(self, frame, circle_c, r):
+        """Wheel colour samples (N, 3): the upper face, which the soil never reaches at these
+        sinkages, and the rim band densely enough to get a colour mode of its own."""
+        rad = self._wheel_sample_radii[:, None] * r
+        x = circle_c[0] + rad * self._wheel_sample_dirs[:, 0]
+        y = circle_c[1] + rad * self._wheel_sample_dirs[:, 1]
+        return self.mapping.sample(frame, x, y).reshape(-1, 3)
 
     def _columns(self, frame, xs, ys, circle_c, r):
         """BGR samples (n_rows, n_cols, 3) of columns xs at rows ys, NaN past the rim (3 px
@@ -309,7 +318,8 @@ class Detector:
         yb, _ = column_boundaries(cols, ys, model)
         ok = np.isfinite(yb)
         pts = np.column_stack([xs[ok], yb[ok]])
-        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points, init=line)
+        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points, init=line,
+                                local_tol_px=3.0)
         if fit:
             # the band must hold the boundary: points at its edge mean it moved out of it
             res = pts[:, 1] - (a * pts[:, 0] + b)
@@ -405,11 +415,18 @@ class Detector:
             return None
         return self._finish(circle, line, model, tracking=True)
 
+    def _gray_view(self, frame) -> "_Gray":
+        """Grey image (eq. 11) of the part of the frame that holds the view, and its mapping."""
+        x0, y0, x1, y1 = self.mapping.camera_roi((frame.shape[1], frame.shape[0]))
+        if self._gray_mapping is None or self._gray_mapping[0] != (x0, y0):
+            self._gray_mapping = ((x0, y0), self.mapping.cropped(x0, y0))
+        return _Gray(cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY), self._gray_mapping[1])
+
     def _measure_cold(self, frame):
         self._track = None
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)  # eq. (11)
+        gray = self._gray_view(frame)
         d = self.config.detection
-        cands = hough_candidates(self.mapping.warp_scaled(gray, d.hough_scale), d.radius_px,
+        cands = hough_candidates(gray.mapping.warp_scaled(gray.image, d.hough_scale), d.radius_px,
                                  scale=d.hough_scale)
         if len(cands) == 0:
             return Measurement(status="no_wheel", reason="no circle in the radius window")
@@ -471,8 +488,7 @@ class Detector:
         if seen[bottom].mean() >= 0.75:
             return self._not_in_contact(circle0, None, "rim visible at the bottom: no soil on the wheel")
         covered = bottom & ~seen
-        soil, wheel = self._colour_samples(frame, c, r, covered_rays=covered)
-        model = colour_model(soil, wheel)
+        model = colour_model(self._soil_samples(frame, c, r, covered_rays=covered), self._wheel_samples(frame, c, r))
         if model is None:
             return Measurement(status="no_boundary", reason="too few soil or wheel colour samples in view",
                                center_px=c, radius_px=r)
@@ -486,7 +502,7 @@ class Detector:
             return Measurement(status="no_boundary", reason="boundary disagrees with where the soil hides the rim",
                                center_px=c, radius_px=r)
         # the soil right below the coarse boundary, nearer the edge than the rim samples
-        soil, _ = self._colour_samples(frame, c, r, (line0.a, line0.b), fallback=False)
+        soil = self._soil_samples(frame, c, r, (line0.a, line0.b), fallback=False)
         model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
             lambda: self._refined_boundary(frame, model, c, r, line0),

@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ._stats import median
 from .types import CircleFit
 
 __all__ = [
@@ -78,6 +79,18 @@ def ray_directions(n_rays: int) -> np.ndarray:
     return np.stack([np.sin(phi), np.cos(phi)], axis=1)
 
 
+def _robust_level(g: np.ndarray, valid: np.ndarray, stride: int = 4) -> float:
+    """1.4826 x the median gradient magnitude (mostly flat regions: the noise of this frame).
+
+    Every ``stride``-th sample along the rays is enough for a median of tens of thousands of
+    values, at a quarter of the cost.
+    """
+    sub = g[:, ::stride][valid[:, ::stride]]
+    if sub.size < 50:
+        sub = g[valid]
+    return 1.4826 * median(sub) if sub.size else 0.0
+
+
 def radial_gradient(profiles: np.ndarray, step_px: float, *, smooth_px=1.0):
     """|d profile / dr| in grey levels per pixel after Gaussian smoothing along each ray.
 
@@ -118,12 +131,12 @@ def outermost_coherent_edge(g: np.ndarray, valid: np.ndarray, radii: np.ndarray,
     ok = n_valid >= 0.2 * g.shape[0]
     if ok.sum() < 5:
         return float("nan")
-    h = np.where(ok, mean - np.median(mean[ok]), 0.0)
+    h = np.where(ok, mean - median(mean[ok]), 0.0)
     top = h.max()
     if top <= 0:
         return float("nan")
     step = radii[1] - radii[0]
-    thr = noise_factor * 1.4826 * np.median(g[valid])
+    thr = noise_factor * _robust_level(g, valid)
     ray_peak = np.zeros_like(valid)
     ray_peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > thr)
     w = max(1, int(round(band_px / step)))
@@ -167,7 +180,7 @@ def edge_peaks(profiles: np.ndarray, step_px: float, *, smooth_px=1.0, min_gradi
     levels per pixel.
     """
     g, valid = radial_gradient(profiles, step_px, smooth_px=smooth_px)
-    noise = 1.4826 * np.median(g[valid]) if valid.any() else 0.0
+    noise = _robust_level(g, valid)
     thr = max(min_gradient, noise_factor * noise)
     left, mid, right = g[:, :-2], g[:, 1:-1], g[:, 2:]
     ray_max = mid.max(axis=1, keepdims=True)
@@ -312,7 +325,7 @@ def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> Cir
         d = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
         res = d - r
         ares = np.abs(res)
-        sigma = max(1.4826 * np.median(ares), 0.05)
+        sigma = max(1.4826 * median(ares), 0.05)
         k = 1.5 * sigma
         w = np.where(ares <= k, 1.0, k / np.maximum(ares, 1e-12))  # Huber IRLS weights
         w[ares > max(6 * sigma, 3 * inlier_px)] = 0.0
@@ -326,7 +339,7 @@ def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> Cir
         if abs(step).max() < 1e-3:
             break
     res = np.hypot(points[:, 0] - cx, points[:, 1] - cy) - r
-    sigma = max(1.4826 * np.median(np.abs(res)), 0.05)
+    sigma = max(1.4826 * median(np.abs(res)), 0.05)
     inl = np.abs(res) <= max(inlier_px, 3 * sigma)
     if not np.isfinite(r) or r <= 0 or inl.sum() < 5:
         return CircleFit(reason="circle fit did not converge", n_points=len(points))

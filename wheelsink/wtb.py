@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ._stats import median, quantile
 from .types import LineFit
 
 __all__ = ["ColourModel", "colour_model", "soil_log_ratio", "column_boundaries", "fit_boundary_line"]
@@ -47,6 +48,16 @@ def _gaussian(mean, cov, *, brightness_rel_sd, floor_sd):
     return np.linalg.inv(L), float(2 * np.log(np.diag(L)).sum())
 
 
+def _gaussians(means, covs, *, brightness_rel_sd, floor_sd):
+    """:func:`_gaussian` for a stack of K means (K, 3) and covariances (K, 3, 3)."""
+    norm = np.linalg.norm(means, axis=1)
+    u = means / np.maximum(norm, 1e-6)[:, None]
+    v = brightness_rel_sd * norm[:, None] * u  # the brightness direction, scaled
+    spread = v[:, :, None] * v[:, None, :]
+    L = np.linalg.cholesky(covs + floor_sd ** 2 * np.eye(3) + spread)
+    return np.linalg.inv(L), 2 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
+
+
 def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0, prior=None):
     """Mean, whitener and log-determinant of the soil colour, robust to pebbles.
 
@@ -59,9 +70,9 @@ def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0, 
         if len(core) < 10:
             core = samples
     else:
-        med = np.median(samples, axis=0)
+        med = np.array([median(samples[:, 0]), median(samples[:, 1]), median(samples[:, 2])])
         d = np.linalg.norm(samples - med, axis=1)
-        core = samples[d <= np.quantile(d, 0.9)] if len(samples) > 20 else samples
+        core = samples[d <= quantile(d, 0.9)] if len(samples) > 20 else samples
     mean = core.mean(axis=0)
     cov = np.cov(core.T) if len(core) > 3 else np.zeros((3, 3))
     W, logdet = _gaussian(mean, cov, brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
@@ -98,22 +109,24 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     _, labels, centres = cv2.kmeans(wheel_samples.astype(np.float32), n_modes,
                                     init.astype(np.int32).reshape(-1, 1), crit, 1, cv2.KMEANS_USE_INITIAL_LABELS)
     labels = labels.ravel()
-    Ws, logdets, means = [], [], []
-    for k in range(n_modes):
-        member = wheel_samples[labels == k]
-        if len(member) < 3:
-            continue
-        m = member.mean(axis=0)
-        zm = W @ (m - mean)
-        if zm @ zm < min_mode_d2:
-            # a wheel colour inside the soil's own spread (a grey rim band on grey regolith)
-            # cannot be told from soil by colour; as a mode it would claim the soil itself
-            continue
-        Wk, ld = _gaussian(m, np.cov(member.T), brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
-        Ws.append(Wk), logdets.append(ld), means.append(m)
-    if not means:
+    # all modes at once (a loop of small numpy calls per mode costs more than the maths)
+    onehot = (labels[None, :] == np.arange(n_modes)[:, None]).astype(np.float64)  # (K, M)
+    count = onehot.sum(axis=1)
+    keep = count >= 3
+    means = (onehot @ wheel_samples)[keep] / count[keep, None]
+    zm = (means - mean) @ W.T
+    # a wheel colour inside the soil's own spread (a grey rim band on grey regolith) cannot be
+    # told from soil by colour; as a mode it would claim the soil itself
+    far = (zm * zm).sum(axis=1) >= min_mode_d2
+    if not far.any():
         return None
-    return ColourModel(mean, W, logdet, np.array(means), np.array(Ws), np.array(logdets))
+    modes = np.nonzero(keep)[0][far]
+    means = means[far]
+    dev = wheel_samples[None, :, :] - means[:, None, :]  # (K, M, 3)
+    w = onehot[modes][:, :, None]
+    covs = np.einsum("kmi,kmj->kij", dev * w, dev) / (count[modes] - 1)[:, None, None]
+    Ws, logdets = _gaussians(means, covs, brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
+    return ColourModel(mean, W, logdet, means, Ws, logdets)
 
 
 def soil_log_ratio(colours: np.ndarray, model: ColourModel, *, max_soil_d2=16.0) -> np.ndarray:
@@ -196,14 +209,15 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
         return y_out, contrast
     rows = i0[cols]
     # colour on each side of the edge. Soil: the soil-classified pixels 2-5 rows below, else
-    # the soil model's mean. Wheel: rows i0-4 and i0-3, clear of the blurred edge (the smoothed
-    # classification may put i0 one row into the transition) -- unless the colour changes
+    # the soil model's mean. Wheel: rows i0-5 and i0-4, clear of the blurred edge (the smoothed
+    # classification may put i0 two rows past the crossing, and rows i0-4 and i0-3 then still
+    # hold some soil, which biased the edge 0.3 px into the soil) -- unless the colour changes
     # between them and row i0-2: then a dark ring or the sticker outline runs just above the
     # soil, and its colour (row i0-2), not the face's beyond it, is what the soil meets
-    c4 = filled[rows - 4, cols]
-    c3 = filled[rows - 3, cols]
+    c4 = filled[rows - 5, cols]
+    c3 = filled[rows - 4, cols]
     c2 = filled[rows - 2, cols]
-    cw_ok = valid[rows - 4, cols] & valid[rows - 3, cols] & valid[rows - 2, cols]
+    cw_ok = valid[rows - 5, cols] & valid[rows - 4, cols] & valid[rows - 2, cols]
     off_s = np.arange(2, 6)
     rs = np.minimum(rows[:, None] + off_s, n_rows - 1)
     raw_soil = (llr[rs, cols[:, None]] < 0) & valid[rs, cols[:, None]]
@@ -212,7 +226,15 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
     cs = np.where(n_s[:, None] > 0, cs_sum / np.maximum(n_s, 1)[:, None], model.soil_mean)
     far = 0.5 * (c3 + c4)
     step_above = ((far - c2) ** 2).sum(axis=1) > 0.25 * ((c2 - cs) ** 2).sum(axis=1)
-    cw = np.where(step_above[:, None], c2, far)
+    # ... but row i0-2 can also be a blend of face and soil when the smoothed classification
+    # lands two rows past a blurred edge. A blend lies on the face-soil segment short of the
+    # soil colour; a ring is at or beyond the soil colour along it, or off it.
+    axis = cs - far
+    axis2 = np.maximum((axis ** 2).sum(axis=1), 1e-9)
+    along = ((c2 - far) * axis).sum(axis=1) / axis2
+    off2 = ((c2 - far - along[:, None] * axis) ** 2).sum(axis=1) / axis2
+    ring = step_above & ((along >= 0.75) | (off2 > 0.35 ** 2))
+    cw = np.where(ring[:, None], c2, far)
     u = cw - cs
     norm = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2 + u[:, 2] ** 2)
     ok = cw_ok & (norm >= min_contrast)
@@ -249,7 +271,7 @@ def _ls_line(x, y):
 
 
 def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_trials=64, seed=0,
-                      max_roughness_px=8.0, init=None) -> LineFit:
+                      max_roughness_px=8.0, init=None, local_tol_px=None) -> LineFit:
     """Robust straight-line fit to boundary points.
 
     A 2-point RANSAC finds the consensus line (the outliers from rim, grouser and pebble edges
@@ -267,6 +289,9 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
         inlier scale is estimated from the points within this distance.
     init : (a, b), optional
         A line known to be near (tracking: the last frame's); replaces the RANSAC stage.
+    local_tol_px : float, optional
+        If given, points farther than this from the running median of their neighbours are
+        outliers (:func:`locally_consistent`); only meaningful for closely spaced columns.
 
     Returns
     -------
@@ -279,7 +304,8 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
         return LineFit(reason=f"too few boundary points ({n} < {min_points})", n_points=n)
     x, y = pts[:, 0], pts[:, 1]
     if init is not None:  # already near: two banded passes settle it
-        return _banded_ls(x, y, pts, *init, min_points=min_points, max_roughness_px=max_roughness_px, passes=2)
+        return _banded_ls(x, y, pts, *init, min_points=min_points, max_roughness_px=max_roughness_px,
+                          local_tol_px=local_tol_px, passes=2)
     rng = np.random.default_rng(seed)
     i = rng.integers(0, n, n_trials)
     j = rng.integers(0, n, n_trials)
@@ -297,18 +323,50 @@ def fit_boundary_line(points: np.ndarray, *, min_points=12, ransac_px=1.5, n_tri
             best = _ls_line(x[inl], y[inl])
     if best is None:
         best = _ls_line(x, y)
-    return _banded_ls(x, y, pts, *best, min_points=min_points, max_roughness_px=max_roughness_px)
+    return _banded_ls(x, y, pts, *best, min_points=min_points, max_roughness_px=max_roughness_px,
+                      local_tol_px=local_tol_px)
 
 
-def _banded_ls(x, y, pts, a, b, *, min_points, max_roughness_px, passes=3) -> LineFit:
+def locally_consistent(x, y, *, window=5, tol_px=3.0) -> np.ndarray:
+    """Mask of boundary points within ``tol_px`` of the running median of their neighbours.
+
+    A soil profile is smooth on the scale of a few columns, so a point far from its neighbours
+    is an edge of something else (a shadowed clod, a pebble), even inside the roughness band.
+
+    Parameters
+    ----------
+    x, y : ndarray (N,), boundary points, view px.
+    window : int, odd
+        Neighbours (including the point) in the running median, ordered by x.
+    tol_px : float
+        Largest distance from the running median, px.
+
+    Returns
+    -------
+    ndarray of bool (N,), in the order of the input.
+    """
+    n = len(x)
+    if n < window:
+        return np.ones(n, dtype=bool)
+    order = np.argsort(x, kind="stable")
+    half = window // 2
+    ys = np.pad(y[order], half, mode="edge")
+    med = np.partition(np.lib.stride_tricks.sliding_window_view(ys, window), half, axis=1)[:, half]
+    ok = np.empty(n, dtype=bool)
+    ok[order] = np.abs(y[order] - med) <= tol_px
+    return ok
+
+
+def _banded_ls(x, y, pts, a, b, *, min_points, max_roughness_px, local_tol_px=None, passes=3) -> LineFit:
     """Least squares (eq. 10) on the points inside a max(2 px, 3 MAD sigma) band, ``passes`` times."""
     n = len(x)
+    smooth = True if local_tol_px is None else locally_consistent(x, y, tol_px=local_tol_px)
     for _ in range(passes):
         res = (y - a * x - b) / np.sqrt(1 + a * a)
         # scale of the points near the line; far one-sided outliers must not set it
         near = np.abs(res) < max_roughness_px
-        sigma = 1.4826 * np.median(np.abs(res[near])) if near.sum() >= min_points else 0.0
-        inl = np.abs(res) <= max(2.0, 3.0 * sigma)
+        sigma = 1.4826 * median(np.abs(res[near])) if near.sum() >= min_points else 0.0
+        inl = (np.abs(res) <= max(2.0, 3.0 * sigma)) & smooth
         if inl.sum() < min_points:
             return LineFit(reason=f"too few consistent boundary points ({int(inl.sum())})", n_points=n)
         a, b = _ls_line(x[inl], y[inl])  # eq. (10)

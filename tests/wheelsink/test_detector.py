@@ -23,11 +23,8 @@ def test_accuracy_on_generated_frames(accuracy_set):
     assert s.false_ok == 0  # never ok out of contact or out of view
     deep = [e for e in errors if e.truth_contact and e.truth_sinkage_m >= 0.008]
     within = [e for e in deep if e.status == "ok" and abs(e.sinkage_err_m) <= 0.01 * e.truth_sinkage_m]
-    # The issue asks for <= 1 % on every frame with z >= 8 mm; measured: 145 of 150 (the rest
-    # are grey or dark soils next to a wheel colour of the same grey, worst 2.9 %). This guards
-    # that level until the issue's target is met.
-    assert len(within) >= 0.93 * len(deep)
-    assert s.max_rel_err_pct_8mm <= 5.0
+    # the issue: <= 1 % on every frame with z >= 8 mm
+    assert len(within) == len(deep)
     # contact frames it declines to measure: only shallow ones (z < 1 mm is 0-5 px of soil)
     shallow_ok = [e for e in errors if e.truth_contact and e.truth_sinkage_m >= 0.001]
     assert sum(e.status == "ok" for e in shallow_ok) >= 0.95 * len(shallow_ok)
