@@ -21,6 +21,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/wheelsink bench vision
 	$(BIN)/wheelsink bench terramech
+	$(BIN)/wheelsink bench estimate
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -4,8 +4,16 @@ Public surface (SI units throughout: m, rad, N, Pa, N m)::
 
     from terramech import Soil, Wheel, solve_load, wheel_forces, load_soil, bekker_static_sinkage
 
+Streams and estimation (load on first access, so ``import terramech`` stays light)::
+
+    from terramech import ProbeSample, simulate_stream            # the probe stream, generated truth
+    from terramech import GeometryFilter, FilteredStream           # Kalman filter over z, theta1, theta2
+    from terramech import WindowEstimator, SoilPrior, SoilEstimate  # casadi/IPOPT window estimator
+    from terramech import UKFSoilEstimator                         # the recursive alternative
+    from terramech import read_probe_log, estimate_stream          # recorded runs, offline
+
 ``terramech.symbolic`` (casadi expressions from the same equations) and ``terramech.bench``
-(speed against a scipy reference) load on first access, so ``import terramech`` stays light.
+(speed against a scipy reference) are submodules loaded the same way.
 """
 from __future__ import annotations
 
@@ -51,10 +59,28 @@ __all__ = [
     "DEFAULT_NODES",
 ]
 
-_LAZY_SUBMODULES = ("symbolic", "bench", "reference")
+_LAZY_SUBMODULES = ("symbolic", "bench", "reference", "stream", "filter", "estimate", "ukf", "probe_log",
+                    "offline")
+#: public name -> submodule that defines it (filterpy, scipy.stats and casadi load only on use)
+_LAZY_NAMES = {
+    "ProbeSample": "stream", "StreamNoise": "stream", "StreamTruth": "stream", "simulate_stream": "stream",
+    "load_schedule": "stream", "slip_schedule": "stream",
+    "GeometryFilter": "filter", "FilteredSample": "filter", "FilteredStream": "filter",
+    "WindowEstimator": "estimate", "SoilPrior": "estimate", "SoilEstimate": "estimate",
+    "MeasurementNoise": "estimate",
+    "UKFSoilEstimator": "ukf",
+    "read_probe_log": "probe_log", "write_probe_log": "probe_log", "ProbeLogError": "probe_log",
+    "estimate_stream": "offline",
+}
 
 
 def __getattr__(name: str):
     if name in _LAZY_SUBMODULES:
         return importlib.import_module(f".{name}", __name__)
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(f".{_LAZY_NAMES[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(__all__) | set(_LAZY_NAMES) | set(_LAZY_SUBMODULES))

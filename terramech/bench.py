@@ -18,7 +18,7 @@ from .library import load_soil, load_wheel
 from .reference import reference_forces, reference_solve_load
 from .solve import solve_load
 
-__all__ = ["run", "format_table"]
+__all__ = ["run", "format_table", "run_estimation_bench"]
 
 SOIL = "wong2008_dry_sand_lll"
 WHEEL = "probe_wheel"
@@ -116,4 +116,43 @@ def format_table(rows: list[dict]) -> str:
             f"| {row['task']} | {row['cases']} | {row['time_s'] * 1e3:.1f} | {row['target_s'] * 1e3:.0f} | "
             f"{row['reference_s']:.1f}{note} | {row['speedup']:.0f}x | {row['max_rel_diff']:.1e} |"
         )
+    return "\n".join(lines)
+
+
+def run_estimation_bench(seed: int = 0) -> str:
+    """Step times of the Kalman filter, the window estimator and the UKF, as a Markdown table.
+
+    Issue 4's budgets: filter update <= 0.2 ms, warm 100-sample window solve <= 20 ms. The
+    process is pinned to one CPU where the OS allows it; wall-clock numbers, not a test.
+    """
+    import os
+    import platform
+
+    from .estimate import time_window_solve
+    from .filter import time_update
+    from .ukf import time_ukf_update
+
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        pinned = f"pinned to CPU {cpu}"
+    except (AttributeError, OSError):
+        pinned = "not pinned"
+    f = time_update(seed=seed)
+    w = time_window_solve(seed=seed)
+    u = time_ukf_update(seed=seed)
+    rows = [
+        ("Kalman filter: predict + gated update", f"{f['predict_update_us'] / 1e3:.3f}", "0.2"),
+        ("Kalman filter: push (checks + filter + record)", f"{f['push_us'] / 1e3:.3f}", ""),
+        ("window estimator: warm push, 100-sample window", f"{w['warm_ms']:.1f}", "20"),
+        ("  of which IPOPT", f"{w['warm_solve_ms']:.1f} ({w['warm_iterations']:.0f} iterations)", ""),
+        ("window estimator: cold first update", f"{w['cold_ms']:.1f}", ""),
+        ("window estimator: NLP build (once per window size)", f"{w['build_ms']:.1f}", ""),
+        ("UKF (parameters as random-walk states): push", f"{u['update_ms']:.2f}", ""),
+    ]
+    lines = [f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs ({pinned}), "
+             f"Python {platform.python_version()}",
+             "dry sand stream, probe wheel; medians", "",
+             "| step | ms | target (ms) |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return "\n".join(lines)

@@ -165,8 +165,9 @@ class ViewMapping:
             if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
                 self._rois[key] = (0, 0, fw, fh)
             else:
-                x0 = int(np.clip(np.floor(u.min()) - 2, 0, fw))
-                y0 = int(np.clip(np.floor(v.min()) - 2, 0, fh))
+                # a multiple of 8 keeps pyramid levels of the crop aligned with the frame's
+                x0 = int(np.clip(np.floor(u.min()) - 2, 0, fw)) // 8 * 8
+                y0 = int(np.clip(np.floor(v.min()) - 2, 0, fh)) // 8 * 8
                 x1 = int(np.clip(np.ceil(u.max()) + 3, x0, fw))
                 y1 = int(np.clip(np.ceil(v.max()) + 3, y0, fh))
                 self._rois[key] = (x0, y0, x1, y1)

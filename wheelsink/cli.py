@@ -35,10 +35,28 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, metavar="H.yaml", help="output YAML (camera.homography block)")
     c.add_argument("--view-size", nargs=2, type=int, metavar=("W", "H"), help="wheel-plane view size in px")
 
+    e = sub.add_parser("estimate", help="soil parameters from a recorded probe stream",
+                       description="Kalman-filter a recorded probe stream (measurements CSV of "
+                                   "`wheelsink measure` joined with the limb's force / slip CSV) and "
+                                   "estimate the identifiable soil parameters with their intervals. "
+                                   "Force CSV columns: frame or time_s, load_n, slip, optional "
+                                   "drawbar_pull_n, torque_nm (SI units).")
+    e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
+    e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
+    e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
+    e.add_argument("--prior", default="sand",
+                   help="prior: 'sand' or 'clay' (generic), or a soil library name / YAML to centre it on")
+    e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
+    e.add_argument("--solve-every", type=int, default=5, help="solve every N accepted samples (default 5)")
+    e.add_argument("--rate-hz", type=float, default=10.0, help="frame rate when the logs have no time_s")
+    e.add_argument("--out", metavar="DIR", help="write estimate.json, history.csv and convergence.png here")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     b = sub.add_parser("bench", help="benchmarks (printed tables)",
                        description="vision: speed (cold / tracking, one core) and accuracy of every "
-                                   "method on generated frames; terramech: the wheel-soil model's speed.")
-    b.add_argument("what", choices=["vision", "terramech"], help="what to benchmark")
+                                   "method on generated frames; terramech: the wheel-soil model's speed; "
+                                   "estimate: Kalman filter, window estimator and UKF step times.")
+    b.add_argument("what", choices=["vision", "terramech", "estimate"], help="what to benchmark")
     b.add_argument("--frames", type=int, default=40, help="frames per timing case")
     b.add_argument("--accuracy-frames", type=int, default=200, help="frames in the accuracy set")
     b.add_argument("--seed", type=int, default=7)
@@ -93,7 +111,68 @@ def _calibrate(args) -> int:
     return 0
 
 
+def _estimate(args) -> int:
+    import json
+    import math
+    from pathlib import Path
+
+    from terramech import SoilConfigError, TerramechError, load_soil, load_wheel
+    from terramech.estimate import MeasurementNoise, SoilPrior
+    from terramech.offline import estimate_stream, format_estimate, plot_convergence
+    from terramech.probe_log import ProbeLogError, read_probe_log
+
+    try:
+        samples = read_probe_log(args.log, args.forces, rate_hz=args.rate_hz)
+        wheel = load_wheel(args.wheel)
+        if args.prior in ("sand", "clay"):
+            prior = SoilPrior.generic(args.prior)
+        else:
+            prior = SoilPrior.from_soil(load_soil(args.prior), wheel.width_m)
+    except (ProbeLogError, SoilConfigError, TerramechError) as exc:
+        return _err(str(exc))
+    if args.window < 1 or args.solve_every < 1:
+        return _err("--window and --solve-every: expected positive integers")
+    if not samples:
+        return _err(f"{args.log}: no rows")
+    from tqdm import tqdm
+
+    # z and theta1 of one frame come from the same circle and line: their errors are correlated,
+    # so the estimator must not average them as independent
+    noise = MeasurementNoise(fuse_sinkage=False)
+    with tqdm(total=len(samples), unit="sample", disable=args.no_progress, leave=False) as bar:
+        result = estimate_stream(samples, wheel, prior=prior, window=args.window, solve_every=args.solve_every,
+                                 noise=noise, progress=bar.update)
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(result.filter_counts.items()))
+    print(f"{args.log}: {result.samples} samples; Kalman filter: {counts}")
+    print(format_estimate(result.estimate))
+    if args.out:
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "estimate.json").write_text(json.dumps(result.estimate.as_dict(), indent=2))
+            with open(out / "history.csv", "w") as fh:
+                names = result.estimate.names
+                fh.write("time_s," + ",".join(f"{n},{n}_lo,{n}_hi" for n in names) + "\n")
+                for t, est in zip(result.times_s, result.history):
+                    cells = []
+                    for n in names:
+                        f = math.degrees(1.0) if n == "phi" else 1.0
+                        lo, hi = est.interval(n)
+                        cells += [f"{est.value(n) * f:.6g}", f"{lo * f:.6g}", f"{hi * f:.6g}"]
+                    fh.write(f"{t:.4f}," + ",".join(cells) + "\n")
+            plot_convergence(result, out / "convergence.png")
+        except OSError as exc:
+            return _err(f"{exc.filename or args.out}: {exc.strerror or exc}")
+        print(f"wrote {out / 'estimate.json'}, {out / 'history.csv'}, {out / 'convergence.png'} (phi in degrees)")
+    return 0
+
+
 def _bench(args) -> int:
+    if args.what == "estimate":
+        from terramech.bench import run_estimation_bench
+
+        print(run_estimation_bench())
+        return 0
     if args.what == "terramech":
         from terramech import bench
 
@@ -114,7 +193,8 @@ def _demo(args) -> int:
 def main(argv=None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted)."""
     args = _parser().parse_args(argv)
-    handler = {"measure": _measure, "calibrate": _calibrate, "bench": _bench, "demo": _demo}[args.command]
+    handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "bench": _bench,
+               "demo": _demo}[args.command]
     return handler(args)
 
 

@@ -154,7 +154,7 @@ CSV_COLUMNS = [
     "frame", "source", "method", "status", "reason", "sinkage_mm", "entry_angle_deg",
     "departure_angle_deg", "center_x_px", "center_y_px", "radius_px", "line_a", "line_b",
     "rim_inlier_fraction", "rim_residual_px", "line_residual_px", "boundary_points", "tracking",
-    "time_ms",
+    "time_ms", "sinkage_std_mm", "entry_angle_std_deg", "departure_angle_std_deg",
 ]
 
 
@@ -177,6 +177,9 @@ def measurement_row(index: int, source: str, method: str, m: Measurement) -> dic
         "rim_inlier_fraction": _fmt(m.rim_inlier_fraction, 3),
         "rim_residual_px": _fmt(m.rim_residual_px, 3), "line_residual_px": _fmt(m.line_residual_px, 3),
         "boundary_points": m.boundary_points, "tracking": int(m.tracking), "time_ms": _fmt(m.time_ms, 3),
+        "sinkage_std_mm": _fmt(m.sinkage_std_m * 1e3) if ok else "",
+        "entry_angle_std_deg": _fmt(math.degrees(m.entry_angle_std_rad), 4) if ok else "",
+        "departure_angle_std_deg": _fmt(math.degrees(m.departure_angle_std_rad), 4) if ok else "",
     }
 
 

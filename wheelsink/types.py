@@ -83,6 +83,11 @@ class Measurement:
     line_residual_px: float = float("nan")
     boundary_points: int = 0
     tracking: bool = False  #: True when the frame was measured from the previous frame's fit
+    #: 1-sigma of sinkage (m) and angles (rad) from the quality figures (wheelsink.uncertainty);
+    #: NaN unless ok, and for the baselines
+    sinkage_std_m: float = float("nan")
+    entry_angle_std_rad: float = float("nan")
+    departure_angle_std_rad: float = float("nan")
     time_ms: float = float("nan")
     boundary_polyline_px: np.ndarray = field(default_factory=lambda: np.empty((0, 2)), repr=False, compare=False)
 

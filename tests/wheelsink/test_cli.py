@@ -1,5 +1,6 @@
 """The ``wheelsink`` command as a user runs it: inputs, CSV, overlays, errors, interruption."""
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -235,3 +236,45 @@ def test_unwritable_output_is_an_error_line(dataset, tmp_path, capsys):
                  "--no-progress"])
     assert code == 2
     assert str(tmp_path) in capsys.readouterr().err
+
+
+def test_estimate_command_on_a_recorded_stream(tmp_path, capsys):
+    import json
+
+    from terramech import load_soil, load_wheel
+    from terramech.probe_log import write_probe_log
+    from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+    soil = load_soil("lunar_nominal_ding2015")
+    samples, truth = simulate_stream(soil, load_wheel("probe_wheel"), load_n=load_schedule(120, 60.0),
+                                     slip=slip_schedule(120), seed=5)
+    log = tmp_path / "log.csv"
+    write_probe_log(log, samples)
+    out = tmp_path / "est"
+    assert main(["estimate", str(log), "--out", str(out), "--no-progress", "--solve-every", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "120 samples" in text and "2-sigma interval" in text
+    est = json.loads((out / "estimate.json").read_text())
+    lo, hi = est["interval_2sigma"]["phi_deg"]
+    assert lo - 1.0 <= math.degrees(float(soil.phi_rad)) <= hi + 1.0
+    lo, hi = est["interval_2sigma"]["k_eq"]
+    assert lo / 1.1 <= truth.pressure_modulus <= hi * 1.1
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert len(rows) >= 10 and {"time_s", "k_eq", "phi_lo"} <= set(rows[0])
+    assert (out / "convergence.png").stat().st_size > 10_000
+
+
+def test_estimate_command_bad_input_exits_2(tmp_path, capsys):
+    log = tmp_path / "m.csv"
+    log.write_text("frame,status,sinkage_mm,entry_angle_deg,departure_angle_deg\n0,ok,1,2,3\n")
+    assert main(["estimate", str(log)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "m.csv" in err and "load_n" in err
+    assert main(["estimate", str(log), "--forces", str(tmp_path / "nope.csv")]) == 2
+    assert "nope.csv" in capsys.readouterr().err
+    good = tmp_path / "good.csv"
+    good.write_text("frame,status,sinkage_mm,entry_angle_deg,departure_angle_deg,load_n,slip\n0,ok,10,30,5,40,0.2\n")
+    assert main(["estimate", str(good), "--prior", "no_such_soil"]) == 2
+    assert "no_such_soil" in capsys.readouterr().err
+    assert main(["estimate", str(good), "--window", "0"]) == 2
+    assert "--window" in capsys.readouterr().err

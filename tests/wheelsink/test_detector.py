@@ -141,3 +141,24 @@ def test_homography_that_misses_the_frame_is_a_clear_status(rolling):
                             frame_size_px=(1280, 960), view_size_px=(860, 860))
     m = Detector(config_for_camera(far)).measure(frames[0])
     assert m.status == "bad_frame" and "outside this 1280x960 camera frame" in m.reason
+
+
+@pytest.mark.slow
+def test_reported_uncertainty_is_calibrated(accuracy_set):
+    # the filter uses these as R: normalised errors must have an RMS near 1 on frames with truth
+    u = {"z": [], "t1": [], "t2": []}
+    for frame, truth, camera in accuracy_set:
+        if not (truth.in_view and truth.in_contact):
+            continue
+        m = Detector(config_for_camera(camera, parallel=False)).measure(frame)
+        if not m.ok:
+            continue
+        assert m.sinkage_std_m > 0 and m.entry_angle_std_rad > 0 and m.departure_angle_std_rad > 0
+        u["z"].append((m.sinkage_m - truth.sinkage_m) / m.sinkage_std_m)
+        u["t1"].append((m.entry_angle_rad - truth.entry_angle_rad) / m.entry_angle_std_rad)
+        u["t2"].append((m.departure_angle_rad - truth.departure_angle_rad) / m.departure_angle_std_rad)
+    for key, values in u.items():
+        v = np.asarray(values)
+        assert len(v) >= 150
+        assert 0.7 <= np.sqrt(np.mean(v ** 2)) <= 1.3, key
+        assert np.mean(np.abs(v) < 2) >= 0.9, key

@@ -1,0 +1,1114 @@
+"""Online soil-parameter estimation from the probe stream: sliding-window least squares.
+
+What one probe wheel identifies
+-------------------------------
+One wheel width cannot separate kc from kphi (Bekker) or k1 from k2 (Reece): the pressure law only
+sees k_eq = kc / b + kphi at the probe width b (``StreamTruth.pressure_modulus``). The unknowns are
+therefore
+
+=====  ===============================================  ================================
+name   meaning                                          estimation coordinate
+=====  ===============================================  ================================
+k_eq   pressure modulus at the probe width, N/m^(n+2)    ln k_eq
+n      sinkage exponent (n1 of slip-sinkage fixed at 0)  n
+c      cohesion, Pa                                      c
+phi    internal friction angle, rad                      phi
+K      Janosi-Hanamoto shear modulus, m                  ln K
+c1     Wong-Reece theta_m coefficient                    c1
+c2     Wong-Reece theta_m slip coefficient               c2
+=====  ===============================================  ================================
+
+theta2 is measured (camera) and enters as an input with its noise. c and phi act only through the
+shear stress, so they show in DP and T and, apart, only in how the shear changes with the load:
+cohesion scales with the contact area, friction with the normal stress. With the load held
+constant only a combination of the two is constrained, and :class:`SoilEstimate` says so.
+
+Estimator
+---------
+:class:`WindowEstimator` keeps a sliding window of validated samples and solves, with casadi and
+IPOPT, a robust weighted nonlinear least-squares problem on the Wong & Reece (1967) equations
+(:func:`terramech.equations.contact_forces` with ``xp=casadi``: the same body as the numpy model,
+Gauss-Legendre nodes in the graph):
+
+    minimise  1/2 sum_i w_i rho(|e_i|^2) + 1/2 |U (x - m)|^2,   theta = centre + scale * x,
+    e_i = [A_i (y_i - h(theta; theta1_i, s_i, theta2_i)); (theta1_i - theta1_meas) / sigma;
+           (R (1 - cos theta1_i) - z_meas) / sigma_z; (theta2_i - theta2_meas) / sigma]
+    over x and the latent true angles theta1_i, theta2_i of every window sample; bounds on theta
+    and on the angles, c1 + c2 <= 0.99.
+
+* Errors in variables: y_i = (W, DP, T) measured; the camera angles are noisy and W is steep in
+  theta1 (W ~ theta1^(2n+1)). Taking them as exact inputs, with their noise only folded into the
+  weights (effective variance, held fixed in each solve), gave regression dilution: n and k_eq
+  came out low by 1-3 sigma on the shallow-sinking soils, growing with the angle noise. So each
+  sample's true theta1 and theta2 are NLP variables (scaled by their 1-sigma), measured by the
+  camera theta1, by the sinkage through z = R (1 - cos theta1), and by the camera theta2: the
+  profile (joint) likelihood, consistent here. The slip noise (0.005 against a 0.05-0.5 schedule)
+  stays first-order in the force weights: A_i = chol(Sigma_y + g_s g_s' sigma_s^2)^-1.
+* rho is Huber's loss on the per-sample Mahalanobis distance (threshold from the chi-square
+  quantile ``huber_prob``). The outlier gate: samples whose force residual at the reference
+  angles, under the full first-order covariance Sigma_y + G Sigma_u G', lies beyond the
+  ``gate_prob`` quantile at the current estimate get w_i = 0. A cold estimator's first solve is
+  ungated (Huber only) and re-gates at its own solution.
+* x is scaled by the prior (prior N(0, I)), so every variable is O(1) for IPOPT. IPOPT gets the
+  Gauss-Newton Hessian (sum w_i psi_i J_i' J_i + U' U, psi the Huber weight; arrow-shaped through
+  the latent angles): positive semi-definite and a fraction of the cost of the exact Hessian.
+* Arrival cost (moving-horizon estimation): a sample leaving the window is folded into the
+  quadratic prior term (U, m) with its Gauss-Newton linearisation, latents eliminated. All
+  retired samples are linearised at one point (first-estimate Jacobians, the consistency fix of
+  sliding-window filters): linearising each at the then-current estimate gave spurious
+  information along the curved ridges at constant load (2-sigma coverage of k_eq and n fell
+  from 88 % to 75 % over 32 constant-load runs).
+  ``arrival_cost=False`` gives a plain sliding window over the original prior.
+
+Posterior covariance: the Gauss-Newton information of x at the solution (latent angles eliminated
+by their Schur complement, plus U' U), inverted and mapped to the physical parameters with the
+scaling Jacobian. Identifiability (:func:`identifiability`): the posterior is compared with the
+original prior in prior-standard-deviation units; eigen-directions of the posterior information
+whose std is above ``identifiable_ratio`` (0.5) prior stds are reported as named combinations
+(:attr:`SoilEstimate.weak_directions`), and a parameter is identified when its own std ratio is
+below 0.5 and it has no large share in a weak direction.
+
+Sources: Bekker (1956) / Wong (2008) pressure-sinkage, Wong & Reece (1967) stress distribution,
+Janosi & Hanamoto (1961) shear, as implemented in :mod:`terramech.equations`; Huber (1964) loss;
+Rao, Rawlings & Mayne (2003) for the arrival cost of moving-horizon estimation; Huang, Mourikis &
+Roumeliotis (2008) for first-estimate Jacobians.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Iterable
+
+import casadi
+import numpy as np
+from scipy.stats import chi2
+
+from .equations import contact_forces, pressure_modulus, sinkage_exponent
+from .errors import TerramechError
+from .params import Soil, Wheel
+
+__all__ = [
+    "PARAMETER_NAMES",
+    "LOG_SCALE",
+    "UNITS",
+    "DEFAULT_PRIOR_STD",
+    "REJECT_REASONS",
+    "SoilPrior",
+    "MeasurementNoise",
+    "SoilEstimate",
+    "WindowEstimator",
+    "identifiability",
+    "prepare_sample",
+    "time_window_solve",
+]
+
+#: Estimated parameters, in the order of every array of a :class:`SoilEstimate`.
+PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2")
+#: True where the estimation coordinate is the natural log of the value.
+LOG_SCALE = (True, False, False, False, True, False, False)
+#: SI units of :attr:`SoilEstimate.values`.
+UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-")
+_DIM = len(PARAMETER_NAMES)
+_LOG = np.array(LOG_SCALE)
+
+#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2): soils.md's
+#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2) and broad ones on the moduli
+#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65).
+DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2])
+
+# Physical bounds in estimation coordinates (the NLP's box).
+_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
+_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95])
+_C1_PLUS_C2_MAX = 0.99  # theta_m = (c1 + c2 s) theta1 stays inside the contact (Soil needs <= 1)
+
+#: Reasons a sample is not used, as counted in :attr:`SoilEstimate.rejected`.
+REJECT_REASONS = {
+    "bad_type": "not a probe sample: a field is missing or not a number",
+    "upstream_not_updated": "the upstream Kalman filter flagged the record (updated is False); the "
+                            "count key carries the filter's reason, e.g. upstream_gated_outlier",
+    "vision_status": "the vision status is not 'ok' (key vision_<status>)",
+    "nonfinite_load": "normal load NaN or inf",
+    "negative_load": "normal load zero or negative (no contact)",
+    "nonfinite_slip": "slip NaN or inf",
+    "slip_out_of_range": "slip outside the driving branch [0, 1)",
+    "no_geometry": "theta1 and sinkage both NaN",
+    "nonfinite_geometry": "theta1, sinkage or theta2 infinite, or theta2 NaN",
+    "geometry_out_of_range": "theta1 outside (0, pi/2], theta2 outside [0, pi/2] or sinkage outside [0, R]",
+    "nonfinite_force": "drawbar pull or torque infinite (NaN means not measured and is allowed)",
+    "bad_std": "a 1-sigma that is zero, negative or infinite (NaN means use the default)",
+    "gated_outlier": "Mahalanobis distance beyond the chi-square gate at the current estimate "
+                     "(samples of the current window; not cumulative)",
+}
+
+
+# --------------------------------------------------------------------------- coordinates and prior
+
+def _to_estimation(values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, float)
+    return np.where(_LOG, np.log(np.where(_LOG, values, 1.0)), values)
+
+
+def _from_estimation(theta: np.ndarray) -> np.ndarray:
+    theta = np.asarray(theta, float)
+    return np.where(_LOG, np.exp(np.where(_LOG, theta, 0.0)), theta)
+
+
+@dataclass(frozen=True, eq=False)
+class SoilPrior:
+    """Gaussian prior on the estimated parameters, in estimation coordinates.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (7,)
+        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2).
+    std : ndarray, shape (7,)
+        1-sigma in the same coordinates (default :data:`DEFAULT_PRIOR_STD`).
+    name : str
+        Where the centre comes from.
+    """
+
+    mean: np.ndarray
+    std: np.ndarray = field(default_factory=lambda: DEFAULT_PRIOR_STD.copy())
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        mean = np.array(self.mean, dtype=float).reshape(-1)
+        std = np.array(self.std, dtype=float).reshape(-1)
+        if mean.shape != (_DIM,) or std.shape != (_DIM,):
+            raise TerramechError(f"prior mean and std must have {_DIM} entries ({', '.join(PARAMETER_NAMES)})")
+        if not np.all(np.isfinite(mean)):
+            raise TerramechError(f"prior mean = {mean.tolist()} must be finite")
+        if not np.all(np.isfinite(std) & (std > 0.0)):
+            raise TerramechError(f"prior std = {std.tolist()} must be positive and finite")
+        mean = np.clip(mean, _LOWER, _UPPER)
+        for value in (mean, std):
+            value.flags.writeable = False
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "std", std)
+
+    @classmethod
+    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, std=None, name: str = "") -> "SoilPrior":
+        """Prior centred on physical values (SI: N/m^(n+2), -, Pa, rad, m, -, -)."""
+        values = np.array([k_eq, n, c, phi_rad, K, c1, c2], dtype=float)
+        if not np.all(np.isfinite(values)) or values[0] <= 0.0 or values[4] <= 0.0:
+            raise TerramechError(f"prior values {values.tolist()} must be finite with k_eq > 0 and K > 0")
+        return cls(mean=_to_estimation(values), std=DEFAULT_PRIOR_STD if std is None else std, name=name)
+
+    @classmethod
+    def from_soil(cls, soil: Soil, width_m: float, *, std=None, name: str | None = None) -> "SoilPrior":
+        """Prior centred on a (scalar) soil's parameters, with k_eq at the probe width ``width_m``."""
+        if not isinstance(soil, Soil):
+            raise TypeError(f"soil must be a terramech.Soil, got {type(soil).__name__}")
+        k_eq = float(pressure_modulus(soil, float(width_m), sinkage_exponent(soil, 0.0)))
+        return cls.from_values(k_eq=k_eq, n=float(soil.n0), c=float(soil.c), phi_rad=float(soil.phi_rad),
+                               K=float(soil.K), c1=float(soil.c1), c2=float(soil.c2), std=std,
+                               name=soil.name if name is None else name)
+
+    @classmethod
+    def generic(cls, category: str = "sand") -> "SoilPrior":
+        """A generic prior for a soil category, not fitted to any one library set.
+
+        ``"sand"``: k_eq 2e6 N/m^(n+2) (broad, ln-sigma 1.2), n 0.9, c 800 Pa, phi 31 deg, K 18 mm,
+        c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads.
+        ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 1.5 kPa), phi 15 deg (sigma 5 deg), K 10 mm,
+        c1 0.3, c2 0.3: clays scatter more than soils.md's sand-based spreads.
+        """
+        if category == "sand":
+            return cls.from_values(k_eq=2e6, n=0.9, c=800.0, phi_rad=math.radians(31.0), K=0.018, c1=0.3,
+                                   c2=0.3, name="generic sand")
+        if category == "clay":
+            std = DEFAULT_PRIOR_STD.copy()
+            std[2], std[3] = 1500.0, math.radians(5.0)
+            return cls.from_values(k_eq=1e6, n=0.6, c=3000.0, phi_rad=math.radians(15.0), K=0.01, c1=0.3,
+                                   c2=0.3, std=std, name="generic clay")
+        raise TerramechError(f"category = {category!r} is not one of ['clay', 'sand']")
+
+    def values(self) -> np.ndarray:
+        """The centre in physical SI units."""
+        return _from_estimation(self.mean)
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Noise model of the probe readings (1-sigma) used to weight the residuals.
+
+    Geometry 1-sigmas come from the samples; the fields here are the defaults for NaN ones. The
+    force channels have no 1-sigma in a :class:`~terramech.stream.ProbeSample`, so they are
+    modelled as relative noise with an absolute floor: sigma_F = sqrt((frac F)^2 + floor^2).
+    """
+
+    force_frac: float = 0.02
+    force_floor_n: float = 0.05
+    torque_floor_nm: float = 0.005
+    slip_std: float = 0.005
+    sinkage_std_m: float = 0.3e-3
+    angle_std_rad: float = math.radians(0.5)
+    fuse_sinkage: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise TerramechError(f"MeasurementNoise.{key} = {value!r} must be positive and finite")
+
+
+# --------------------------------------------------------------------------- sample validation
+
+#: Columns of a prepared sample row. theta1 is the reference entry angle (the inverse-variance
+#: mean of the measured theta1 and of arccos(1 - z/R)) with its variance; the raw theta1 and z
+#: measurements follow with their variances (inf where absent or not used).
+_ROW = ("theta1", "slip", "theta2", "var_theta1", "var_slip", "var_theta2",
+        "W", "DP", "T", "var_W", "var_DP", "var_T",
+        "theta1_meas", "var_theta1_meas", "sinkage_meas", "var_sinkage")
+_NROW = len(_ROW)
+
+
+def _number(sample, name):
+    value = getattr(sample, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TypeError(name)
+    return float(value)
+
+
+def _std(value: float, default: float) -> float | None:
+    """A sample's 1-sigma: NaN -> default; zero, negative or inf -> None (bad)."""
+    if math.isnan(value):
+        return default
+    if not math.isfinite(value) or value <= 0.0:
+        return None
+    return value
+
+
+def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tuple[np.ndarray | None, str]:
+    """Validate one record and turn it into a numeric row (see ``_ROW``), or give a reject reason.
+
+    Accepts :class:`~terramech.stream.ProbeSample` and anything with its attributes; records of the
+    Kalman filter (``updated``, ``reason`` and ``raw_*`` fields) are read through their raw
+    measurement (filtered values are correlated from frame to frame), and records it did not
+    update are skipped. Never raises.
+
+    Returns
+    -------
+    row, reason
+        ``(row, "")`` for a usable sample, ``(None, reason)`` otherwise.
+    """
+    try:
+        if getattr(sample, "updated", True) is False:
+            return None, f"upstream_{getattr(sample, 'reason', '') or 'not_updated'}"
+        prefix = "raw_" if hasattr(sample, "raw_theta1_rad") else ""
+        status = getattr(sample, "status", "ok")
+        if status not in ("ok", ""):
+            return None, f"vision_{status}"
+        load = _number(sample, "load_n")
+        slip = _number(sample, "slip")
+        theta1 = _number(sample, prefix + "theta1_rad")
+        theta2 = _number(sample, prefix + "theta2_rad")
+        sinkage = _number(sample, prefix + "sinkage_m")
+        dp = _number(sample, "drawbar_pull_n")
+        torque = _number(sample, "torque_nm")
+        s_theta1 = _number(sample, prefix + "theta1_std_rad")
+        s_theta2 = _number(sample, prefix + "theta2_std_rad")
+        s_sinkage = _number(sample, prefix + "sinkage_std_m")
+    except (AttributeError, TypeError, ValueError):
+        return None, "bad_type"
+    if not math.isfinite(load):
+        return None, "nonfinite_load"
+    if load <= 0.0:
+        return None, "negative_load"
+    if not math.isfinite(slip):
+        return None, "nonfinite_slip"
+    if not 0.0 <= slip < 1.0:
+        return None, "slip_out_of_range"
+    if math.isnan(theta1) and math.isnan(sinkage):
+        return None, "no_geometry"
+    if math.isinf(theta1) or math.isinf(sinkage) or not math.isfinite(theta2):
+        return None, "nonfinite_geometry"
+    if math.isinf(dp) or math.isinf(torque):
+        return None, "nonfinite_force"
+    if (not math.isnan(theta1) and not 0.0 < theta1 <= math.pi / 2) or not 0.0 <= theta2 <= math.pi / 2 \
+            or (not math.isnan(sinkage) and not 0.0 <= sinkage <= radius_m):
+        return None, "geometry_out_of_range"
+    s_theta1 = _std(s_theta1, noise.angle_std_rad)
+    s_theta2 = _std(s_theta2, noise.angle_std_rad)
+    s_sinkage = _std(s_sinkage, noise.sinkage_std_m)
+    if s_theta1 is None or s_theta2 is None or s_sinkage is None:
+        return None, "bad_std"
+    use_z = not math.isnan(sinkage) and (noise.fuse_sinkage or math.isnan(theta1))
+    if math.isnan(theta1) and not 0.0 < sinkage < radius_m:
+        return None, "geometry_out_of_range"
+    # Reference theta1: z = R (1 - cos theta1) linearised, sigma = sigma_z / (R sin theta1), fused
+    # with the measured theta1 by inverse variance (only where z is well above its noise).
+    parts = [] if math.isnan(theta1) else [(theta1, s_theta1 * s_theta1)]
+    if use_z and 0.0 < sinkage < radius_m and (sinkage > 3.0 * s_sinkage or not parts):
+        theta1_z = math.acos(1.0 - sinkage / radius_m)
+        parts.append((theta1_z, (s_sinkage / (radius_m * max(math.sin(theta1_z), 1e-3))) ** 2))
+    info = sum(1.0 / v for _, v in parts)
+    theta1_ref = min(max(sum(t / v for t, v in parts) / info, 1e-3), math.pi / 2)
+    var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2
+    var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isfinite(dp) else math.nan
+    var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isfinite(torque) else math.nan
+    inf = math.inf
+    row = np.array([theta1_ref, slip, theta2, 1.0 / info, noise.slip_std**2, s_theta2 * s_theta2,
+                    load, dp, torque, var_force, var_dp, var_t,
+                    0.0 if math.isnan(theta1) else theta1, inf if math.isnan(theta1) else s_theta1 * s_theta1,
+                    sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf])
+    return row, ""
+
+
+# --------------------------------------------------------------------------- casadi model
+
+class _SymbolicParameters:
+    """Soil attributes for :func:`contact_forces` from estimation coordinates (Bekker, kc = 0).
+
+    c1 is capped at ``0.99 - c2 s`` for the sample's slip: the NLP's constraint c1 + c2 <= 0.99
+    holds at the solution but not at every IPOPT iterate, and theta_m past theta1 would put the
+    zero of max(gap, 0)^n (a NaN derivative in n) inside the contact.
+    """
+
+    form = "bekker"
+
+    def __init__(self, theta, slip, xp):
+        self.kc = 0.0
+        self.kphi = xp.exp(theta[0])  # k_eq = kc / b + kphi with kc = 0: k_eq at the probe width
+        self.n0 = theta[1]
+        self.n1 = 0.0
+        self.c = theta[2]
+        self.phi_rad = theta[3]
+        self.K = xp.exp(theta[4])
+        self.c1 = xp.fmin(theta[5], _C1_PLUS_C2_MAX - theta[6] * slip)
+        self.c2 = theta[6]
+
+
+# Per-sample data column of the window NLP (one column per window slot).
+_DATA = ("theta1_ref", "theta1_scale", "slip", "theta2_meas", "theta2_scale", "theta1_meas", "w_theta1",
+         "sinkage_meas", "w_sinkage", "W", "DP", "T", *(f"A{i}" for i in range(9)), "k", "wt")
+_ND = len(_DATA)
+_PAD = np.zeros(_ND)
+_PAD[[0, 1, 2, 3, 4]] = (0.4, 0.01, 0.1, 0.1, 0.01)  # any valid contact; weight 0, latents pinned
+_PAD[_DATA.index("k")] = 1.0
+
+
+@lru_cache(maxsize=8)
+def _sample_functions(radius_m: float, width_m: float, nodes: int, jit: bool = False) -> dict[str, casadi.Function]:
+    """Per-sample casadi Functions on the Wong-Reece model (SX, to be mapped over a window).
+
+    A sample's latent true angles are theta1 = theta1_ref + theta1_scale xi and
+    theta2 = theta2_meas + theta2_scale eta; its residual (whitened, 6 rows) is
+    [A (y - h(theta1, s, theta2)); w_theta1 (theta1 - theta1_meas); w_z (R (1 - cos theta1) - z);
+    (theta2 - theta2_meas) / sigma_theta2].
+    """
+    sym = casadi.SX.sym
+    x, centre, scale = sym("x", _DIM), sym("centre", _DIM), sym("scale", _DIM)
+    lat, d = sym("lat", 2), sym("d", _ND)
+    col = {name: d[i] for i, name in enumerate(_DATA)}
+    theta = centre + scale * x
+    theta1 = col["theta1_ref"] + col["theta1_scale"] * lat[0]
+    theta2 = col["theta2_meas"] + col["theta2_scale"] * lat[1]
+    slip = col["slip"]
+    h = casadi.vertcat(*contact_forces(theta1, slip, theta2, _SymbolicParameters(theta, slip, casadi), radius_m,
+                                        width_m, casadi, nodes))
+    A = casadi.reshape(d[_DATA.index("A0"):_DATA.index("A0") + 9], 3, 3)
+    y = casadi.vertcat(col["W"], col["DP"], col["T"])
+    e = casadi.vertcat(
+        casadi.mtimes(A, y - h),  # forces, whitened with the slip noise folded in
+        col["w_theta1"] * (theta1 - col["theta1_meas"]),  # camera theta1
+        col["w_sinkage"] * (radius_m * (1.0 - casadi.cos(theta1)) - col["sinkage_meas"]),  # z = R (1 - cos t1)
+        lat[1],  # camera theta2, (theta2 - theta2_meas) / sigma_theta2
+    )
+    k, wt = col["k"], col["wt"]
+    d2 = casadi.dot(e, e)
+    dist = casadi.sqrt(d2 + 1e-300)
+    inside = dist <= k
+    rho = casadi.if_else(inside, d2, 2.0 * k * dist - k * k)  # Huber 1964 on the Mahalanobis distance
+    psi = casadi.if_else(inside, 1.0, k / dist)  # rho'(d^2): the IRLS weight
+    pin = 1.0 - wt  # gated and empty slots: latents held at the measurement
+    cost = wt * rho + pin * casadi.dot(lat, lat)
+    Jx = casadi.jacobian(e, x)
+    Jl = casadi.jacobian(e, lat)
+    root = casadi.sqrt(wt * psi)
+    Mx = root * Jx.T  # 7 x 6
+    Ml = root * Jl  # 6 x 2
+    B = casadi.mtimes(Mx, Ml)  # 7 x 2: cross block of the Gauss-Newton Hessian
+    D = casadi.mtimes(Ml.T, Ml) + pin * casadi.DM.eye(2)
+    args = [x, centre, scale, lat, d]
+    f_cost = casadi.Function("cost", args, [cost])
+    f_gn = casadi.Function("gn", args, [Mx, B[:, 0], B[:, 1], D[0, 0], D[0, 1], D[1, 1]])
+    f_lin = casadi.Function("linear", args, [e, Jx, Jl])
+    th, u = sym("theta", _DIM), sym("u", 3)
+    h_th = casadi.vertcat(*contact_forces(u[0], u[1], u[2], _SymbolicParameters(th, u[1], casadi), radius_m,
+                                           width_m, casadi, nodes))
+    predict = casadi.Function("predict", [th, u], [h_th, casadi.jacobian(h_th, u)])
+    out = {"cost": f_cost, "gn": f_gn, "linear": f_lin, "predict": predict}
+    if jit:
+        out = {key: _compiled(f) for key, f in out.items()}
+    return out
+
+
+def _compiled(f: casadi.Function) -> casadi.Function:
+    """``f`` compiled to C through casadi's JIT (needs a C compiler on the PATH)."""
+    args = [f.sx_in(i) for i in range(f.n_in())]
+    try:
+        return casadi.Function(f.name() + "_jit", args, f.call(args),
+                               {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
+    except RuntimeError as exc:
+        raise TerramechError(f"jit=True: casadi could not compile {f.name()!r} ({str(exc).splitlines()[0]}); "
+                             "use jit=False") from exc
+
+
+@lru_cache(maxsize=8)
+def _window_solver(size: int, radius_m: float, width_m: float, nodes: int, options: tuple,
+                   jit: bool = False) -> dict[str, Any]:
+    """The window NLP for ``size`` samples, built once: data, weights and prior are parameters p.
+
+    Variables: [x (7); xi (size); eta (size)]. The Hessian handed to IPOPT is the Gauss-Newton
+    one (arrow-shaped: a dense 7 x 7 block, per-sample 2 x 2 latent blocks and their couplings).
+    """
+    fun = _sample_functions(radius_m, width_m, nodes, jit)
+    mx = casadi.MX.sym
+    x, xi, eta = mx("x", _DIM), mx("xi", 1, size), mx("eta", 1, size)
+    w = casadi.vertcat(x, xi.T, eta.T)
+    lat = casadi.vertcat(xi, eta)  # 2 x size
+    centre, scale = mx("centre", _DIM), mx("scale", _DIM)
+    data = mx("data", _ND, size)
+    m, Up = mx("m", _DIM), mx("Up", _DIM, _DIM)
+    p = casadi.vertcat(centre, scale, casadi.vec(data), m, casadi.vec(Up))
+    prior_res = casadi.mtimes(Up, x - m)
+    prior_cost = 0.5 * casadi.dot(prior_res, prior_res)
+    cost_map = fun["cost"].map(size, "serial")
+    f = 0.5 * casadi.sum2(cost_map(x, centre, scale, lat, data)) + prior_cost
+    Mx, b1, b2, d11, d12, d22 = fun["gn"].map(size, "serial")(x, centre, scale, lat, data)
+    hxx = casadi.mtimes(Mx, Mx.T) + casadi.mtimes(Up.T, Up)  # sum psi Jx' Jx + U' U
+    hessian = casadi.blockcat([[hxx, b1, b2],
+                               [b1.T, casadi.diag(d11.T), casadi.diag(d12.T)],
+                               [b2.T, casadi.diag(d12.T), casadi.diag(d22.T)]])
+    lam_f, lam_g = mx("lam_f"), mx("lam_g", 1)
+    hess_fn = casadi.Function("hess_gn", [w, p, lam_f, lam_g], [casadi.triu(lam_f * hessian)])
+    g = centre[5] + scale[5] * x[5] + centre[6] + scale[6] * x[6]  # c1 + c2 (linear: no Hessian term)
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "error_on_fail": False,
+            "hess_lag": hess_fn}
+    opts.update(dict(options))
+    solver = casadi.nlpsol(f"soil_window_{size}", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
+    return {"solver": solver, "predict": fun["predict"].map(size, "serial"),
+            "linear": fun["linear"].map(size, "serial"), "linear_one": fun["linear"]}
+
+
+#: IPOPT options of the window solve (Gauss-Newton Hessian given; see _window_solver).
+IPOPT_OPTIONS = (
+    ("ipopt.tol", 1e-4),
+    ("ipopt.acceptable_tol", 1e-4),
+    ("ipopt.max_iter", 80),
+    ("ipopt.mu_init", 1e-4),
+    ("ipopt.warm_start_init_point", "yes"),
+    ("ipopt.warm_start_bound_push", 1e-6),
+    ("ipopt.warm_start_mult_bound_push", 1e-6),
+)
+
+
+# --------------------------------------------------------------------------- result
+
+@dataclass(frozen=True, eq=False)
+class SoilEstimate:
+    """A soil estimate from the probe: values, covariance and what the data identify.
+
+    Attributes
+    ----------
+    names : tuple of str
+        :data:`PARAMETER_NAMES`.
+    values : ndarray, shape (7,)
+        k_eq (N/m^(n+2), at the probe width), n, c (Pa), phi (rad), K (m), c1, c2.
+    covariance : ndarray, shape (7, 7)
+        Posterior covariance of ``values`` (Gauss-Newton, linearised through the log scale of k_eq
+        and K; :meth:`interval` uses the log scale itself).
+    identifiable : ndarray of bool, shape (7,)
+        Posterior std below ``identifiable_ratio`` times the prior std (estimation coordinates).
+    prior_std : ndarray, shape (7,)
+        Prior 1-sigma in estimation coordinates (ln for k_eq and K, SI otherwise).
+    residual_rms : float
+        RMS of the whitened residuals of the used samples per force channel (about 1 when the
+        noise model holds); NaN without samples.
+    samples_used : int
+        Window samples that entered the fit (not gated).
+    rejected : dict
+        Reason -> count: validation rejects since the start (:data:`REJECT_REASONS`) plus
+        ``gated_outlier``, the gated samples of the current window.
+    solver_status : str
+        IPOPT's return status, or ``empty_window`` / ``solver_failed: ...``.
+    success : bool
+        True when the solve succeeded and the values come from it.
+    est_values, est_covariance : ndarray
+        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2).
+    std_ratio : ndarray, shape (7,)
+        Posterior std over prior std per parameter (estimation coordinates).
+    weak_directions : tuple of str
+        Poorly determined eigen-directions of the posterior information, as combinations of the
+        parameters in prior-std units, e.g. ``"0.71 c - 0.70 phi (std ratio 0.82)"``.
+    width_m : float
+        Probe width the k_eq refers to.
+    iterations : int
+        IPOPT iterations of the last solve (summed over re-gating passes).
+    """
+
+    names: tuple
+    values: np.ndarray
+    covariance: np.ndarray
+    identifiable: np.ndarray
+    prior_std: np.ndarray
+    residual_rms: float
+    samples_used: int
+    rejected: dict
+    solver_status: str
+    success: bool
+    est_values: np.ndarray
+    est_covariance: np.ndarray
+    std_ratio: np.ndarray
+    weak_directions: tuple = ()
+    width_m: float = math.nan
+    iterations: int = 0
+
+    def __post_init__(self) -> None:
+        for key in ("values", "covariance", "identifiable", "prior_std", "est_values", "est_covariance",
+                    "std_ratio"):
+            value = np.array(getattr(self, key))
+            value.flags.writeable = False
+            object.__setattr__(self, key, value)
+        object.__setattr__(self, "rejected", dict(self.rejected))
+
+    def _index(self, name: str) -> int:
+        if name not in self.names:
+            raise KeyError(f"{name!r} is not one of {self.names}")
+        return self.names.index(name)
+
+    def std(self) -> np.ndarray:
+        """Posterior 1-sigma of :attr:`values` (SI; linearised for k_eq and K)."""
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    def value(self, name: str) -> float:
+        """One value by name (SI)."""
+        return float(self.values[self._index(name)])
+
+    def interval(self, name: str, sigmas: float = 2.0) -> tuple[float, float]:
+        """``sigmas``-sigma interval of one parameter, SI; from the log scale for k_eq and K.
+
+        Clipped to the estimator's physical bounds (c >= 0, ...), which the truth satisfies.
+        """
+        i = self._index(name)
+        half = sigmas * math.sqrt(max(float(self.est_covariance[i, i]), 0.0))
+        lo = max(float(self.est_values[i]) - half, float(_LOWER[i]))
+        hi = min(float(self.est_values[i]) + half, float(_UPPER[i]))
+        if LOG_SCALE[i]:
+            return math.exp(lo), math.exp(hi)
+        return lo, hi
+
+    @property
+    def poorly_identified(self) -> tuple[str, ...]:
+        """Names of the parameters not marked identifiable."""
+        return tuple(n for n, ok in zip(self.names, self.identifiable) if not ok)
+
+    def as_dict(self) -> dict:
+        """JSON-friendly summary; phi as ``phi_deg`` (degrees), the rest SI."""
+        out_names = [("phi_deg" if n == "phi" else n) for n in self.names]
+        factor = [math.degrees(1.0) if n == "phi" else 1.0 for n in self.names]
+        std = self.std()
+        intervals = {}
+        for name, key, f in zip(self.names, out_names, factor):
+            lo, hi = self.interval(name)
+            intervals[key] = [lo * f, hi * f]
+        return {
+            "names": out_names,
+            "values": {k: float(v) * f for k, v, f in zip(out_names, self.values, factor)},
+            "std": {k: float(s) * f for k, s, f in zip(out_names, std, factor)},
+            "interval_2sigma": intervals,
+            "identifiable": {k: bool(v) for k, v in zip(out_names, self.identifiable)},
+            "std_ratio": {k: float(v) for k, v in zip(out_names, self.std_ratio)},
+            "weak_directions": list(self.weak_directions),
+            "residual_rms": None if math.isnan(self.residual_rms) else float(self.residual_rms),
+            "samples_used": int(self.samples_used),
+            "rejected": {str(k): int(v) for k, v in self.rejected.items()},
+            "solver_status": self.solver_status,
+            "success": bool(self.success),
+            "width_m": float(self.width_m),
+            "k_eq_note": "k_eq = kc / b + kphi at the probe width width_m; kc and kphi are not separable",
+        }
+
+    def to_soil(self, template: Soil | None = None) -> Soil:
+        """A Bekker :class:`Soil` with kc = 0 and kphi = k_eq.
+
+        Valid only at the probe width :attr:`width_m`: at any other width the true
+        kc / b + kphi differs, and one wheel cannot tell by how much. ``template`` supplies n1
+        (slip-sinkage, not estimated) and the name; otherwise n1 = 0.
+        """
+        k_eq, n, c, phi, K, c1, c2 = (float(v) for v in self.values)
+        scale = min(1.0, 1.0 / (c1 + c2)) if c1 + c2 > 0 else 1.0
+        n1 = float(template.n1) if template is not None else 0.0
+        base = template.name if template is not None and template.name else "probe"
+        return Soil.bekker(kc=0.0, kphi=k_eq, n=n, n1=n1, c=c, phi_deg=math.degrees(phi), K=K, c1=c1 * scale,
+                           c2=c2 * scale, name=f"estimate ({base})",
+                           citation=f"terramech.estimate SoilEstimate ({self.solver_status}); "
+                                    f"kc = 0, kphi = k_eq valid only at width {self.width_m:g} m",
+                           defaulted=("kc", "kphi"))
+
+
+#: Share of a weak eigen-direction (unit vector, prior-std units) from which a parameter counts as
+#: involved in it, and so as not identified.
+WEAK_COMPONENT = 0.3
+
+
+def identifiability(information: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """What a posterior information matrix (prior-std units, original prior = I) identifies.
+
+    A parameter is identified when its posterior std is below ``ratio`` times its prior std and
+    it has no share >= :data:`WEAK_COMPONENT` in a weak eigen-direction of the information (one
+    whose posterior std is above ``ratio`` prior stds): a parameter well constrained only in
+    combination with a poorly constrained one (c with phi at constant load) is not identified.
+
+    Returns
+    -------
+    identified : ndarray of bool, shape (7,)
+    std_ratio : ndarray, shape (7,)
+        Marginal posterior std over prior std.
+    weak : tuple of str
+        The weak directions, e.g. ``"0.71 c - 0.70 phi (std ratio 0.82)"``.
+    """
+    information = 0.5 * (information + information.T)
+    std_ratio = np.sqrt(np.clip(np.diag(np.linalg.inv(information)), 0.0, None))
+    involved = np.zeros(_DIM, bool)
+    lam, vec = np.linalg.eigh(information)
+    out = []
+    for j in np.argsort(lam):
+        direction_ratio = 1.0 / math.sqrt(max(lam[j], 1e-300))
+        if direction_ratio <= ratio:
+            continue
+        v = vec[:, j] * np.sign(vec[np.argmax(np.abs(vec[:, j])), j])
+        share = np.abs(v) >= WEAK_COMPONENT
+        involved |= share
+        terms = sorted(((abs(v[i]), v[i], PARAMETER_NAMES[i]) for i in np.flatnonzero(share)), reverse=True)
+        text = " ".join(f"{'-' if c < 0 else '+'} {abs(c):.2f} {n}" for _, c, n in terms).lstrip("+ ")
+        out.append(f"{text} (std ratio {direction_ratio:.2f})")
+    return (std_ratio < ratio) & ~involved, std_ratio, tuple(out)
+
+
+# --------------------------------------------------------------------------- estimator
+
+class WindowEstimator:
+    """Sliding-window soil estimator (casadi + IPOPT), warm-started, with an arrival cost.
+
+    Each window sample carries two latent variables, its true theta1 and theta2, so the noisy
+    camera angles enter as measurements (errors in variables) rather than as exact inputs: with
+    the angles taken as exact, least squares underestimates the steepness of W(theta1) (regression
+    dilution), which biased n and k_eq low by one to three sigma on shallow-sinking soils.
+
+    Parameters
+    ----------
+    wheel : Wheel
+        Probe wheel (scalar radius and width).
+    prior : SoilPrior, optional
+        Default :meth:`SoilPrior.generic` ``("sand")``.
+    window : int
+        Samples in the window (the NLP is built once for this size).
+    nodes : int
+        Gauss-Legendre nodes per contact region in the NLP. 8 keeps the quadrature error near
+        1e-5 of the forces over the test soils, far below the 2 % force noise.
+    noise : MeasurementNoise, optional
+        Residual weighting; defaults match :class:`terramech.stream.StreamNoise`.
+    huber_prob, gate_prob : float
+        Chi-square quantiles (per sample) of the Huber threshold and of the outlier gate.
+    arrival_cost : bool
+        Fold samples leaving the window into the prior term (moving-horizon estimation).
+    identifiable_ratio : float
+        Posterior/prior std ratio below which a parameter counts as identified.
+    solve_every : int
+        :meth:`push` solves every this many accepted samples (1: every sample).
+    max_passes : int
+        Re-gating passes (solves) of one update at most.
+    ipopt_options : dict, optional
+        Extra IPOPT options (``{"ipopt.max_iter": 50}``); the NLP is rebuilt for a new set.
+    jit : bool
+        Compile the per-sample model functions to C (casadi JIT, needs a C compiler; about half
+        a second per function once per process, then the function evaluations run about 4 times
+        faster).
+    """
+
+    def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, window: int = 100, nodes: int = 8,
+                 noise: MeasurementNoise | None = None, huber_prob: float = 0.99, gate_prob: float = 0.9999,
+                 arrival_cost: bool = True, identifiable_ratio: float = 0.5, solve_every: int = 1,
+                 max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False):
+        if not isinstance(wheel, Wheel) or wheel.shape != ():
+            raise TypeError("wheel must be a scalar terramech.Wheel")
+        if prior is not None and not isinstance(prior, SoilPrior):
+            raise TypeError(f"prior must be a SoilPrior, got {type(prior).__name__}")
+        if noise is not None and not isinstance(noise, MeasurementNoise):
+            raise TypeError(f"noise must be a MeasurementNoise, got {type(noise).__name__}")
+        for key, value in (("window", window), ("solve_every", solve_every), ("max_passes", max_passes),
+                           ("nodes", nodes)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise TerramechError(f"{key} = {value!r} must be a positive integer")
+        for key, value in (("huber_prob", huber_prob), ("gate_prob", gate_prob),
+                           ("identifiable_ratio", identifiable_ratio)):
+            if not 0.0 < value < 1.0:
+                raise TerramechError(f"{key} = {value!r} must be in (0, 1)")
+        self.wheel = wheel
+        self.radius_m = float(wheel.radius_m)
+        self.width_m = float(wheel.width_m)
+        self.prior = SoilPrior.generic("sand") if prior is None else prior
+        self.window = window
+        self.nodes = nodes
+        self.noise = MeasurementNoise() if noise is None else noise
+        self.arrival_cost = bool(arrival_cost)
+        self.identifiable_ratio = float(identifiable_ratio)
+        self.solve_every = solve_every
+        self.max_passes = max_passes
+        options = dict(IPOPT_OPTIONS)
+        options.update(ipopt_options or {})
+        self._options = tuple(sorted(options.items()))
+        self._huber = {dof: math.sqrt(chi2.ppf(huber_prob, dof)) for dof in range(1, 7)}
+        self._gate = {dof: float(chi2.ppf(gate_prob, dof)) for dof in range(1, 4)}
+        self.jit = bool(jit)
+        self._nlp = _window_solver(window, self.radius_m, self.width_m, self.nodes, self._options, self.jit)
+        self.reset()
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget all samples and return to the prior."""
+        self._rows: deque[np.ndarray] = deque()
+        self._lat: deque[np.ndarray] = deque()  # latent (xi, eta) per window sample: warm start
+        self._lin: deque[tuple | None] = deque()  # per sample: (NLP data, latents, weight) of the last solve
+        self.rejected: Counter = Counter()
+        self._x = np.zeros(_DIM)  # scaled estimate; prior mean at x = 0
+        self._lam_x = np.zeros(_DIM)
+        self._lam_g = np.zeros(1)
+        self._m = np.zeros(_DIM)  # arrival cost centre (scaled)
+        self._U = np.eye(_DIM)  # arrival cost square root: |U (x - m)|^2
+        self._x_fej: np.ndarray | None = None  # linearisation point of the arrival cost
+        self._solved_once = False
+        self._pending = 0
+        self._last: SoilEstimate | None = None
+        self.last_stats: dict = {}
+
+    @property
+    def samples_in_window(self) -> int:
+        """Accepted samples currently in the window."""
+        return len(self._rows)
+
+    @property
+    def pending_samples(self) -> int:
+        """Accepted samples no solve has used yet."""
+        return self._pending
+
+    # ----------------------------------------------------------------- streaming API
+    def push(self, sample) -> SoilEstimate:
+        """Add one sample; solve every ``solve_every`` accepted samples; return the estimate."""
+        if self._add(sample):
+            self._pending += 1
+        if self._last is None or self._pending >= self.solve_every:
+            return self.estimate()
+        return self._last
+
+    def update(self, samples: Iterable) -> SoilEstimate:
+        """Add many samples and solve once at the end (and earlier only where the window would
+        slide past samples no solve has used yet, so their arrival-cost linearisation is sound)."""
+        for sample in samples:
+            if self._add(sample):
+                self._pending += 1
+        return self.estimate()
+
+    def _add(self, sample) -> bool:
+        row, reason = prepare_sample(sample, self.noise, self.radius_m)
+        if row is None:
+            self.rejected[reason] += 1
+            return False
+        if len(self._rows) >= self.window:
+            if self._lin[0] is None:  # never solved with this sample: solve before it leaves
+                self.estimate()
+            self._retire()
+        self._rows.append(row)
+        self._lat.append(np.zeros(2))
+        self._lin.append(None)
+        return True
+
+    def _retire(self) -> None:
+        """Drop the oldest window sample, keeping its information in the arrival cost."""
+        self._rows.popleft()
+        self._lat.popleft()
+        lin = self._lin.popleft()
+        if not self.arrival_cost or lin is None:
+            return
+        column, lat, weight = lin
+        if weight <= 0.0:
+            return
+        if self._x_fej is None:
+            self._x_fej = self._x.copy()
+        # First-estimate Jacobians (as in consistent sliding-window filters): every retired sample
+        # is linearised at the same point, so the arrival cost keeps the null directions of the
+        # model (a c-phi ridge at constant load) instead of gaining spurious information along
+        # them from linearisations at different points of a curved ridge.
+        x_a = self._x_fej
+        e, Jx, Jl = (np.array(v) for v in self._nlp["linear_one"](x_a, self.prior.mean, self.prior.std, lat,
+                                                                 column))
+        e = e.ravel()
+        resid = np.eye(6) - Jl @ np.linalg.solve(Jl.T @ Jl, Jl.T)  # latents eliminated (Schur)
+        info = weight * (Jx.T @ resid @ Jx)
+        grad_a = weight * (Jx.T @ resid @ e)  # gradient of the sample's cost at x_a
+        lam = self._U.T @ self._U
+        lam_new = lam + info
+        # Product of the two quadratics: 1/2 |U (x - m)|^2 + 1/2 (x - x_a)' H (x - x_a) + g' (x - x_a)
+        self._m = np.linalg.solve(lam_new, lam @ self._m + info @ x_a - grad_a)
+        self._U = np.linalg.cholesky(0.5 * (lam_new + lam_new.T)).T
+
+    # ----------------------------------------------------------------- solve
+    def estimate(self) -> SoilEstimate:
+        """Solve the window now (warm-started) and return the estimate."""
+        t0 = time.perf_counter()
+        self._pending = 0
+        n = len(self._rows)
+        if n == 0:
+            self._last = self._prior_estimate("empty_window")
+            return self._last
+        rows = np.array(self._rows)
+        present = np.isfinite(rows[:, 6:9])
+        n_force = present.sum(axis=1)
+        n_geom = 1 + np.isfinite(rows[:, 13]).astype(int) + np.isfinite(rows[:, 15]).astype(int)
+        dof = n_force + np.maximum(n_geom - 2, 0)  # residual rows minus the two latent angles
+        kh = np.array([self._huber[int(v)] for v in dof])
+        gate_thr = np.array([self._gate[int(v)] for v in n_force])
+        cold = not self._solved_once
+        x = self._x.copy()
+        lat = np.array(self._lat)
+        gate_prev = None
+        status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
+        A = d2 = None
+        for it in range(self.max_passes + 1):
+            A, d2 = self._weights(x, rows, present)
+            gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
+            if gate_prev is not None and np.array_equal(gate, gate_prev):
+                break
+            if it == self.max_passes:
+                break
+            data = self._data(rows, present, A, kh, ~gate)
+            t_solve = time.perf_counter()
+            sol = self._solve_nlp(x, lat, data, rows)
+            solve_ms += (time.perf_counter() - t_solve) * 1e3
+            passes += 1
+            status, success, iterations = sol["status"], sol["success"], iterations + sol["iterations"]
+            if not success:
+                break
+            x, lat = sol["x"], sol["lat"]
+            self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
+            gate_prev = gate
+        stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
+        if not success:
+            self._last = self._failed_estimate(f"solver_failed: {status}")
+            self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
+            return self._last
+        self._x = x
+        self._solved_once = True
+        for i in range(n):
+            self._lat[i] = lat[i]
+        # Posterior at the solution: Gauss-Newton information, latents eliminated per sample.
+        data = self._data(rows, present, A, kh, ~gate_prev)
+        e, Jx, Jl = self._linear(x, lat, data, n)
+        d2_prof = np.einsum("ni,ni->n", e, e)
+        dist = np.sqrt(d2_prof)
+        weight = np.where(gate_prev, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
+        # Schur complement of the 2 x 2 latent block: Jx' (I - L (L'L)^-1 L') Jx per sample.
+        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
+        proj = Jl @ np.linalg.solve(LtL, np.transpose(Jl, (0, 2, 1)))  # (n, 6, 6)
+        resid = np.eye(6)[None] - proj
+        info_i = weight[:, None, None] * np.einsum("nri,nrs,nsj->nij", Jx, resid, Jx)
+        for i in range(n):
+            self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
+        info = self._U.T @ self._U + info_i.sum(axis=0)
+        used = ~gate_prev
+        rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
+        rejected = Counter(self.rejected)
+        if gate_prev.any():
+            rejected["gated_outlier"] = int(gate_prev.sum())
+        self._last = self._make_estimate(x, info, rms, int(used.sum()), rejected, status, True, iterations)
+        self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
+        return self._last
+
+    def _weights(self, x, rows, present):
+        """Whitening of the force residuals and the linearised distance of each sample.
+
+        Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y + g_s g_s' sigma_s^2 (the
+        slip noise, first order; the angles are latent in the NLP), and ``d2`` (n,), the squared
+        Mahalanobis distance of the force residual at the reference angles under the full
+        first-order covariance Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate.
+        Missing channels get zero rows and columns.
+        """
+        n = rows.shape[0]
+        U = np.empty((3, self.window))
+        U[:] = _PAD[[0, 2, 3]][:, None]
+        U[:, :n] = rows[:, 0:3].T
+        theta = self.prior.mean + self.prior.std * x
+        h, G = self._nlp["predict"](theta, U)
+        h = np.array(h)[:, :n].T  # (n, 3)
+        G = np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)  # (n, 3, 3): dh/du
+        var_u = rows[:, 3:6]
+        mask = present[:, :, None] & present[:, None, :]
+        eye = np.eye(3)[None]
+        diag_y = np.where(present, rows[:, 9:12], 1.0)[:, :, None] * eye
+        S_slip = np.einsum("ni,nj->nij", G[:, :, 1], G[:, :, 1]) * var_u[:, 1, None, None] + diag_y
+        S_full = np.einsum("nij,nj,nkj->nik", G, var_u, G) + diag_y  # S = Sy + G Su G'
+        r = np.where(present, rows[:, 6:9] - h, 0.0)
+        out = []
+        for S in (S_slip, S_full):
+            L = np.linalg.cholesky(np.where(mask, S, eye))
+            out.append(np.linalg.inv(L) * mask)
+        A_slip, A_full = out
+        e = np.einsum("nij,nj->ni", A_full, r)
+        return A_slip, np.einsum("ni,ni->n", e, e)
+
+    def _data(self, rows, present, A, kh, weight):
+        """The NLP's per-slot data matrix (see ``_DATA``), padded to the window size."""
+        n = rows.shape[0]
+        data = np.repeat(_PAD[:, None], self.window, axis=1)
+        cols = data[:, :n]
+        cols[0] = rows[:, 0]
+        cols[1] = np.sqrt(rows[:, 3])
+        cols[2] = rows[:, 1]
+        cols[3] = rows[:, 2]
+        cols[4] = np.sqrt(rows[:, 5])
+        cols[5] = rows[:, 12]
+        cols[6] = 1.0 / np.sqrt(rows[:, 13])  # 0 where not measured (inf variance)
+        cols[7] = rows[:, 14]
+        cols[8] = 1.0 / np.sqrt(rows[:, 15])
+        cols[9:12] = np.where(present, rows[:, 6:9], 0.0).T
+        cols[12:21] = A.transpose(0, 2, 1).reshape(n, 9).T  # column-major 3 x 3 per slot
+        cols[21] = kh
+        cols[22] = weight.astype(float)
+        return data
+
+    def _bounds(self, rows):
+        n = rows.shape[0]
+        size = self.window
+        lbx = np.concatenate([(_LOWER - self.prior.mean) / self.prior.std, np.full(2 * size, -1.0)])
+        ubx = np.concatenate([(_UPPER - self.prior.mean) / self.prior.std, np.full(2 * size, 1.0)])
+        s1, s2 = np.sqrt(rows[:, 3]), np.sqrt(rows[:, 5])
+        lbx[_DIM:_DIM + n] = (1e-3 - rows[:, 0]) / s1
+        ubx[_DIM:_DIM + n] = (math.pi / 2 - rows[:, 0]) / s1
+        lbx[_DIM + size:_DIM + size + n] = -rows[:, 2] / s2
+        ubx[_DIM + size:_DIM + size + n] = (math.pi / 2 - rows[:, 2]) / s2
+        return lbx, ubx
+
+    def _solve_nlp(self, x0, lat0, data, rows):
+        n = rows.shape[0]
+        size = self.window
+        p = np.concatenate([self.prior.mean, self.prior.std, data.ravel(order="F"), self._m,
+                            self._U.ravel(order="F")])
+        lbx, ubx = self._bounds(rows)
+        w0 = np.zeros(_DIM + 2 * size)
+        w0[:_DIM] = x0
+        w0[_DIM:_DIM + n] = lat0[:, 0]
+        w0[_DIM + size:_DIM + size + n] = lat0[:, 1]
+        lam0 = np.zeros_like(w0)
+        lam0[:_DIM] = self._lam_x
+        solver = self._nlp["solver"]
+        try:
+            res = solver(x0=np.clip(w0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=_C1_PLUS_C2_MAX,
+                         lam_x0=lam0, lam_g0=self._lam_g)
+        except RuntimeError as exc:  # casadi evaluation error: report, never raise on the stream
+            return {"status": f"error {exc}".splitlines()[0][:120], "success": False, "iterations": 0}
+        stats = solver.stats()
+        w = np.array(res["x"]).ravel()
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(w)))
+        lat = np.stack([w[_DIM:_DIM + n], w[_DIM + size:_DIM + size + n]], axis=1)
+        return {"x": w[:_DIM], "lat": lat, "lam_x": np.array(res["lam_x"]).ravel()[:_DIM],
+                "lam_g": np.array(res["lam_g"]).ravel(), "status": str(stats.get("return_status", "unknown")),
+                "success": ok, "iterations": int(stats.get("iter_count", 0))}
+
+    def _linear(self, x, lat, data, n):
+        """Whitened residuals and their Jacobians at the solution, per sample."""
+        size = self.window
+        L = np.zeros((2, size))
+        L[:, :n] = lat.T
+        e, Jx, Jl = self._nlp["linear"](x, self.prior.mean, self.prior.std, L, data)
+        e = np.array(e)[:, :n].T  # (n, 6)
+        Jx = np.array(Jx)[:, :_DIM * n].reshape(6, n, _DIM).transpose(1, 0, 2)  # (n, 6, 7)
+        Jl = np.array(Jl)[:, :2 * n].reshape(6, n, 2).transpose(1, 0, 2)  # (n, 6, 2)
+        return e, Jx, Jl
+
+    # ----------------------------------------------------------------- results
+    def _make_estimate(self, x, info, rms, used, rejected, status, success, iterations) -> SoilEstimate:
+        scale = self.prior.std
+        cov_x = np.linalg.inv(0.5 * (info + info.T))
+        theta = self.prior.mean + scale * x
+        cov_theta = cov_x * np.outer(scale, scale)
+        values = _from_estimation(theta)
+        jac = np.where(_LOG, values, 1.0)  # d value / d theta
+        identified, ratio, weak = identifiability(info, self.identifiable_ratio)
+        return SoilEstimate(
+            names=PARAMETER_NAMES, values=values, covariance=cov_theta * np.outer(jac, jac),
+            identifiable=identified, prior_std=scale.copy(), residual_rms=rms,
+            samples_used=used, rejected=dict(rejected), solver_status=status, success=success,
+            est_values=theta, est_covariance=cov_theta, std_ratio=ratio, weak_directions=weak,
+            width_m=self.width_m, iterations=iterations)
+
+    def _prior_estimate(self, status: str) -> SoilEstimate:
+        """The current prior term (prior, plus the arrival cost) under ``status``."""
+        info = self._U.T @ self._U
+        return self._make_estimate(self._m.copy(), info, math.nan, 0, Counter(self.rejected), status, False, 0)
+
+    def _failed_estimate(self, status: str) -> SoilEstimate:
+        """The last good estimate (or the prior) under a failure status: never a poisoned value."""
+        base = self._last if self._last is not None and self._last.success else None
+        if base is None:
+            return self._prior_estimate(status)
+        return SoilEstimate(**{**base.__dict__, "solver_status": status, "success": False,
+                               "rejected": dict(Counter(self.rejected))})
+
+
+# --------------------------------------------------------------------------- benchmark helper
+
+def _benchmark_stream(n_samples: int, seed: int):
+    from .library import load_soil, load_wheel
+    from .stream import load_schedule, simulate_stream, slip_schedule
+
+    soil, wheel = load_soil("shibly2005_dry_sand"), load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(n_samples, 40.0),
+                                     slip=slip_schedule(n_samples), seed=seed)
+    rng = np.random.default_rng(seed)
+    prior = SoilPrior(mean=_to_estimation(_true_values(truth)) + rng.normal(0.0, DEFAULT_PRIOR_STD),
+                      name="truth + prior draw")
+    return samples, truth, wheel, prior
+
+
+def _true_values(truth) -> np.ndarray:
+    s = truth.soil
+    return np.array([truth.pressure_modulus, float(s.n0), float(s.c), float(s.phi_rad), float(s.K),
+                     float(s.c1), float(s.c2)])
+
+
+def time_window_solve(n_samples: int = 100, repeats: int = 20, seed: int = 0, *, jit: bool = False) -> dict:
+    """Wall time of the window estimator on a dry-sand stream (40 N base load), ms.
+
+    Not a test: for the benchmark table. The stream and prior are those of the tests (truth moved
+    by a seeded draw of the prior spread).
+
+    ``build_ms``: building the NLP (once per window size); ``cold_ms``: first update of a fresh
+    estimator on ``n_samples`` samples (ungated solve plus re-gating passes); ``warm_ms``: median
+    of ``repeats`` pushes of one new sample into a full window (validation, weights, solve,
+    covariance); ``warm_solve_ms``: the IPOPT part of those; ``warm_iterations``: median IPOPT
+    iterations. ``jit``: see :class:`WindowEstimator` (``build_ms`` then includes the compile).
+    """
+    samples, _, wheel, prior = _benchmark_stream(n_samples + repeats, seed)
+    _window_solver.cache_clear()
+    _sample_functions.cache_clear()
+    t0 = time.perf_counter()
+    est = WindowEstimator(wheel, prior, window=n_samples, jit=jit)
+    build = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
+    est.update(samples[:n_samples])
+    cold = (time.perf_counter() - t0) * 1e3
+    warm, solve, iters = [], [], []
+    for sample in samples[n_samples:n_samples + repeats]:
+        t0 = time.perf_counter()
+        est.push(sample)
+        warm.append((time.perf_counter() - t0) * 1e3)
+        solve.append(est.last_stats.get("solve_ms", math.nan))
+        iters.append(est.last_stats.get("iterations", 0))
+    return {"n_samples": n_samples, "jit": jit, "build_ms": build, "cold_ms": cold,
+            "warm_ms": float(np.median(warm)),
+            "warm_solve_ms": float(np.median(solve)), "warm_iterations": float(np.median(iters))}

@@ -1,0 +1,106 @@
+"""Recorded probe streams (CSV in, samples out) and the offline filter + estimator run."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from terramech import load_soil, load_wheel
+from terramech.estimate import SoilPrior
+from terramech.offline import estimate_stream, format_estimate, plot_convergence
+from terramech.probe_log import ProbeLogError, read_probe_log, write_probe_log
+from terramech.stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
+
+
+@pytest.fixture(scope="module")
+def dry_sand_stream():
+    soil, wheel = load_soil("shibly2005_dry_sand"), load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(150, 60.0), slip=slip_schedule(150),
+                                     noise=StreamNoise(dropout_runs=1, dropout_length=10), seed=3)
+    return samples, truth
+
+
+def _fields(s):
+    return [s.time_s, s.sinkage_m, s.theta1_rad, s.theta2_rad, s.load_n, s.slip, s.drawbar_pull_n, s.torque_nm,
+            s.sinkage_std_m, s.theta1_std_rad, s.theta2_std_rad]
+
+
+def test_write_read_round_trip(dry_sand_stream, tmp_path):
+    samples, _ = dry_sand_stream
+    path = tmp_path / "log.csv"
+    write_probe_log(path, samples)
+    back = read_probe_log(path)
+    assert len(back) == len(samples)
+    for a, b in zip(samples, back):
+        assert a.status == b.status
+        np.testing.assert_allclose(_fields(b), _fields(a), rtol=1e-12, equal_nan=True)
+
+
+def test_measurements_joined_with_a_force_log(tmp_path):
+    # a `wheelsink measure` CSV (mm, degrees) and a separate force CSV keyed by frame, rows out of order
+    from wheelsink.io import CSV_COLUMNS
+
+    meas = tmp_path / "m.csv"
+    with open(meas, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+        w.writeheader()
+        w.writerow({"frame": 0, "status": "ok", "sinkage_mm": "12.5", "entry_angle_deg": "32.0",
+                    "departure_angle_deg": "8.0", "sinkage_std_mm": "0.2"})
+        w.writerow({"frame": 1, "status": "no_boundary", "reason": "x"})
+        w.writerow({"frame": 2, "status": "ok", "sinkage_mm": "13.0", "entry_angle_deg": "33.0",
+                    "departure_angle_deg": "9.0"})
+    forces = tmp_path / "f.csv"
+    forces.write_text("frame,time_s,load_n,slip,drawbar_pull_n\n2,0.2,41,0.3,\n0,0.0,40,0.2,1.5\n1,0.1,40.5,bad,2\n")
+    s = read_probe_log(meas, forces)
+    assert [x.time_s for x in s] == [0.0, 0.1, 0.2]
+    assert s[0].sinkage_m == pytest.approx(0.0125) and s[0].theta1_rad == pytest.approx(math.radians(32))
+    assert s[0].sinkage_std_m == pytest.approx(2e-4) and math.isnan(s[0].theta1_std_rad)
+    assert s[0].load_n == 40 and s[0].drawbar_pull_n == 1.5 and math.isnan(s[0].torque_nm)
+    assert s[1].status == "no_boundary" and math.isnan(s[1].sinkage_m) and math.isnan(s[1].slip)
+    assert s[2].load_n == 41 and math.isnan(s[2].drawbar_pull_n)
+
+
+def test_bad_logs_name_the_file_and_column(tmp_path):
+    meas = tmp_path / "m.csv"
+    meas.write_text("frame,status,sinkage_mm,entry_angle_deg,departure_angle_deg\n0,ok,1,2,3\n")
+    with pytest.raises(ProbeLogError, match=r"m\.csv: missing column 'load_n'"):
+        read_probe_log(meas)
+    forces = tmp_path / "f.csv"
+    forces.write_text("t,load_n,slip\n0,40,0.1\n")
+    with pytest.raises(ProbeLogError, match="no join key"):
+        read_probe_log(meas, forces)
+    with pytest.raises(ProbeLogError, match="cannot read"):
+        read_probe_log(tmp_path / "missing.csv")
+    bad = tmp_path / "b.csv"
+    bad.write_text("frame,status\n0,ok\n")
+    with pytest.raises(ProbeLogError, match="missing column 'sinkage_mm'"):
+        read_probe_log(bad)
+    with pytest.raises(ProbeLogError, match="rate_hz"):
+        read_probe_log(meas, forces, rate_hz=0.0)
+
+
+def test_offline_estimate_brackets_the_truth(dry_sand_stream, tmp_path):
+    samples, truth = dry_sand_stream
+    soil, wheel = truth.soil, truth.wheel
+    true = {"k_eq": truth.pressure_modulus, "n": float(soil.n0), "c": float(soil.c), "phi": float(soil.phi_rad)}
+    result = estimate_stream(samples, wheel, prior=SoilPrior.generic("sand"), window=100, solve_every=10)
+    est = result.estimate
+    assert est.success and result.samples == len(samples)
+    assert result.filter_counts["dropped_frame"] == 10
+    assert len(result.history) >= len(samples) // 10 - 2
+    for name, value in true.items():
+        lo, hi = est.interval(name, sigmas=3.0)
+        assert lo <= value <= hi, (name, lo, value, hi)
+    assert est.identifiable[est.names.index("n")]
+    text = format_estimate(est, truth=true)
+    assert "k_eq" in text and "probe width" in text
+    plot_convergence(result, tmp_path / "c.png", truth=true)
+    assert (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_empty_stream_gives_the_prior(tmp_path):
+    wheel = load_wheel("probe_wheel")
+    prior = SoilPrior.generic("sand")
+    result = estimate_stream([], wheel, prior=prior)
+    assert result.samples == 0 and not result.estimate.samples_used
+    np.testing.assert_allclose(result.estimate.est_values, prior.mean)
