@@ -22,6 +22,7 @@ bench: $(STAMP)
 	$(BIN)/wheelsink bench vision
 	$(BIN)/wheelsink bench terramech
 	$(BIN)/wheelsink bench estimate
+	$(BIN)/wheelsink bench planner
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

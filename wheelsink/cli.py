@@ -52,11 +52,16 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--out", metavar="DIR", help="write estimate.json, history.csv and convergence.png here")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    from planner.cli_commands import add_passability_parser
+
+    add_passability_parser(sub)
+
     b = sub.add_parser("bench", help="benchmarks (printed tables)",
                        description="vision: speed (cold / tracking, one core) and accuracy of every "
                                    "method on generated frames; terramech: the wheel-soil model's speed; "
-                                   "estimate: Kalman filter, window estimator and UKF step times.")
-    b.add_argument("what", choices=["vision", "terramech", "estimate"], help="what to benchmark")
+                                   "estimate: Kalman filter, window estimator and UKF step times; "
+                                   "planner: map queries per second and the force controller's step.")
+    b.add_argument("what", choices=["vision", "terramech", "estimate", "planner"], help="what to benchmark")
     b.add_argument("--frames", type=int, default=40, help="frames per timing case")
     b.add_argument("--accuracy-frames", type=int, default=200, help="frames in the accuracy set")
     b.add_argument("--seed", type=int, default=7)
@@ -168,6 +173,11 @@ def _estimate(args) -> int:
 
 
 def _bench(args) -> int:
+    if args.what == "planner":
+        from planner.bench import format_bench
+
+        print(format_bench())
+        return 0
     if args.what == "estimate":
         from terramech.bench import run_estimation_bench
 
@@ -193,6 +203,8 @@ def _demo(args) -> int:
 def main(argv=None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted)."""
     args = _parser().parse_args(argv)
+    if args.command == "passability":
+        return args.func(args)
     handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "bench": _bench,
                "demo": _demo}[args.command]
     return handler(args)

@@ -1,0 +1,532 @@
+"""The passability map the path planner queries: fused soil beliefs on a grid, P(go) layers, costmap.
+
+Grid
+----
+Cell (iy, ix) covers x in [ox + ix r, ox + (ix + 1) r), y in [oy + iy r, oy + (iy + 1) r) (origin
+= the corner of cell (0, 0), rows along y, as a nav2 OccupancyGrid's data). Arrays are (ny, nx).
+
+Fusion (covariance-aware)
+-------------------------
+A probe estimate at (x, y) reaches the cells whose centres lie within ``influence_radius_m``.
+Soil varies in space, so for a cell at distance d the estimate's covariance is inflated by the
+ordinary-kriging variance of one datum under an exponential variogram,
+``Q(d) = 2 spatial_std^2 (1 - exp(-d / correlation_length_m))`` (diagonal, estimation
+coordinates; d rounded to a quarter cell so cells on one ring share one belief). A cell that
+already holds a belief fuses the new one by covariance intersection (Julier & Uhlmann 1997,
+omega on a 0.05 grid minimising the fused log-determinant): successive sliding-window estimates
+share samples and all cells of one probe share its error, so their correlation is unknown and a
+plain information sum would double count. Two beliefs whose difference is beyond the chi-square
+99.9 % gate (two soils meet in the cell) are merged as a moment-matched mixture instead, which
+covers both rather than averaging them into a soil neither probe saw. Cells never probed stay unknown (NaN, UNKNOWN, 255).
+
+Layers
+------
+Per cell and per slope bin (0 to 30 deg in 2.5 deg steps by default) the map keeps the probit
+z = Phi^-1(P(go)) of the cell's belief (float32, NaN unknown). A query interpolates z linearly in
+slope between bins and returns P = Phi(z): the probit of P(go) is close to linear in slope (a
+Gaussian margin whose mean moves with the slope), so the interpolation keeps the steep part of
+P(go) that a linear interpolation of P would smear. Slopes beyond the last bin are UNKNOWN.
+
+Costmap (nav2 convention): 255 unknown, 254 lethal (NO_GO), 0-252 graded
+``round(252 (1 - P(go)))`` elsewhere (GO cells cost 0-13 with the default thresholds). 253
+(inscribed) is left to the planner's inflation layer, which knows the footprint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy.special import ndtr, ndtri
+
+from .errors import PlannerError
+from .passability import (
+    PARAMETER_NAMES,
+    PassabilityModel,
+    SoilBelief,
+    Thresholds,
+    Verdict,
+    WidthTransfer,
+    verdict_codes,
+    _P_FLOOR,
+)
+from .rover import RoverConfig
+
+__all__ = ["FusionConfig", "MapQuery", "PathCheck", "PassabilityMap", "DEFAULT_SLOPE_BINS_RAD"]
+
+_DIM = len(PARAMETER_NAMES)
+#: Slope bins of the per-cell P(go) table: 0 to 30 deg in 2.5 deg steps.
+DEFAULT_SLOPE_BINS_RAD = np.radians(np.arange(0.0, 30.0 + 1e-9, 2.5))
+_FORMAT = "planner.passability_map/1"
+_OMEGAS = np.linspace(0.0, 1.0, 21)
+#: Chi-square 99.9 % quantile, 7 dof: beyond it two beliefs of one cell are inconsistent.
+_GATE_CHI2 = 24.32
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """How a probe estimate spreads to the cells around it (see the module docstring).
+
+    ``spatial_std``: 1-sigma of the soil's spatial variability in estimation coordinates (ln k_eq,
+    n, c Pa, phi rad, ln K, c1, c2), an assumption: half the estimator's default prior spread
+    (terramech.estimate.DEFAULT_PRIOR_STD) at full decorrelation.
+    """
+
+    influence_radius_m: float = 1.0
+    correlation_length_m: float = 5.0
+    spatial_std: tuple = (0.6, 0.07, 200.0, math.radians(1.5), 0.25, 0.1, 0.1)
+
+    def __post_init__(self) -> None:
+        for key in ("influence_radius_m", "correlation_length_m"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise PlannerError(f"FusionConfig.{key} = {v!r} must be positive and finite")
+        std = np.asarray(self.spatial_std, dtype=float)
+        if std.shape != (_DIM,) or not np.all(np.isfinite(std) & (std >= 0)):
+            raise PlannerError(f"FusionConfig.spatial_std must be {_DIM} non-negative numbers, got {self.spatial_std!r}")
+        object.__setattr__(self, "spatial_std", tuple(float(v) for v in std))
+
+    def inflation(self, distance_m: np.ndarray) -> np.ndarray:
+        """Diagonal covariance added at distance d, shape d.shape + (7,)."""
+        var = np.square(np.asarray(self.spatial_std))
+        d = np.asarray(distance_m, dtype=float)[..., None]
+        return 2.0 * var * (1.0 - np.exp(-d / self.correlation_length_m))
+
+
+@dataclass(frozen=True, eq=False)
+class MapQuery:
+    """Result of :meth:`PassabilityMap.query`: arrays of the number of points."""
+
+    verdict: np.ndarray  # int8 Verdict codes
+    p_go: np.ndarray  # float, NaN where unknown or outside
+    inside: np.ndarray  # bool
+
+    def names(self) -> np.ndarray:
+        """Verdict names per point."""
+        return np.array([v.name for v in Verdict])[self.verdict]
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """First cell along a path that is not GO (``ok`` True when there is none)."""
+
+    ok: bool
+    index: int | None = None  # index of the sample along the densified path
+    distance_m: float | None = None  # path length up to that sample
+    point: tuple | None = None  # (x, y)
+    cell: tuple | None = None  # (ix, iy), None outside the map
+    verdict: Verdict | None = None
+    p_go: float | None = None
+    reason: str = ""
+    reasons: tuple = ()
+
+
+def _finite_points(name: str, points) -> np.ndarray:
+    try:
+        p = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise PlannerError(f"{name} must be an array of (x, y) coordinates, got {type(points).__name__}") from None
+    if p.ndim == 1 and p.shape[0] == 2:
+        p = p[None, :]
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise PlannerError(f"{name} must have shape (N, 2) of (x, y) in m, got {p.shape}")
+    if not np.isfinite(p).all():
+        bad = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
+        raise PlannerError(f"{name}[{bad}] = {p[bad].tolist()} is not a finite coordinate (NaN or inf)")
+    return p
+
+
+class PassabilityMap:
+    """Grid of fused soil beliefs with per-cell P(go) over slope bins.
+
+    Parameters
+    ----------
+    model : PassabilityModel
+        The rover's passability model (its rover and thresholds go into the saved metadata).
+    shape : (ny, nx)
+    resolution_m : float
+    origin_xy : (x, y)
+        World position of the corner of cell (0, 0), m.
+    frame_id : str
+    fusion : FusionConfig
+    slope_bins_rad : array_like
+        Increasing slopes of the P(go) table, starting at 0.
+    """
+
+    def __init__(self, model: PassabilityModel, shape, resolution_m: float, origin_xy=(0.0, 0.0), *,
+                 frame_id: str = "map", fusion: FusionConfig = FusionConfig(),
+                 slope_bins_rad=DEFAULT_SLOPE_BINS_RAD):
+        if not isinstance(model, PassabilityModel):
+            raise PlannerError(f"model must be a PassabilityModel, got {type(model).__name__}")
+        try:
+            ny, nx = (int(v) for v in shape)
+        except (TypeError, ValueError):
+            raise PlannerError(f"shape = {shape!r} must be (ny, nx)") from None
+        if ny < 1 or nx < 1 or ny * nx > 50_000_000:
+            raise PlannerError(f"shape = {shape!r} must be positive with at most 5e7 cells")
+        if isinstance(resolution_m, bool) or not isinstance(resolution_m, (int, float)) or \
+                not (math.isfinite(resolution_m) and resolution_m > 0):
+            raise PlannerError(f"resolution_m = {resolution_m!r} must be positive and finite")
+        origin = np.asarray(origin_xy, dtype=float)
+        if origin.shape != (2,) or not np.all(np.isfinite(origin)):
+            raise PlannerError(f"origin_xy = {origin_xy!r} must be two finite numbers (x, y) in m")
+        bins = np.asarray(slope_bins_rad, dtype=float).ravel()
+        if bins.size < 2 or bins[0] != 0.0 or np.any(np.diff(bins) <= 0) or not np.all(np.isfinite(bins)):
+            raise PlannerError("slope_bins_rad must be at least two increasing finite slopes starting at 0")
+        model.check_slope(bins, "slope_bins_rad")
+        if not isinstance(fusion, FusionConfig):
+            raise PlannerError(f"fusion must be a FusionConfig, got {type(fusion).__name__}")
+        self.model = model
+        self.shape = (ny, nx)
+        self.resolution_m = float(resolution_m)
+        self.origin_xy = (float(origin[0]), float(origin[1]))
+        self.frame_id = str(frame_id)
+        self.fusion = fusion
+        self.slope_bins_rad = bins
+        self.probe_width_m: float | None = None
+        self._slot = np.full(self.shape, -1, dtype=np.int32)
+        self._mean = np.zeros((0, _DIM))
+        self._cov = np.zeros((0, _DIM, _DIM))
+        self._n1 = np.zeros(0)
+        self._probit = np.full((ny, nx, bins.size), np.nan, dtype=np.float32)
+        self._layer_cache: dict[float, np.ndarray] = {}
+
+    # ----------------------------------------------------------------- info
+    @property
+    def thresholds(self) -> Thresholds:
+        return self.model.thresholds
+
+    @property
+    def known_cells(self) -> int:
+        """Number of cells that hold a belief."""
+        return int(self._mean.shape[0])
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
+        """(ix, iy) of a world point, None outside the map."""
+        p = _finite_points("point", [x, y])[0]
+        ix = math.floor((p[0] - self.origin_xy[0]) / self.resolution_m)
+        iy = math.floor((p[1] - self.origin_xy[1]) / self.resolution_m)
+        if 0 <= ix < self.shape[1] and 0 <= iy < self.shape[0]:
+            return ix, iy
+        return None
+
+    def belief_at(self, ix: int, iy: int) -> SoilBelief | None:
+        """The fused belief of a cell, None if never probed."""
+        slot = int(self._slot[iy, ix])
+        if slot < 0:
+            return None
+        return SoilBelief(mean=self._mean[slot], cov=self._cov[slot], width_m=self.probe_width_m,
+                          n1=float(self._n1[slot]), source=f"map cell ({ix}, {iy})")
+
+    # ----------------------------------------------------------------- fusion
+    def add_estimate(self, estimate, x: float, y: float, *, n1: float | None = None) -> int:
+        """Fuse a soil estimate measured with the probe at world position (x, y).
+
+        ``estimate``: a :class:`terramech.estimate.SoilEstimate` or a :class:`SoilBelief`.
+        Returns the number of cells updated (0 when the probe is farther than the influence
+        radius from every cell).
+        """
+        for name, v in (("x", x), ("y", y)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+                raise PlannerError(f"{name} = {v!r} must be a finite world coordinate in m")
+        belief = SoilBelief.from_estimate(estimate)
+        if n1 is not None:
+            belief = SoilBelief(mean=belief.mean, cov=belief.cov, width_m=belief.width_m, n1=n1,
+                                identifiable=belief.identifiable, source=belief.source)
+        if self.probe_width_m is None:
+            self.probe_width_m = belief.width_m
+        elif abs(belief.width_m - self.probe_width_m) > 1e-12:
+            raise PlannerError(f"estimate.width_m = {belief.width_m!r} differs from the map's probe width "
+                               f"{self.probe_width_m!r}: one map fuses one probe width")
+        res, (ox, oy) = self.resolution_m, self.origin_xy
+        radius = self.fusion.influence_radius_m
+        ny, nx = self.shape
+        ix0, ix1 = max(0, math.floor((x - radius - ox) / res)), min(nx - 1, math.floor((x + radius - ox) / res))
+        iy0, iy1 = max(0, math.floor((y - radius - oy) / res)), min(ny - 1, math.floor((y + radius - oy) / res))
+        if ix0 > ix1 or iy0 > iy1:
+            return 0
+        iy, ix = np.mgrid[iy0:iy1 + 1, ix0:ix1 + 1]
+        d = np.hypot(ox + (ix + 0.5) * res - x, oy + (iy + 0.5) * res - y)
+        keep = d <= radius
+        iy, ix, d = iy[keep], ix[keep], d[keep]
+        if iy.size == 0:
+            return 0
+        d_q = np.round(d / (0.25 * res)) * (0.25 * res)
+        cov_in = belief.cov[None] + np.einsum("ni,ij->nij", self.fusion.inflation(d_q), np.eye(_DIM))
+        mean_in = np.broadcast_to(belief.mean, (iy.size, _DIM)).copy()
+        slots = self._slot[iy, ix]
+        old = slots >= 0
+        mean_new, cov_new = mean_in, cov_in
+        if old.any():
+            m_f, c_f = _covariance_intersection(self._mean[slots[old]], self._cov[slots[old]], mean_in[old], cov_in[old])
+            mean_new[old], cov_new[old] = m_f, c_f
+        # Store: existing slots are overwritten, new cells appended.
+        fresh = ~old
+        n_old = self._mean.shape[0]
+        new_slots = np.arange(n_old, n_old + int(fresh.sum()), dtype=np.int32)
+        self._mean = np.concatenate([self._mean, mean_new[fresh]])
+        self._cov = np.concatenate([self._cov, cov_new[fresh]])
+        self._n1 = np.concatenate([self._n1, np.full(int(fresh.sum()), belief.n1)])
+        self._slot[iy[fresh], ix[fresh]] = new_slots
+        upd = slots[old]
+        self._mean[upd] = mean_new[old]
+        self._cov[upd] = cov_new[old]
+        self._n1[upd] = belief.n1
+        self._refresh(self._slot[iy, ix], iy, ix)
+        return int(iy.size)
+
+    def _refresh(self, slots: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> None:
+        """Recompute the probit table of the given cells (unique beliefs computed once)."""
+        key = np.concatenate([self._mean[slots], self._cov[slots].reshape(slots.size, -1), self._n1[slots, None]], axis=1)
+        uniq, inverse = np.unique(key, axis=0, return_inverse=True)
+        beliefs = [SoilBelief(mean=row[:_DIM], cov=row[_DIM:_DIM + _DIM * _DIM].reshape(_DIM, _DIM),
+                              width_m=self.probe_width_m, n1=row[-1]) for row in uniq]
+        p = self.model.p_go_table(beliefs, self.slope_bins_rad)
+        z = ndtri(np.clip(p, _P_FLOOR, 1.0 - _P_FLOOR)).astype(np.float32)
+        self._probit[iy, ix, :] = z[inverse.ravel()]
+        self._layer_cache.clear()
+
+    # ----------------------------------------------------------------- layers
+    def _slope_weights(self, slope: np.ndarray):
+        bins = self.slope_bins_rad
+        f = np.interp(slope, bins, np.arange(bins.size))
+        i0 = np.minimum(f.astype(np.intp), bins.size - 2)
+        return i0, (f - i0).astype(np.float32), slope > bins[-1] + 1e-12
+
+    def p_go_layer(self, slope_rad: float = 0.0) -> np.ndarray:
+        """P(go) per cell at one slope, float32 (ny, nx) in [0, 1], NaN where unknown."""
+        slope = self.model.check_slope(slope_rad)
+        if slope.ndim:
+            raise PlannerError("slope_rad must be a scalar for a layer")
+        key = float(slope)
+        layer = self._layer_cache.get(key)
+        if layer is None:
+            if key > self.slope_bins_rad[-1] + 1e-12:
+                layer = np.full(self.shape, np.nan, dtype=np.float32)
+            else:
+                i0, w, _ = self._slope_weights(np.asarray(key))
+                i0 = int(i0)
+                z = (1.0 - w) * self._probit[:, :, i0] + w * self._probit[:, :, i0 + 1]
+                layer = ndtr(z).astype(np.float32)
+            layer.flags.writeable = False
+            if len(self._layer_cache) > 8:
+                self._layer_cache.clear()
+            self._layer_cache[key] = layer
+        return layer
+
+    def verdict_layer(self, slope_rad: float = 0.0) -> np.ndarray:
+        """Verdict codes per cell (int8, :class:`Verdict`)."""
+        return verdict_codes(self.p_go_layer(slope_rad), self.thresholds)
+
+    def costmap(self, slope_rad: float = 0.0) -> np.ndarray:
+        """uint8 costmap, nav2 convention (see the module docstring)."""
+        p = self.p_go_layer(slope_rad).astype(float)
+        cost = np.full(self.shape, 255, dtype=np.uint8)
+        known = np.isfinite(p)
+        graded = np.clip(np.rint(252.0 * (1.0 - p[known])), 0, 252).astype(np.uint8)
+        cost[known] = graded
+        cost[known & (p <= self.thresholds.no_go)] = 254
+        return cost
+
+    # ----------------------------------------------------------------- queries
+    def _cells(self, pts: np.ndarray):
+        res = self.resolution_m
+        fx = (pts[:, 0] - self.origin_xy[0]) * (1.0 / res)
+        fy = (pts[:, 1] - self.origin_xy[1]) * (1.0 / res)
+        ny, nx = self.shape
+        inside = (fx >= 0.0) & (fx < nx) & (fy >= 0.0) & (fy < ny)
+        ix = np.where(inside, fx, 0.0).astype(np.intp)
+        iy = np.where(inside, fy, 0.0).astype(np.intp)
+        np.minimum(ix, nx - 1, out=ix)
+        np.minimum(iy, ny - 1, out=iy)
+        return ix, iy, inside
+
+    def query(self, points, slope_rad=0.0) -> MapQuery:
+        """Verdicts and P(go) of world points (N, 2); ``slope_rad`` scalar or (N,).
+
+        Points outside the map or in cells never probed are UNKNOWN with P(go) NaN.
+
+        Raises
+        ------
+        PlannerError
+            ``points`` not (N, 2) or with NaN / inf; ``slope_rad`` NaN, negative or above 60 deg.
+        """
+        pts = _finite_points("points", points)
+        slope = self.model.check_slope(slope_rad)
+        ix, iy, inside = self._cells(pts)
+        flat = iy * self.shape[1] + ix
+        if slope.ndim == 0:
+            p = self.p_go_layer(float(slope)).ravel()[flat].astype(float)
+        else:
+            if slope.shape != (pts.shape[0],):
+                raise PlannerError(f"slope_rad must be a scalar or have shape ({pts.shape[0]},), got {slope.shape}")
+            i0, w, beyond = self._slope_weights(slope)
+            nb = self.slope_bins_rad.size
+            table = self._probit.reshape(-1)
+            base = flat * nb + i0
+            z = (1.0 - w) * table[base] + w * table[base + 1]
+            p = ndtr(z.astype(float))
+            p[beyond] = np.nan
+        p[~inside] = np.nan
+        return MapQuery(verdict=verdict_codes(p, self.thresholds), p_go=p, inside=inside)
+
+    def query_path(self, polyline, slope_rad=0.0) -> PathCheck:
+        """The first cell along a polyline that is not GO, and why.
+
+        The polyline (M >= 1 vertices, (M, 2)) is sampled every quarter cell; ``slope_rad`` is a
+        scalar or one slope per vertex (linearly interpolated along the path).
+        """
+        try:
+            arr = np.asarray(polyline, dtype=float)
+        except (TypeError, ValueError):
+            raise PlannerError(f"polyline must be an array of (x, y) vertices, got {type(polyline).__name__}") from None
+        if arr.size == 0:
+            raise PlannerError("polyline is empty: give at least one (x, y) vertex")
+        pts = _finite_points("polyline", arr)
+        slope = self.model.check_slope(slope_rad)
+        if slope.ndim and slope.shape != (pts.shape[0],):
+            raise PlannerError(f"slope_rad must be a scalar or one slope per vertex ({pts.shape[0]},), got {slope.shape}")
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        step = 0.25 * self.resolution_m
+        samples, dist, slopes = [pts[:1]], [np.zeros(1)], [np.atleast_1d(slope[0] if slope.ndim else slope)]
+        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        for k in range(seg.shape[0]):
+            n = max(1, int(math.ceil(seg_len[k] / step)))
+            t = np.arange(1, n + 1) / n
+            samples.append(pts[k] + t[:, None] * seg[k])
+            dist.append(cum[k] + t * seg_len[k])
+            slopes.append(slope[k] + t * (slope[k + 1] - slope[k]) if slope.ndim else np.full(n, float(slope)))
+        samples = np.concatenate(samples)
+        dist = np.concatenate(dist)
+        slopes = np.concatenate(slopes)
+        result = self.query(samples, slopes if slope.ndim else float(slope))
+        bad = np.flatnonzero(result.verdict != Verdict.GO)
+        if bad.size == 0:
+            return PathCheck(ok=True, reason="every cell along the path is GO")
+        i = int(bad[0])
+        x, y = (float(v) for v in samples[i])
+        verdict = Verdict(int(result.verdict[i]))
+        p = float(result.p_go[i])
+        cell = self.cell_of(x, y)
+        reasons: tuple = ()
+        if cell is None:
+            reason = "outside the map"
+        elif self._slot[cell[1], cell[0]] < 0:
+            reason = "never probed: no soil estimate reaches this cell"
+        elif not math.isfinite(p):
+            reason = f"slope {math.degrees(slopes[i]):.1f} deg is beyond the map's slope table " \
+                     f"({math.degrees(self.slope_bins_rad[-1]):.1f} deg)"
+        else:
+            a = self.model.assess(self.belief_at(*cell), float(slopes[i]))
+            reasons = a.reasons
+            reason = f"{verdict.name} (P(go) {p:.3f} from the map); binding limit {a.binding}: " + a.reasons[1 + \
+                {"slip": 0, "sinkage": 1, "torque": 2}.get(a.binding, 0)]
+        return PathCheck(ok=False, index=i, distance_m=float(dist[i]), point=(x, y), cell=cell, verdict=verdict,
+                         p_go=p, reason=reason, reasons=reasons)
+
+    # ----------------------------------------------------------------- persistence
+    def metadata(self) -> dict[str, Any]:
+        m = self.model
+        return {
+            "format": _FORMAT,
+            "frame_id": self.frame_id,
+            "resolution": self.resolution_m,
+            "origin": [self.origin_xy[0], self.origin_xy[1], 0.0],
+            "origin_note": "world (x, y, yaw) of the corner of cell (0, 0); rows run along y",
+            "shape": [self.shape[0], self.shape[1]],
+            "slope_bins_deg": [float(v) for v in np.degrees(self.slope_bins_rad)],
+            "probe_width_m": self.probe_width_m,
+            "thresholds": asdict(m.thresholds),
+            "width_transfer": asdict(m.width_transfer),
+            "fusion": {**asdict(self.fusion), "spatial_std": list(self.fusion.spatial_std)},
+            "model": {"method": m.method, "n_samples": m.n_samples, "seed": m.seed, "kappa": m.kappa,
+                      "nodes": m.nodes},
+            "rover": m.rover.as_dict(),
+            "known_cells": self.known_cells,
+        }
+
+    def save(self, path) -> Path:
+        """Write ``path`` (YAML metadata) and its data file (``<stem>.npz`` beside it)."""
+        path = Path(path)
+        if path.suffix not in (".yaml", ".yml"):
+            raise PlannerError(f"path = {str(path)!r} must end in .yaml (the metadata; the arrays go to .npz)")
+        data_path = path.with_suffix(".npz")
+        np.savez_compressed(data_path, probit=self._probit, slot=self._slot, mean=self._mean, cov=self._cov,
+                            n1=self._n1, slope_bins_rad=self.slope_bins_rad)
+        meta = self.metadata()
+        meta["data"] = data_path.name
+        path.write_text(yaml.safe_dump(meta, sort_keys=False))
+        return path
+
+    @classmethod
+    def load(cls, path) -> "PassabilityMap":
+        """Read a map written by :meth:`save` (errors name the file and the key)."""
+        path = Path(path)
+        try:
+            meta = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise PlannerError(f"{path}: cannot read the map metadata ({exc.strerror})") from exc
+        except yaml.YAMLError as exc:
+            raise PlannerError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from exc
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise PlannerError(f"{path}: format is not {_FORMAT!r}")
+        try:
+            rover = RoverConfig(**meta["rover"])
+            model = PassabilityModel(rover, thresholds=Thresholds(**meta["thresholds"]),
+                                     width_transfer=WidthTransfer(**meta["width_transfer"]), **meta["model"])
+            fusion = FusionConfig(**meta["fusion"])
+            out = cls(model, meta["shape"], meta["resolution"], meta["origin"][:2], frame_id=meta["frame_id"],
+                      fusion=fusion, slope_bins_rad=np.radians(meta["slope_bins_deg"]))
+            data_file = path.parent / meta["data"]
+        except KeyError as exc:
+            raise PlannerError(f"{path}: missing key {exc.args[0]!r}") from None
+        except TypeError as exc:
+            raise PlannerError(f"{path}: invalid metadata ({exc})") from None
+        try:
+            with np.load(data_file) as data:
+                probit, slot = data["probit"], data["slot"]
+                if probit.shape != out._probit.shape or slot.shape != out.shape:
+                    raise PlannerError(f"{data_file}: array shapes {probit.shape} / {slot.shape} do not match "
+                                       f"the metadata shape {out.shape}")
+                out._probit = probit.astype(np.float32)
+                out._slot = slot.astype(np.int32)
+                out._mean, out._cov, out._n1 = data["mean"], data["cov"], data["n1"]
+        except OSError as exc:
+            raise PlannerError(f"{path}: cannot read the data file {data_file} ({exc})") from exc
+        out.probe_width_m = meta.get("probe_width_m")
+        return out
+
+
+def _covariance_intersection(m0, P0, m1, P1):
+    """Covariance intersection per row: omega on a grid minimising log det of the fused covariance."""
+    I0 = np.linalg.inv(P0)
+    I1 = np.linalg.inv(P1)
+    w = _OMEGAS[None, :, None, None]
+    info = w * I0[:, None] + (1.0 - w) * I1[:, None]  # (n, k, 7, 7)
+    sign, logdet = np.linalg.slogdet(info)
+    logdet = np.where(sign > 0, logdet, -np.inf)
+    best = np.argmax(logdet, axis=1)
+    omega = _OMEGAS[best][:, None, None]
+    info_f = omega * I0 + (1.0 - omega) * I1
+    P = np.linalg.inv(info_f)
+    P = 0.5 * (P + np.swapaxes(P, 1, 2))
+    m = np.einsum("nij,nj->ni", P, omega[:, :, 0] * np.einsum("nij,nj->ni", I0, m0)
+                  + (1.0 - omega[:, :, 0]) * np.einsum("nij,nj->ni", I1, m1))
+    # Inconsistent beliefs (two soils meet in the cell): CI would average them into a soil neither
+    # probe saw; the moment-matched mixture covers both instead (weights by generalised variance).
+    diff = m1 - m0
+    d2 = np.einsum("ni,ni->n", diff, np.linalg.solve(P0 + P1, diff[..., None])[..., 0])
+    split = d2 > _GATE_CHI2
+    if split.any():
+        g0 = np.exp(-np.linalg.slogdet(P0[split])[1] / m0.shape[1])
+        g1 = np.exp(-np.linalg.slogdet(P1[split])[1] / m0.shape[1])
+        w0 = (g0 / (g0 + g1))[:, None]
+        m[split] = w0 * m0[split] + (1.0 - w0) * m1[split]
+        dd = diff[split]
+        P[split] = (w0[:, :, None] * P0[split] + (1.0 - w0[:, :, None]) * P1[split]
+                    + (w0 * (1.0 - w0))[:, :, None] * np.einsum("ni,nj->nij", dd, dd))
+    return m, P

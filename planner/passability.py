@@ -1,0 +1,692 @@
+"""Go / no-go passability of the rover's wheel on an estimated soil, with P(go).
+
+Prediction (one soil, one slope)
+--------------------------------
+On a slope alpha each wheel carries the normal load ``N = W cos(alpha)`` and must pull
+``DP_req = W sin(alpha) + margin W`` (per wheel; with towed wheels the driven ones also pull the
+towed wheels' resistance, taken as their drawbar pull at zero slip, a mild under-estimate of a
+towed wheel's resistance since the skid branch is not modelled). :func:`terramech.solve_load`
+gives sinkage, drawbar pull and torque at that load on a slip grid (nine points from 0 to the
+slip limit, three beyond); the operating slip is the first crossing DP(s) = DP_req (linear
+interpolation; DP(s) is not monotonic at high slip in the Wong-Reece model). Limits and their
+relative margins (positive = inside the limit):
+
+* slip: ``1 - s_req / s_limit`` (``s_req`` above the grid counts as 1);
+* sinkage: ``1 - z(s_op) / z_limit`` with ``s_op = min(s_req, s_limit)``; a load the soil cannot
+  carry before z = R sinks to R;
+* torque: ``1 - T(s_op) / T_limit``.
+
+GO needs all three >= 0; the binding limit is the one with the smallest margin. The same
+verdict written through the traction margin ``(max DP(s <= s_limit) - DP_req) / W`` (its sign
+equals the slip margin's) is what the uncertainty propagation uses, because it is smooth in the
+soil parameters where the slip margin is an inverse function.
+
+What carries over from the probe width to the rover width
+---------------------------------------------------------
+The estimate identifies ``k_eq = kc / b_p + kphi`` at the probe width ``b_p`` only (Bekker; for the
+Reece form ``k_eq = (k1 + k2 b) / b^n``). n, c, phi, K, c1 and c2 do not depend on the width in
+either law and carry over unchanged. k_eq is carried with a power law of uncertain exponent::
+
+    k_eq(b_r) = k_eq(b_p) (b_r / b_p)^e,   e ~ N(e_mean, e_std^2)   (WidthTransfer)
+
+Both laws are special cases: Bekker frictional e = 0, Bekker cohesive e = -1, Reece frictional
+e = 1 - n, Reece cohesive e = -n. Over the 25 library soils at b_p = 53.3 mm, b_r = 160 mm the
+exponent is -0.39 to +0.20 (mean -0.12, std 0.12), hence the default N(-0.12, 0.15^2). In
+estimation coordinates this is linear: ln k_eq(b_r) = ln k_eq(b_p) + e ln(b_r / b_p), an eighth
+uncertain dimension whose weight ln(b_r / b_p) vanishes for equal widths (the term is then
+dropped exactly). Only a probe run at a second width would shrink it; the estimate's own k_eq
+cannot.
+
+P(go)
+-----
+``method="unscented"`` (default): the (7 + 1)-dimensional Gaussian (estimate's ``est_covariance``
+in estimation coordinates, plus e) is pushed through the model at 2d + 1 sigma points (kappa = 1,
+positive weights); the margin vector (traction, sinkage, torque) gets an unscented mean and
+covariance and P(go) = P(all three margins > 0) under that Gaussian, evaluated with a fixed
+scrambled-Sobol set of 4096 normal draws (deterministic). ``method="sampling"``: seeded Monte
+Carlo draws of the parameters through the model, P(go) = share of draws that are GO (the
+reference; about 60 times the cost). Sigma points and draws are clipped to the estimator's
+physical box (c >= 0, phi in [2, 60] deg, n in [0.1, 2], K in [1 mm, 0.2 m], c1, c2 in [0, 0.95]
+with c1 + c2 <= 0.99).
+
+Verdict: GO if P(go) >= ``Thresholds.go`` (0.95), NO_GO if P(go) <= ``Thresholds.no_go`` (0.05),
+UNKNOWN otherwise and wherever nothing is known.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from functools import lru_cache
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.special import ndtr, ndtri
+
+from .errors import PlannerError
+from .rover import RoverConfig
+
+__all__ = [
+    "PARAMETER_NAMES",
+    "LIMITS",
+    "Verdict",
+    "Thresholds",
+    "WidthTransfer",
+    "SoilBelief",
+    "WheelPrediction",
+    "Assessment",
+    "PassabilityModel",
+    "assess",
+    "verdict_codes",
+]
+
+#: Order of the estimate's parameters (terramech.estimate.PARAMETER_NAMES).
+PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2")
+#: Limits whose margins the verdict checks, in margin-vector order.
+LIMITS = ("slip", "sinkage", "torque")
+_DIM = 7
+# The estimator's physical box in estimation coordinates (terramech.estimate._LOWER/_UPPER).
+_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
+_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95])
+_C1_PLUS_C2_MAX = 0.99
+_N_DRAWS = 4096
+_P_FLOOR = 0.5 / _N_DRAWS  # probit clip: P in [P_FLOOR, 1 - P_FLOOR]
+_MARGIN_STD_FLOOR = 1e-4
+
+
+class Verdict(IntEnum):
+    """Go / no-go verdict; the integer codes are those of the map's verdict arrays."""
+
+    NO_GO = 0
+    UNKNOWN = 1
+    GO = 2
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """P(go) thresholds: GO if P(go) >= ``go``, NO_GO if P(go) <= ``no_go``, UNKNOWN between."""
+
+    go: float = 0.95
+    no_go: float = 0.05
+
+    def __post_init__(self) -> None:
+        for key in ("go", "no_go"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise PlannerError(f"Thresholds.{key} = {v!r} must be a finite number")
+        if not 0.0 <= self.no_go < self.go <= 1.0:
+            raise PlannerError(f"Thresholds need 0 <= no_go < go <= 1, got no_go = {self.no_go}, go = {self.go}")
+
+
+def verdict_codes(p_go, thresholds: Thresholds = Thresholds()) -> np.ndarray:
+    """Verdict codes (int8, :class:`Verdict` values) of P(go) values; NaN gives UNKNOWN."""
+    p = np.asarray(p_go, dtype=float)
+    out = np.full(p.shape, Verdict.UNKNOWN, dtype=np.int8)
+    out[p >= thresholds.go] = Verdict.GO
+    out[p <= thresholds.no_go] = Verdict.NO_GO
+    return out
+
+
+@dataclass(frozen=True)
+class WidthTransfer:
+    """Prior on the width exponent e of ``k_eq(b) ~ b^e`` (see the module docstring)."""
+
+    exponent_mean: float = -0.12
+    exponent_std: float = 0.15
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.exponent_mean) and abs(self.exponent_mean) <= 2.0):
+            raise PlannerError(f"WidthTransfer.exponent_mean = {self.exponent_mean!r} must be in [-2, 2]")
+        if not (math.isfinite(self.exponent_std) and self.exponent_std > 0.0):
+            raise PlannerError(f"WidthTransfer.exponent_std = {self.exponent_std!r} must be positive and finite")
+
+
+def _check_covariance(name: str, cov: np.ndarray, dim: int) -> np.ndarray:
+    cov = np.array(cov, dtype=float)
+    if cov.shape != (dim, dim):
+        raise PlannerError(f"{name} must have shape ({dim}, {dim}), got {cov.shape}")
+    if not np.all(np.isfinite(cov)):
+        raise PlannerError(f"{name} has NaN or infinite entries")
+    scale = float(np.max(np.abs(cov))) or 1.0
+    if np.max(np.abs(cov - cov.T)) > 1e-8 * scale:
+        raise PlannerError(f"{name} is not symmetric (max |C - C'| = {np.max(np.abs(cov - cov.T)):.3g})")
+    cov = 0.5 * (cov + cov.T)
+    try:
+        np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        raise PlannerError(f"{name} is not positive definite (smallest eigenvalue "
+                           f"{float(np.linalg.eigvalsh(cov)[0]):.3g})") from None
+    return cov
+
+
+@dataclass(frozen=True, eq=False)
+class SoilBelief:
+    """A Gaussian soil belief in the estimate's coordinates, at the probe width.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (7,)
+        (ln k_eq, n, c Pa, phi rad, ln K, c1, c2), k_eq at ``width_m``.
+    cov : ndarray, shape (7, 7)
+        Covariance of ``mean`` (positive definite).
+    width_m : float
+        Probe wheel width the k_eq refers to, m.
+    n1 : float
+        Slip-sinkage exponent n = n0 + n1 s (not estimated; 0 unless a template gives it).
+    identifiable : tuple of bool or None
+        The estimator's identifiability mask, kept for the setpoint and the reasons.
+    source : str
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+    width_m: float
+    n1: float = 0.0
+    identifiable: tuple | None = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        mean = np.array(self.mean, dtype=float).reshape(-1)
+        if mean.shape != (_DIM,):
+            raise PlannerError(f"SoilBelief.mean must have {_DIM} entries ({', '.join(PARAMETER_NAMES)}), "
+                               f"got {mean.shape}")
+        if not np.all(np.isfinite(mean)):
+            raise PlannerError(f"SoilBelief.mean = {mean.tolist()} has NaN or infinite entries")
+        cov = _check_covariance("SoilBelief.cov", self.cov, _DIM)
+        w = self.width_m
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not (0.0 < float(w) <= 10.0):
+            raise PlannerError(f"SoilBelief.width_m = {w!r} must be a probe width in (0, 10] m")
+        if not math.isfinite(float(self.n1)):
+            raise PlannerError(f"SoilBelief.n1 = {self.n1!r} must be finite")
+        for v in (mean, cov):
+            v.flags.writeable = False
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "cov", cov)
+        object.__setattr__(self, "width_m", float(w))
+        object.__setattr__(self, "n1", float(self.n1))
+        if self.identifiable is not None:
+            object.__setattr__(self, "identifiable", tuple(bool(v) for v in self.identifiable))
+
+    @classmethod
+    def from_estimate(cls, estimate: Any, *, n1: float = 0.0, name: str = "estimate") -> "SoilBelief":
+        """From a :class:`terramech.estimate.SoilEstimate` (``est_values``, ``est_covariance``, ``width_m``).
+
+        Raises
+        ------
+        PlannerError
+            Naming ``estimate.est_covariance`` when it is not symmetric positive definite, or the
+            missing / invalid attribute.
+        """
+        if isinstance(estimate, SoilBelief):
+            return estimate
+        for key in ("est_values", "est_covariance", "width_m"):
+            if not hasattr(estimate, key):
+                raise PlannerError(f"{name} has no attribute {key!r}: expected a terramech SoilEstimate "
+                                   "or a planner SoilBelief")
+        values = np.array(estimate.est_values, dtype=float).reshape(-1)
+        if values.shape != (_DIM,) or not np.all(np.isfinite(values)):
+            raise PlannerError(f"{name}.est_values = {values.tolist()} must be {_DIM} finite numbers")
+        cov = _check_covariance(f"{name}.est_covariance", estimate.est_covariance, _DIM)
+        width = float(estimate.width_m)
+        if not (math.isfinite(width) and width > 0.0):
+            raise PlannerError(f"{name}.width_m = {estimate.width_m!r} must be the probe width in m (> 0)")
+        ident = getattr(estimate, "identifiable", None)
+        status = getattr(estimate, "solver_status", "")
+        return cls(mean=values, cov=cov, width_m=width, n1=n1,
+                   identifiable=None if ident is None else tuple(np.asarray(ident, bool).tolist()),
+                   source=f"SoilEstimate ({status})" if status else "SoilEstimate")
+
+    @classmethod
+    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, std, width_m, corr=None, n1=0.0,
+                    source="") -> "SoilBelief":
+        """Belief centred on physical values with 1-sigma ``std`` in estimation coordinates."""
+        mean = np.array([math.log(k_eq), n, c, phi_rad, math.log(K), c1, c2], dtype=float)
+        std = np.asarray(std, dtype=float)
+        corr = np.eye(_DIM) if corr is None else np.asarray(corr, dtype=float)
+        return cls(mean=mean, cov=corr * np.outer(std, std), width_m=width_m, n1=n1, source=source)
+
+
+@dataclass(frozen=True, eq=False)
+class WheelPrediction:
+    """Deterministic prediction of the rover wheel on one soil; arrays of the query shape.
+
+    ``slip_required`` is inf where DP_req is not reached up to slip 0.95. Margins are relative
+    (positive = inside the limit). ``binding`` is the index into :data:`LIMITS`.
+    """
+
+    slope_rad: Any
+    normal_load_n: Any
+    drawbar_required_n: Any
+    drawbar_available_n: Any
+    slip_required: Any
+    slip_operating: Any
+    sinkage_m: Any
+    torque_nm: Any
+    capacity_exceeded: Any
+    margin_slip: Any
+    margin_sinkage: Any
+    margin_torque: Any
+    margin_traction: Any
+
+    @property
+    def margins(self) -> np.ndarray:
+        """Relative margins stacked on the last axis, :data:`LIMITS` order."""
+        return np.stack([self.margin_slip, self.margin_sinkage, self.margin_torque], axis=-1)
+
+    @property
+    def margin(self):
+        """Smallest relative margin (the verdict's margin)."""
+        return np.min(self.margins, axis=-1)
+
+    @property
+    def binding(self):
+        """Index of the binding limit in :data:`LIMITS`."""
+        return np.argmin(self.margins, axis=-1)
+
+    @property
+    def go(self):
+        """True where every limit holds."""
+        return (self.margin >= 0.0) & ~np.asarray(self.capacity_exceeded)
+
+
+@dataclass(frozen=True, eq=False)
+class Assessment:
+    """Verdict for one soil belief at one slope, with its reasons and margins.
+
+    Attributes
+    ----------
+    verdict : Verdict
+    p_go : float
+    slope_rad : float
+    binding : str
+        Binding limit at the belief's mean (one of :data:`LIMITS`, or ``"capacity"``).
+    margins : dict
+        Relative margin per limit at the belief's mean.
+    margin_mean, margin_std : dict
+        Propagated (unscented) mean and 1-sigma of the traction, sinkage and torque margins
+        (traction as (DP_avail - DP_req) / W); empty for ``method="sampling"``.
+    prediction : WheelPrediction
+        At the belief's mean (scalars).
+    variance_shares : dict
+        Share of the binding margin's variance per uncertain input (the seven parameters and
+        ``width_exponent``), first order; empty for ``method="sampling"``.
+    reasons : tuple of str
+    method : str
+    """
+
+    verdict: Verdict
+    p_go: float
+    slope_rad: float
+    binding: str
+    margins: dict
+    margin_mean: dict
+    margin_std: dict
+    prediction: WheelPrediction
+    variance_shares: dict
+    reasons: tuple
+    method: str
+
+    def as_dict(self) -> dict:
+        """JSON-friendly summary (slope in degrees, margins as fractions)."""
+        p = self.prediction
+        return {
+            "verdict": self.verdict.name, "p_go": float(self.p_go), "slope_deg": math.degrees(self.slope_rad),
+            "binding": self.binding, "margins": {k: float(v) for k, v in self.margins.items()},
+            "sinkage_mm": float(p.sinkage_m) * 1e3, "slip_required": float(p.slip_required),
+            "torque_nm": float(p.torque_nm), "reasons": list(self.reasons), "method": self.method,
+        }
+
+
+# --------------------------------------------------------------------------- physics core
+
+@lru_cache(maxsize=32)
+def _slip_grid(slip_limit: float) -> tuple[np.ndarray, int]:
+    inner = np.linspace(0.0, slip_limit, 9)
+    outer = np.linspace(slip_limit, 0.95, 4)[1:]
+    grid = np.concatenate([inner, outer])
+    grid.flags.writeable = False
+    return grid, 8
+
+
+def _performance(soil, rover: RoverConfig, slope, nodes: int) -> WheelPrediction:
+    """Wheel performance on ``soil`` (fields of shape Bs + (1,)) at ``slope`` (shape Bt)."""
+    from terramech import Soil, solve_load
+
+    if not isinstance(soil, Soil):
+        raise PlannerError(f"soil must be a terramech.Soil, got {type(soil).__name__}")
+    grid, i_lim = _slip_grid(rover.slip_limit)
+    W = rover.wheel_load_n
+    slope = np.asarray(slope, dtype=float)
+    load = (W * np.cos(slope))[..., None]
+    sol = solve_load(load_n=load, slip=grid, soil=soil, wheel=rover.wheel(), nodes=nodes, rtol=1e-9)
+    dp = np.asarray(sol.drawbar_pull_n, dtype=float)
+    torque = np.asarray(sol.torque_nm, dtype=float)
+    z = np.asarray(sol.sinkage_m, dtype=float)
+    capacity = np.asarray(sol.status) == "exceeds_capacity"
+    shape = dp.shape[:-1]
+    nw, nd = rover.n_wheels, rover.n_driven_wheels
+    need_total = nw * W * (np.sin(slope) + rover.drawbar_pull_margin_frac)
+    towed = (nw - nd) * np.minimum(dp[..., 0], 0.0)  # towed wheels' resistance (DP at s = 0 <= 0)
+    req = np.broadcast_to((need_total - towed) / nd, shape)
+    above = dp >= req[..., None]
+    found = above.any(axis=-1)
+    i1 = np.argmax(above, axis=-1)
+    i0 = np.maximum(i1 - 1, 0)
+
+    def at(a, i):
+        return np.take_along_axis(a, i[..., None], axis=-1)[..., 0]
+
+    d0, d1 = at(dp, i0), at(dp, i1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(i1 > 0, np.clip((req - d0) / (d1 - d0), 0.0, 1.0), 0.0)
+    s_req = np.where(found, grid[i0] + frac * (grid[i1] - grid[i0]), np.inf)
+    inside = found & (i1 <= i_lim)
+    lim = np.full(shape, i_lim)
+
+    def operating(a):
+        return np.where(inside, at(a, i0) + frac * (at(a, i1) - at(a, i0)), at(a, lim))
+
+    z_op, t_op = operating(z), operating(torque)
+    cap = np.where(inside, at(capacity, i1) | at(capacity, i0), at(capacity, lim))
+    z_op = np.where(cap, rover.wheel_radius_m, z_op)
+    s_op = np.where(inside, s_req, rover.slip_limit)
+    dp_avail = np.max(dp[..., :i_lim + 1], axis=-1)
+    return WheelPrediction(
+        slope_rad=np.broadcast_to(slope, shape), normal_load_n=np.broadcast_to(load[..., 0], shape),
+        drawbar_required_n=req, drawbar_available_n=dp_avail, slip_required=s_req, slip_operating=s_op,
+        sinkage_m=z_op, torque_nm=t_op, capacity_exceeded=cap,
+        margin_slip=1.0 - np.minimum(s_req, 1.0) / rover.slip_limit,
+        margin_sinkage=1.0 - z_op / rover.sinkage_limit_m,
+        margin_torque=1.0 - t_op / rover.torque_limit_nm,
+        margin_traction=(dp_avail - req) / W,
+    )
+
+
+def _soil_from_coords(x: np.ndarray, n1, ln_ratio: float):
+    """Bekker soils (kc = 0, kphi = k_eq at the rover width) from coordinates x (..., 7 or 8).
+
+    Fields get a trailing axis for the slip grid. Values are clipped to the estimator's box.
+    """
+    from terramech import Soil
+
+    x = np.asarray(x, dtype=float)
+    t = np.clip(x[..., :_DIM], _LOWER, _UPPER)
+    ln_k = t[..., 0] + (x[..., _DIM] * ln_ratio if x.shape[-1] > _DIM else 0.0)
+    c1, c2 = t[..., 5], t[..., 6]
+    total = c1 + c2
+    scale = np.where(total > _C1_PLUS_C2_MAX, _C1_PLUS_C2_MAX / np.maximum(total, 1e-300), 1.0)
+    n = t[..., 1]
+    n1 = np.broadcast_to(np.asarray(n1, dtype=float), n.shape)
+    n1 = np.clip(n1, -n + 0.05, 2.95 - n)
+
+    def e(v):
+        return np.asarray(v, dtype=float)[..., None]
+
+    return Soil(form="bekker", kc=e(np.zeros_like(ln_k)), kphi=e(np.exp(ln_k)), n0=e(n), n1=e(n1), c=e(t[..., 2]),
+                phi_rad=e(t[..., 3]), K=e(np.exp(t[..., 4])), c1=e(c1 * scale), c2=e(c2 * scale))
+
+
+def _expand_soil(soil):
+    """A copy of a (possibly batched) Soil whose array fields carry a trailing axis."""
+    from terramech import Soil
+
+    moduli = ("kc", "kphi") if soil.form == "bekker" else ("k1", "k2")
+    kw = {k: np.asarray(getattr(soil, k))[..., None] for k in (*moduli, "n0", "n1", "c", "phi_rad", "K", "c1", "c2")}
+    return Soil(form=soil.form, name=soil.name, citation=soil.citation, **kw)
+
+
+@lru_cache(maxsize=1)
+def _normal_draws() -> np.ndarray:
+    from scipy.stats import qmc
+
+    u = qmc.Sobol(d=len(LIMITS), scramble=True, seed=20240501).random(_N_DRAWS)
+    z = ndtri(np.clip(u, 1e-12, 1.0 - 1e-12))
+    z.flags.writeable = False
+    return z
+
+
+def _gaussian_all_positive(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """P(all components > 0) for Gaussians N(mean, cov), mean (..., m), cov (..., m, m)."""
+    m = mean.shape[-1]
+    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2)) + np.eye(m) * _MARGIN_STD_FLOOR**2
+    L = np.linalg.cholesky(cov)
+    Z = _normal_draws()
+    flat_mean = mean.reshape(-1, m)
+    flat_L = L.reshape(-1, m, m)
+    out = np.empty(flat_mean.shape[0])
+    chunk = max(1, 2_000_000 // (Z.shape[0] * m))
+    for start in range(0, flat_mean.shape[0], chunk):
+        sl = slice(start, start + chunk)
+        g = flat_mean[sl, None, :] + np.einsum("bij,kj->bki", flat_L[sl], Z)
+        out[sl] = np.mean(np.all(g > 0.0, axis=-1), axis=-1)
+    return out.reshape(mean.shape[:-1])
+
+
+# --------------------------------------------------------------------------- model
+
+class PassabilityModel:
+    """Go / no-go model of one rover; see the module docstring.
+
+    Parameters
+    ----------
+    rover : RoverConfig
+    thresholds : Thresholds
+    width_transfer : WidthTransfer
+        Prior of the k_eq width exponent (used when the probe and rover widths differ).
+    method : {"unscented", "sampling"}
+    n_samples, seed : int
+        Draws and seed of ``method="sampling"``.
+    kappa : float
+        Unscented spread: sigma points at +-sqrt(d + kappa) sigma, centre weight kappa / (d + kappa).
+    nodes : int
+        Gauss-Legendre nodes per contact region of the terramech model (8: about 1e-5 of the forces).
+    """
+
+    def __init__(self, rover: RoverConfig, *, thresholds: Thresholds = Thresholds(),
+                 width_transfer: WidthTransfer = WidthTransfer(), method: str = "unscented",
+                 n_samples: int = 1024, seed: int = 0, kappa: float = 1.0, nodes: int = 8):
+        if not isinstance(rover, RoverConfig):
+            raise PlannerError(f"rover must be a planner RoverConfig, got {type(rover).__name__}")
+        if method not in ("unscented", "sampling"):
+            raise PlannerError(f"method = {method!r} is not one of ['sampling', 'unscented']")
+        if not isinstance(n_samples, (int, np.integer)) or n_samples < 16:
+            raise PlannerError(f"n_samples = {n_samples!r} must be an integer >= 16")
+        if not (math.isfinite(kappa) and kappa > 0.0):
+            raise PlannerError(f"kappa = {kappa!r} must be positive")
+        if not isinstance(thresholds, Thresholds):
+            raise PlannerError(f"thresholds must be a planner Thresholds, got {type(thresholds).__name__}")
+        self.rover = rover
+        self.thresholds = thresholds
+        self.width_transfer = width_transfer
+        self.method = method
+        self.n_samples = int(n_samples)
+        self.seed = int(seed)
+        self.kappa = float(kappa)
+        self.nodes = int(nodes)
+
+    # ----------------------------------------------------------------- inputs
+    @staticmethod
+    def check_slope(slope_rad, name: str = "slope_rad") -> np.ndarray:
+        """Slope as an array, checked: finite, in [0, 60] deg (the uphill inclination magnitude)."""
+        try:
+            s = np.asarray(slope_rad, dtype=float)
+        except (TypeError, ValueError):
+            raise PlannerError(f"{name} must be a number or an array of numbers, got {slope_rad!r}") from None
+        if not np.all(np.isfinite(s)):
+            raise PlannerError(f"{name} has NaN or infinite values")
+        if np.any(s < 0.0) or np.any(s > math.radians(60.0)):
+            raise PlannerError(f"{name} must be in [0, {math.radians(60.0):.4f}] rad (0-60 deg, the inclination "
+                               f"magnitude along the travel direction), got {float(s.min()):.4g} .. {float(s.max()):.4g}")
+        return s
+
+    def ln_width_ratio(self, probe_width_m: float) -> float:
+        """ln(b_rover / b_probe): the weight of the width exponent (0 for equal widths)."""
+        ratio = self.rover.wheel_width_m / probe_width_m
+        return 0.0 if abs(ratio - 1.0) < 1e-12 else math.log(ratio)
+
+    def _augmented(self, belief: SoilBelief) -> tuple[np.ndarray, np.ndarray, float]:
+        ln_ratio = self.ln_width_ratio(belief.width_m)
+        if ln_ratio == 0.0:
+            return belief.mean.copy(), belief.cov.copy(), 0.0
+        mean = np.append(belief.mean, self.width_transfer.exponent_mean)
+        cov = np.zeros((_DIM + 1, _DIM + 1))
+        cov[:_DIM, :_DIM] = belief.cov
+        cov[_DIM, _DIM] = self.width_transfer.exponent_std**2
+        return mean, cov, ln_ratio
+
+    # ----------------------------------------------------------------- deterministic
+    def predict(self, soil, slope_rad=0.0) -> WheelPrediction:
+        """Rover-wheel prediction on a known :class:`terramech.Soil` (its own width law; truth)."""
+        return _performance(_expand_soil(soil), self.rover, self.check_slope(slope_rad), self.nodes)
+
+    def predict_mean(self, belief, slope_rad=0.0) -> WheelPrediction:
+        """Prediction at a belief's mean (k_eq carried to the rover width with the mean exponent)."""
+        belief = SoilBelief.from_estimate(belief)
+        mean, _, ln_ratio = self._augmented(belief)
+        soil = _soil_from_coords(mean, belief.n1, ln_ratio)
+        return _performance(soil, self.rover, self.check_slope(slope_rad), self.nodes)
+
+    # ----------------------------------------------------------------- propagation
+    def _unscented(self, means: np.ndarray, covs: np.ndarray, n1: np.ndarray, ln_ratio: float, slopes: np.ndarray):
+        """Sigma-point margins. means (U, d), covs (U, d, d), slopes (NB,).
+
+        Returns (margin_mean (U, NB, 3), margin_cov (U, NB, 3, 3), g (U, P, NB, 3), offsets (U, P, d), w).
+        """
+        U, d = means.shape
+        L = np.linalg.cholesky(covs)  # (U, d, d)
+        spread = math.sqrt(d + self.kappa)
+        offsets = np.concatenate([np.zeros((U, 1, d)), spread * np.swapaxes(L, 1, 2),
+                                  -spread * np.swapaxes(L, 1, 2)], axis=1)  # (U, 2d+1, d)
+        w = np.full(2 * d + 1, 0.5 / (d + self.kappa))
+        w[0] = self.kappa / (d + self.kappa)
+        points = means[:, None, :] + offsets
+        soil = _soil_from_coords(points[:, :, None, :], n1[:, None, None], ln_ratio)  # fields (U, P, 1, 1)
+        pred = _performance(soil, self.rover, slopes, self.nodes)  # (U, P, NB)
+        g = np.stack([pred.margin_traction, pred.margin_sinkage, pred.margin_torque], axis=-1)
+        mu = np.einsum("p,upbm->ubm", w, g)
+        dev = g - mu[:, None]
+        cov = np.einsum("p,upbi,upbj->ubij", w, dev, dev)
+        return mu, cov, g, offsets, w
+
+    def _beliefs(self, beliefs: Sequence[SoilBelief]):
+        if len(beliefs) == 0:
+            raise PlannerError("beliefs is empty")
+        widths = {b.width_m for b in beliefs}
+        if len(widths) > 1:
+            raise PlannerError(f"beliefs mix probe widths {sorted(widths)}: give one probe width per call")
+        aug = [self._augmented(b) for b in beliefs]
+        return (np.stack([a[0] for a in aug]), np.stack([a[1] for a in aug]), aug[0][2],
+                np.array([b.n1 for b in beliefs]))
+
+    def p_go_table(self, beliefs: Sequence[SoilBelief], slopes_rad, *, chunk: int = 16) -> np.ndarray:
+        """P(go) of many beliefs (one probe width) at many slopes, shape (len(beliefs), len(slopes))."""
+        slopes = np.atleast_1d(self.check_slope(slopes_rad, "slopes_rad")).ravel()
+        beliefs = [SoilBelief.from_estimate(b) for b in beliefs]
+        if self.method == "sampling":
+            return np.stack([self._sample_p(b, slopes) for b in beliefs])
+        means, covs, ln_ratio, n1 = self._beliefs(beliefs)
+        out = np.empty((len(beliefs), slopes.size))
+        for start in range(0, len(beliefs), chunk):
+            sl = slice(start, start + chunk)
+            mu, cov, *_ = self._unscented(means[sl], covs[sl], n1[sl], ln_ratio, slopes)
+            out[sl] = _gaussian_all_positive(mu, cov)
+        return out
+
+    def _sample_p(self, belief: SoilBelief, slopes: np.ndarray) -> np.ndarray:
+        mean, cov, ln_ratio = self._augmented(belief)
+        rng = np.random.default_rng(self.seed)
+        x = rng.multivariate_normal(mean, cov, size=self.n_samples, method="cholesky")
+        soil = _soil_from_coords(x[:, None, :], belief.n1, ln_ratio)
+        pred = _performance(soil, self.rover, slopes, self.nodes)
+        return np.mean(pred.go, axis=0)
+
+    def p_go(self, estimate, slope_rad=0.0) -> np.ndarray:
+        """P(go) of one estimate at one or many slopes (shape of ``slope_rad``)."""
+        s = self.check_slope(slope_rad)
+        p = self.p_go_table([SoilBelief.from_estimate(estimate)], s.ravel())[0]
+        return p.reshape(s.shape)[()]
+
+    def assess(self, estimate, slope_rad: float = 0.0) -> Assessment:
+        """Verdict, P(go), margins and reasons for one estimate at one slope.
+
+        ``estimate``: a :class:`terramech.estimate.SoilEstimate` or a :class:`SoilBelief`.
+        """
+        belief = SoilBelief.from_estimate(estimate)
+        slope = self.check_slope(slope_rad)
+        if slope.ndim:
+            raise PlannerError("slope_rad must be a scalar for assess(); use p_go() for many slopes")
+        slope = float(slope)
+        nominal = self.predict_mean(belief, slope)
+        margins = {name: float(v) for name, v in zip(LIMITS, nominal.margins)}
+        binding = "capacity" if bool(nominal.capacity_exceeded) else LIMITS[int(nominal.binding)]
+        margin_mean: dict = {}
+        margin_std: dict = {}
+        shares: dict = {}
+        if self.method == "unscented":
+            mean, cov, ln_ratio = self._augmented(belief)
+            mu, mcov, g, offsets, w = self._unscented(mean[None], cov[None], np.array([belief.n1]), ln_ratio,
+                                                      np.array([slope]))
+            p = float(_gaussian_all_positive(mu, mcov)[0, 0])
+            names = ("traction", "sinkage", "torque")
+            sd = np.sqrt(np.clip(np.diag(mcov[0, 0]), 0.0, None))
+            margin_mean = {k: float(v) for k, v in zip(names, mu[0, 0])}
+            margin_std = {k: float(v) for k, v in zip(names, sd)}
+            shares = self._variance_shares(g[0, :, 0], offsets[0], w, cov, mu[0, 0], sd)
+        else:
+            p = float(self._sample_p(belief, np.array([slope]))[0])
+        verdict = Verdict(int(verdict_codes(p, self.thresholds)))
+        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares)
+        return Assessment(verdict=verdict, p_go=p, slope_rad=slope, binding=binding, margins=margins,
+                          margin_mean=margin_mean, margin_std=margin_std, prediction=nominal,
+                          variance_shares=shares, reasons=reasons, method=self.method)
+
+    @staticmethod
+    def _variance_shares(g, offsets, w, cov, mu, sd) -> dict:
+        """First-order share of the riskiest margin's variance per input (statistical linearisation)."""
+        d = offsets.shape[1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(sd > 0, mu / sd, np.inf)
+        k = int(np.argmin(z))
+        dev = g[:, k] - np.dot(w, g[:, k])
+        cross = np.einsum("p,p,pi->i", w, dev, offsets)  # E[(g - mu)(x - m)]
+        jac = np.linalg.solve(cov, cross)
+        contrib = jac**2 * np.diag(cov)
+        total = float(contrib.sum())
+        names = list(PARAMETER_NAMES) + (["width_exponent"] if d > _DIM else [])
+        if total <= 0.0:
+            return {n: 0.0 for n in names}
+        return {n: float(c / total) for n, c in zip(names, contrib)}
+
+    def _reasons(self, verdict, p, nominal, margins, binding, belief, shares) -> tuple:
+        r = self.rover
+        t = self.thresholds
+        rule = {Verdict.GO: f">= {t.go:g}", Verdict.NO_GO: f"<= {t.no_go:g}"}.get(verdict, f"between {t.no_go:g} and {t.go:g}")
+        out = [f"{verdict.name}: P(go) = {p:.3f} {rule}"]
+        s_req = float(nominal.slip_required)
+        slip_txt = f"{s_req:.3f}" if math.isfinite(s_req) else "> 0.95 (drawbar pull not reached)"
+        out.append(f"slip needed {slip_txt} (limit {r.slip_limit:g}), margin {margins['slip']:+.0%}; "
+                   f"drawbar pull needed {float(nominal.drawbar_required_n):.1f} N per driven wheel")
+        out.append(f"sinkage {float(nominal.sinkage_m) * 1e3:.1f} mm (limit {r.sinkage_limit_m * 1e3:.1f} mm), "
+                   f"margin {margins['sinkage']:+.0%}")
+        out.append(f"torque {float(nominal.torque_nm):.2f} N m (limit {r.torque_limit_nm:g} N m), "
+                   f"margin {margins['torque']:+.0%}")
+        if binding == "capacity":
+            out.append("the soil cannot carry the wheel load before the sinkage reaches the wheel radius")
+        else:
+            out.append(f"binding limit: {binding}")
+        ln_ratio = self.ln_width_ratio(belief.width_m)
+        if ln_ratio != 0.0:
+            out.append(f"k_eq carried from the probe width {belief.width_m * 1e3:.1f} mm to the rover width "
+                       f"{r.wheel_width_m * 1e3:.1f} mm: ln k_eq std +{abs(ln_ratio) * self.width_transfer.exponent_std:.2f}")
+        if shares:
+            top = sorted(shares.items(), key=lambda kv: -kv[1])[:2]
+            out.append("margin uncertainty mostly from " + ", ".join(f"{k} ({v:.0%})" for k, v in top))
+        if belief.identifiable is not None and not all(belief.identifiable):
+            weak = [n for n, ok in zip(PARAMETER_NAMES, belief.identifiable) if not ok]
+            out.append("not identified by the estimator: " + ", ".join(weak))
+        return tuple(out)
+
+
+def assess(estimate, rover: RoverConfig, slope_rad: float = 0.0, **kwargs) -> Assessment:
+    """Shorthand for ``PassabilityModel(rover, **kwargs).assess(estimate, slope_rad)``."""
+    return PassabilityModel(rover, **kwargs).assess(estimate, slope_rad)

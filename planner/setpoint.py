@@ -1,0 +1,437 @@
+"""The limb's constant-force setpoint (baseline, safety, excitation) and a force-tracking controller.
+
+Baseline rule (contact pressure matched)
+----------------------------------------
+The seed paper presses the probe with the load the rover's wheel applies. With a different
+probe wheel the load is scaled so the probe sees the rover's contact pressure at the rover's
+sinkage: a rigid wheel's contact length is sqrt(2 R z) and Bekker's W = b k sqrt(2R) z^(n + 1/2)
+(3 - n) / 3, so equal sinkage and equal mean pressure W / (b sqrt(2 R z)) need W ~ b sqrt(R)::
+
+    W_probe = W_rover (b_probe / b_rover) sqrt(R_probe / R_rover)
+
+(exact for width-independent k_eq; a cohesive share changes k_eq with the width, which the
+passability model carries as its width-exponent uncertainty). For the seed probe (R 80 mm,
+b 53.3 mm) and the reference rover (R 125 mm, b 160 mm, 170 N) this is 45.3 N.
+
+Safety (in this order, each step keeps the command inside [force_min_n, force_max_n])
+-------------------------------------------------------------------------------------
+1. Sinkage guard: above ``guard_start_frac`` of the probe's sinkage limit the target falls
+   linearly to ``force_min_n`` at the limit; a NaN sinkage (vision failed) allows no increase.
+2. Clip to [force_min_n, force_max_n]; force_min_n > 0 keeps the wheel in contact (never a
+   lift-off command).
+3. Rate limits: rise at most ``rate_up_n_per_s``, fall at most ``rate_down_n_per_s``. Because
+   the previous command and the clipped target both lie in the band, so does every step.
+
+Excitation (aimed at the go/no-go answer)
+-----------------------------------------
+Load steps of +-``step_fraction`` (30 %) around the baseline, ``dwell_s`` each, starting upward,
+run only while the go/no-go answer is open and load steps can close it:
+
+* with a passability :class:`~planner.passability.Assessment`: only while the verdict is
+  UNKNOWN and a parameter that load changes separate (k_eq, n: pressure-sinkage; c, phi: shear
+  at different normal stress) is unresolved and carries at least ``min_share`` of the binding
+  margin's variance. If the verdict is decided, or the open margin hangs on K, c1, c2 (slip
+  steps resolve those) or on the width exponent (only a second probe width does), the probe
+  holds the baseline and the reason says what would help;
+* without one: while any of k_eq, n, c, phi is unresolved (``identifiable`` False or
+  ``std_ratio`` >= ``resolve_ratio``).
+
+Force controller
+----------------
+:class:`ForceMPC`: a condensed QP (horizon 20, casadi ``conic`` with qpOASES, about 0.3 ms a
+step here; ``solver="qrqp"`` about 0.9 ms) on the linearised
+contact force F_{k+1} = F_k + k_eff dt v_k (v the limb's downward speed, k_eff = dW/dz the
+soil's contact stiffness), tracking the setpoint with speed and acceleration limits and soft
+force bounds [force_min_n, force_max_n]. :class:`AdmittanceController` is the light fallback
+(first-order force closing under the same limits); the MPC uses it when the QP fails.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import PlannerError
+from .passability import PARAMETER_NAMES, Assessment, Verdict
+from .rover import RoverConfig
+
+__all__ = [
+    "SetpointConfig",
+    "SetpointCommand",
+    "ForceSetpoint",
+    "baseline_load",
+    "ControllerLimits",
+    "AdmittanceController",
+    "ForceMPC",
+    "simulate_force_tracking",
+]
+
+#: Parameters that load steps separate (the rest need slip steps or a second width).
+LOAD_RESOLVABLE = ("k_eq", "n", "c", "phi")
+
+
+def _positive(where: str, key: str, value, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise PlannerError(f"{where}.{key} = {value!r} must be a number")
+    v = float(value)
+    if not math.isfinite(v) or (v < 0.0 if allow_zero else v <= 0.0):
+        raise PlannerError(f"{where}.{key} = {value!r} must be {'non-negative' if allow_zero else 'positive'} and finite")
+    return v
+
+
+def baseline_load(rover: RoverConfig, probe_radius_m: float, probe_width_m: float) -> float:
+    """Probe load with the rover wheel's contact pressure at equal sinkage (module docstring), N."""
+    if not isinstance(rover, RoverConfig):
+        raise PlannerError(f"rover must be a RoverConfig, got {type(rover).__name__}")
+    rp = _positive("probe", "radius_m", probe_radius_m)
+    bp = _positive("probe", "width_m", probe_width_m)
+    return rover.wheel_load_n * (bp / rover.wheel_width_m) * math.sqrt(rp / rover.wheel_radius_m)
+
+
+@dataclass(frozen=True)
+class SetpointConfig:
+    """Limits and excitation of the probe's force setpoint (SI)."""
+
+    force_min_n: float = 5.0
+    force_max_n: float = 120.0
+    rate_up_n_per_s: float = 20.0
+    rate_down_n_per_s: float = 60.0
+    probe_sinkage_limit_m: float = 0.03
+    guard_start_frac: float = 0.7
+    step_fraction: float = 0.3
+    dwell_s: float = 3.0
+    resolve_ratio: float = 0.5
+    min_share: float = 0.15
+
+    def __post_init__(self) -> None:
+        w = "SetpointConfig"
+        for key in ("force_min_n", "force_max_n", "rate_up_n_per_s", "rate_down_n_per_s", "probe_sinkage_limit_m",
+                    "dwell_s", "resolve_ratio"):
+            object.__setattr__(self, key, _positive(w, key, getattr(self, key)))
+        for key in ("guard_start_frac", "step_fraction", "min_share"):
+            v = _positive(w, key, getattr(self, key), allow_zero=True)
+            if v >= 1.0:
+                raise PlannerError(f"{w}.{key} = {v!r} must be < 1")
+            object.__setattr__(self, key, v)
+        if self.force_max_n <= self.force_min_n:
+            raise PlannerError(f"{w}.force_max_n = {self.force_max_n} must exceed force_min_n = {self.force_min_n}")
+
+
+@dataclass(frozen=True)
+class SetpointCommand:
+    """One setpoint: ``force_n`` is what the limb controller tracks."""
+
+    t_s: float
+    force_n: float
+    target_n: float
+    baseline_n: float
+    mode: str  # "baseline" | "excite_up" | "excite_down" | "sinkage_guard" | "sinkage_unknown"
+    reason: str
+
+
+class ForceSetpoint:
+    """Stateful setpoint generator; call :meth:`update` once per control period.
+
+    Parameters
+    ----------
+    baseline_n : float
+        Baseline load (:func:`baseline_load`), clipped into the force band.
+    config : SetpointConfig
+    """
+
+    def __init__(self, baseline_n: float, config: SetpointConfig = SetpointConfig()):
+        if not isinstance(config, SetpointConfig):
+            raise PlannerError(f"config must be a SetpointConfig, got {type(config).__name__}")
+        self.config = config
+        self.baseline_n = min(max(_positive("ForceSetpoint", "baseline_n", baseline_n), config.force_min_n),
+                              config.force_max_n)
+        self.reset()
+
+    @classmethod
+    def for_rover(cls, rover: RoverConfig, probe_radius_m: float, probe_width_m: float,
+                  config: SetpointConfig = SetpointConfig()) -> "ForceSetpoint":
+        return cls(baseline_load(rover, probe_radius_m, probe_width_m), config)
+
+    def reset(self) -> None:
+        self._force = self.config.force_min_n  # the limb comes down onto the soil from light contact
+        self._t: float | None = None
+        self._excite_t0: float | None = None
+
+    @property
+    def force_n(self) -> float:
+        return self._force
+
+    # ----------------------------------------------------------------- excitation decision
+    def excitation_needed(self, estimate: Any = None, assessment: Assessment | None = None) -> tuple[bool, str]:
+        """Whether load steps help now, and why (see the module docstring)."""
+        cfg = self.config
+        if estimate is None:
+            return False, "no soil estimate yet: baseline"
+        ident = getattr(estimate, "identifiable", None)
+        ratio = getattr(estimate, "std_ratio", None)
+        names = tuple(getattr(estimate, "names", PARAMETER_NAMES))
+        unresolved = set()
+        for i, name in enumerate(names):
+            bad = ident is not None and not bool(np.asarray(ident)[i])
+            if ratio is not None:
+                r = float(np.asarray(ratio, dtype=float)[i])
+                bad = bad or not math.isfinite(r) or r >= cfg.resolve_ratio
+            if bad:
+                unresolved.add(name)
+        load_open = [n for n in LOAD_RESOLVABLE if n in unresolved]
+        if assessment is not None:
+            if assessment.verdict != Verdict.UNKNOWN:
+                return False, f"verdict {assessment.verdict.name} is decided (P(go) {assessment.p_go:.3f}): baseline"
+            shares = assessment.variance_shares or {}
+            useful = [n for n in load_open if shares.get(n, 0.0) >= cfg.min_share]
+            if useful:
+                return True, "verdict UNKNOWN and its margin hangs on unresolved " + ", ".join(useful) + ": load steps"
+            top = max(shares.items(), key=lambda kv: kv[1])[0] if shares else "?"
+            hint = {"width_exponent": "a probe run at a second width", "K": "slip steps", "c1": "slip steps",
+                    "c2": "slip steps"}.get(top, "more samples")
+            return False, f"verdict UNKNOWN but load steps would not resolve it (dominant: {top}); needs {hint}"
+        if load_open:
+            return True, "unresolved " + ", ".join(load_open) + ": load steps"
+        return False, "k_eq, n, c, phi resolved: baseline"
+
+    # ----------------------------------------------------------------- update
+    def update(self, t_s: float, *, probe_sinkage_m: float, estimate: Any = None,
+               assessment: Assessment | None = None) -> SetpointCommand:
+        """Next setpoint at time ``t_s`` from the measured probe sinkage and the latest estimate.
+
+        Never raises on stream values: a NaN sinkage holds the force (no increase) and a time
+        that is NaN or goes backwards is treated as no time passing.
+        """
+        cfg = self.config
+        try:
+            t = float(t_s)
+        except (TypeError, ValueError):
+            t = math.nan
+        if self._t is None or not math.isfinite(t):
+            dt = 0.0
+        else:
+            dt = max(t - self._t, 0.0)
+        if math.isfinite(t) and (self._t is None or t >= self._t):
+            self._t = t
+        excite, reason = self.excitation_needed(estimate, assessment)
+        target = self.baseline_n
+        mode = "baseline"
+        if excite:
+            if self._excite_t0 is None:
+                self._excite_t0 = self._t if self._t is not None else 0.0
+            phase = int(((self._t or 0.0) - self._excite_t0) // cfg.dwell_s) % 2
+            sign = 1.0 if phase == 0 else -1.0
+            target = self.baseline_n * (1.0 + sign * cfg.step_fraction)
+            mode = "excite_up" if sign > 0 else "excite_down"
+        else:
+            self._excite_t0 = None
+        try:
+            z = float(probe_sinkage_m)
+        except (TypeError, ValueError):
+            z = math.nan
+        if not math.isfinite(z):
+            target = min(target, self._force)
+            mode, reason = "sinkage_unknown", "probe sinkage not measured: no load increase"
+        else:
+            z_lim = cfg.probe_sinkage_limit_m
+            z0 = cfg.guard_start_frac * z_lim
+            if z > z0:
+                share = min(max((z_lim - z) / max(z_lim - z0, 1e-12), 0.0), 1.0)
+                guarded = cfg.force_min_n + (target - cfg.force_min_n) * share
+                if guarded < target:
+                    target = guarded
+                    mode = "sinkage_guard"
+                    reason = f"probe sinkage {z * 1e3:.1f} mm near its limit {z_lim * 1e3:.1f} mm: load reduced"
+        target = min(max(target, cfg.force_min_n), cfg.force_max_n)
+        step = min(max(target - self._force, -cfg.rate_down_n_per_s * dt), cfg.rate_up_n_per_s * dt)
+        force = min(max(self._force + step, cfg.force_min_n), cfg.force_max_n)
+        self._force = force
+        return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
+                               reason=reason)
+
+
+# --------------------------------------------------------------------------- force controllers
+
+@dataclass(frozen=True)
+class ControllerLimits:
+    """Limb limits shared by the controllers (SI; v is the downward speed of the probe axle)."""
+
+    dt_s: float = 0.01
+    speed_max_m_per_s: float = 0.02
+    accel_max_m_per_s2: float = 0.5
+    force_min_n: float = 5.0
+    force_max_n: float = 120.0
+
+    def __post_init__(self) -> None:
+        for key in ("dt_s", "speed_max_m_per_s", "accel_max_m_per_s2", "force_min_n", "force_max_n"):
+            object.__setattr__(self, key, _positive("ControllerLimits", key, getattr(self, key)))
+        if self.force_max_n <= self.force_min_n:
+            raise PlannerError("ControllerLimits.force_max_n must exceed force_min_n")
+
+
+def _check_step(force_n, force_ref_n, stiffness_n_per_m):
+    f, r, k = (float(v) for v in (force_n, force_ref_n, stiffness_n_per_m))
+    if not math.isfinite(r):
+        raise PlannerError(f"force_ref_n = {force_ref_n!r} must be finite")
+    if not (math.isfinite(k) and k > 0.0):
+        raise PlannerError(f"stiffness_n_per_m = {stiffness_n_per_m!r} must be positive and finite")
+    return f, r, k
+
+
+class AdmittanceController:
+    """v = (F_ref - F) / (k_eff tau), then acceleration and speed limits (N, m/s)."""
+
+    def __init__(self, limits: ControllerLimits = ControllerLimits(), *, tau_s: float = 0.1):
+        self.limits = limits
+        self.tau_s = _positive("AdmittanceController", "tau_s", tau_s)
+        self.v = 0.0
+
+    def reset(self) -> None:
+        self.v = 0.0
+
+    def step(self, force_n: float, force_ref_n: float, stiffness_n_per_m: float) -> float:
+        """Downward speed command; a NaN force measurement commands a stop (decelerating)."""
+        f, r, k = _check_step(force_n, force_ref_n, stiffness_n_per_m)
+        lim = self.limits
+        r = min(max(r, lim.force_min_n), lim.force_max_n)
+        desired = 0.0 if not math.isfinite(f) else (r - f) / (k * self.tau_s)
+        dv = lim.accel_max_m_per_s2 * lim.dt_s
+        v = min(max(desired, self.v - dv, -lim.speed_max_m_per_s), self.v + dv, lim.speed_max_m_per_s)
+        self.v = v
+        return v
+
+
+class ForceMPC:
+    """Force-tracking MPC on the linearised contact force (module docstring), casadi qrqp.
+
+    ``step`` returns the downward speed for this period; ``last_solve_ms`` and ``failures`` report
+    the QP's cost and any fallbacks to the admittance law.
+    """
+
+    def __init__(self, limits: ControllerLimits = ControllerLimits(), *, horizon: int = 20, q: float = 1.0,
+                 r: float = 1e-4, r_delta: float = 1e-2, slack_weight: float = 1e4, solver: str = "qpoases"):
+        import casadi
+
+        if not isinstance(horizon, int) or not 2 <= horizon <= 200:
+            raise PlannerError(f"horizon = {horizon!r} must be an integer in [2, 200]")
+        self.limits = limits
+        self.N = horizon
+        self.q, self.r, self.r_delta, self.rho = q, r, r_delta, slack_weight
+        N = horizon
+        self._tri = np.tril(np.ones((N, N)))
+        D = np.eye(N) - np.eye(N, k=-1)
+        self._D = D
+        n = N + 1  # speeds and one slack
+        a_rows = 2 * N + N  # force lower / upper, speed increments
+        H_sp = casadi.Sparsity.dense(n, n)
+        A_sp = casadi.Sparsity.dense(a_rows, n)
+        if solver == "qpoases":
+            opts = {"printLevel": "none", "error_on_fail": False}
+        elif solver == "qrqp":
+            opts = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+        else:
+            raise PlannerError(f"solver = {solver!r} is not one of ['qpoases', 'qrqp']")
+        self.solver_name = solver
+        self._solver = casadi.conic("force_mpc", solver, {"h": H_sp, "a": A_sp}, opts)
+        self._fallback = AdmittanceController(limits)
+        self.v = 0.0
+        self.last_solve_ms = math.nan
+        self.failures = 0
+        self._x0 = np.zeros(n)
+
+    def reset(self) -> None:
+        self.v = 0.0
+        self._fallback.reset()
+        self._x0[:] = 0.0
+
+    def step(self, force_n: float, force_ref_n: float, stiffness_n_per_m: float) -> float:
+        f, r, k = _check_step(force_n, force_ref_n, stiffness_n_per_m)
+        lim = self.limits
+        r = min(max(r, lim.force_min_n), lim.force_max_n)
+        if not math.isfinite(f):
+            self._fallback.v = self.v
+            self.v = self._fallback.step(math.nan, r, k)
+            return self.v
+        t0 = time.perf_counter()
+        N, dt = self.N, lim.dt_s
+        # Forces are scaled by the band width so the QP is O(1).
+        scale = lim.force_max_n - lim.force_min_n
+        S = (k * dt / scale) * self._tri  # F_k / scale = f0 + S v
+        f0 = f / scale
+        e = np.full(N, r / scale - f0)
+        vs = lim.speed_max_m_per_s
+        Sv = S * vs  # speeds scaled by speed_max
+        D = self._D
+        e1 = np.zeros(N)
+        e1[0] = self.v / vs
+        H = np.zeros((N + 1, N + 1))
+        H[:N, :N] = 2.0 * (self.q * Sv.T @ Sv + self.r * np.eye(N) + self.r_delta * D.T @ D)
+        H[N, N] = 2.0 * self.rho
+        g = np.zeros(N + 1)
+        g[:N] = -2.0 * (self.q * Sv.T @ e + self.r_delta * D.T @ e1)
+        g[N] = self.rho
+        A = np.zeros((3 * N, N + 1))
+        A[:N, :N] = Sv
+        A[:N, N] = 1.0  # f0 + S v + s >= f_min
+        A[N:2 * N, :N] = Sv
+        A[N:2 * N, N] = -1.0  # f0 + S v - s <= f_max
+        A[2 * N:, :N] = D
+        lo, hi = lim.force_min_n / scale - f0, lim.force_max_n / scale - f0
+        dv = lim.accel_max_m_per_s2 * dt / vs
+        lba = np.concatenate([np.full(N, lo), np.full(N, -np.inf), e1 - dv])
+        uba = np.concatenate([np.full(N, np.inf), np.full(N, hi), e1 + dv])
+        lbx = np.concatenate([np.full(N, -1.0), [0.0]])
+        ubx = np.concatenate([np.full(N, 1.0), [np.inf]])
+        sol = self._solver(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=self._x0)
+        ok = bool(self._solver.stats().get("success", False))
+        x = np.array(sol["x"]).ravel()
+        self.last_solve_ms = (time.perf_counter() - t0) * 1e3
+        if not ok or not np.all(np.isfinite(x)):
+            self.failures += 1
+            self._fallback.v = self.v
+            self.v = self._fallback.step(f, r, k)
+            return self.v
+        self._x0 = np.concatenate([x[1:N], x[N - 1:N], [0.0]])
+        v = float(np.clip(x[0] * vs, self.v - lim.accel_max_m_per_s2 * dt - 1e-12, self.v + lim.accel_max_m_per_s2 * dt + 1e-12))
+        self.v = float(np.clip(v, -vs, vs))
+        return self.v
+
+
+def simulate_force_tracking(controller, soil, wheel, force_ref_n: Callable[[float], float] | float, *,
+                            duration_s: float = 5.0, noise_n: float = 0.2, seed: int = 0,
+                            z0_m: float = 1e-4) -> dict:
+    """Quasi-static probe-on-soil loop: sinkage z follows the limb (rigid limb), F = W(z) (terramech).
+
+    The controller gets the noisy force and the model stiffness dW/dz at the current sinkage.
+    Returns arrays ``t_s``, ``force_n``, ``ref_n``, ``sinkage_m``, ``speed_m_per_s`` and the median /
+    max step time, ms.
+    """
+    from terramech import wheel_forces
+
+    rng = np.random.default_rng(seed)
+    lim = controller.limits
+    z_grid = np.linspace(1e-5, 0.6 * float(wheel.radius_m), 600)
+    w_grid = np.asarray(wheel_forces(sinkage_m=z_grid, slip=0.0, soil=soil, wheel=wheel).load_n, dtype=float)
+    k_grid = np.gradient(w_grid, z_grid)
+    ref = force_ref_n if callable(force_ref_n) else (lambda t, v=float(force_ref_n): v)
+    n = int(round(duration_s / lim.dt_s))
+    z = z0_m
+    out = {k: np.empty(n) for k in ("t_s", "force_n", "ref_n", "sinkage_m", "speed_m_per_s")}
+    times = np.empty(n)
+    for i in range(n):
+        t = i * lim.dt_s
+        f = float(np.interp(z, z_grid, w_grid))
+        k = max(float(np.interp(z, z_grid, k_grid)), 1.0)
+        f_meas = f + noise_n * rng.standard_normal()
+        t0 = time.perf_counter()
+        v = controller.step(f_meas, ref(t), k)
+        times[i] = (time.perf_counter() - t0) * 1e3
+        for key, val in (("t_s", t), ("force_n", f), ("ref_n", ref(t)), ("sinkage_m", z), ("speed_m_per_s", v)):
+            out[key][i] = val
+        z = min(max(z + v * lim.dt_s, 0.0), z_grid[-1])
+    out["step_ms_median"] = float(np.median(times))
+    out["step_ms_max"] = float(np.max(times))
+    return out
