@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/wheelsink demo --out out
+	$(BIN)/wheelsink simulate --out out
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -23,6 +23,7 @@ bench: $(STAMP)
 	$(BIN)/wheelsink bench terramech
 	$(BIN)/wheelsink bench estimate
 	$(BIN)/wheelsink bench planner
+	$(BIN)/wheelsink bench sim
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -77,7 +77,9 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
     n = 0
     for sample in samples:
         record = stream.push(sample)
-        est = estimator.push(record)
+        # the raw sample: the estimator has its own robust loss and gate, while the filter's gate
+        # also drops the frames of fast load changes, the informative ones
+        est = estimator.push(sample)
         n += 1
         if est is not last:
             history.append(est)

@@ -60,13 +60,26 @@ def _parser() -> argparse.ArgumentParser:
                        description="vision: speed (cold / tracking, one core) and accuracy of every "
                                    "method on generated frames; terramech: the wheel-soil model's speed; "
                                    "estimate: Kalman filter, window estimator and UKF step times; "
-                                   "planner: map queries per second and the force controller's step.")
-    b.add_argument("what", choices=["vision", "terramech", "estimate", "planner"], help="what to benchmark")
+                                   "planner: map queries per second and the force controller's step; "
+                                   "sim: the closed loop's real-time factor and its split.")
+    b.add_argument("what", choices=["vision", "terramech", "estimate", "planner", "sim"], help="what to benchmark")
     b.add_argument("--frames", type=int, default=40, help="frames per timing case")
     b.add_argument("--accuracy-frames", type=int, default=200, help="frames in the accuracy set")
     b.add_argument("--seed", type=int, default=7)
 
-    d = sub.add_parser("demo", help="the main job on a built-in default (writes out/)")
+    s = sub.add_parser("simulate", help="closed-loop PyBullet run of the probe (the main job; writes out/)",
+                       description="Run the probe wheel through the scenario's soil bin in PyBullet: rendered "
+                                   "frames -> wheelsink -> Kalman filter -> soil estimate -> passability and "
+                                   "force setpoint -> limb. Writes report.html, frames.csv, estimates.csv, "
+                                   "summary.json and overlays/ into --out.")
+    s.add_argument("scenario", nargs="?", metavar="SCENARIO.yaml",
+                   help="scenario (default: the embedded configs/scenarios/default.yaml)")
+    s.add_argument("--out", default="out", metavar="DIR")
+    s.add_argument("--seed", type=int, help="override the scenario's seed")
+    s.add_argument("--rover", default="probe_rover", help="rover config the verdicts are for (configs/rovers)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    d = sub.add_parser("demo", help="vision only: measure a built-in set of generated frames (writes out/demo)")
     d.add_argument("--out", default="out", metavar="DIR")
     d.add_argument("--frames", type=int, default=60)
     d.add_argument("--seed", type=int, default=1)
@@ -173,6 +186,11 @@ def _estimate(args) -> int:
 
 
 def _bench(args) -> int:
+    if args.what == "sim":
+        from sim.bench import run_bench
+
+        print(run_bench())
+        return 0
     if args.what == "planner":
         from planner.bench import format_bench
 
@@ -194,6 +212,40 @@ def _bench(args) -> int:
     return 0
 
 
+def _simulate(args) -> int:
+    from pathlib import Path
+
+    from planner import PlannerError, load_rover
+    from sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        load_rover(args.rover)
+    except (ScenarioError, PlannerError) as exc:
+        return _err(str(exc))
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _err(f"{args.out}: {exc.strerror or exc}")
+    from tqdm import tqdm
+
+    from sim.loop import run_loop, write_outputs
+
+    with tqdm(total=scenario.n_frames, unit="frame", disable=args.no_progress, leave=False) as bar:
+        result = run_loop(scenario, seed=args.seed, rover=args.rover, progress=bar.update)
+    paths = write_outputs(result, out)
+    run = result.summary["run"]
+    print(f"{run['frames']} frames, {run['simulated_s']} s simulated in {run['wall_s']} s "
+          f"(real-time factor {run['real_time_factor']})")
+    for p in result.summary["patches"]:
+        v = p["vision"]
+        print(f"  {p['name']}: verdict {p.get('verdict_estimate')} (true parameters: {p.get('verdict_truth')}), "
+              f"vision mean |dz| {v.get('mean_abs_sinkage_err_mm')} mm on {v.get('frames_ok')}/{v.get('frames')} frames")
+    print(f"wrote {paths['report.html']} and the logs in {out}")
+    return 0
+
+
 def _demo(args) -> int:
     from .demo import run_demo
 
@@ -205,8 +257,8 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "passability":
         return args.func(args)
-    handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "bench": _bench,
-               "demo": _demo}[args.command]
+    handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "simulate": _simulate,
+               "bench": _bench, "demo": _demo}[args.command]
     return handler(args)
 
 
