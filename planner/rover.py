@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
+from terramech.library import read_yaml_mapping
 
 from .errors import RoverConfigError
 
@@ -161,17 +161,7 @@ def load_rover(name_or_path) -> RoverConfig:
         if not path.exists():
             raise RoverConfigError(f"rover {text!r} is not in the library {list_rovers()}")
     where = str(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise RoverConfigError(f"{where}: cannot read the file ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise RoverConfigError(f"{where}: not valid YAML ({str(exc).splitlines()[0]})") from exc
-    if not isinstance(data, dict):
-        raise RoverConfigError(f"{where}: expected a mapping of keys, got {type(data).__name__}")
-    unknown = sorted(set(data) - _KEYS)
-    if unknown:
-        raise RoverConfigError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_KEYS))})")
+    data = read_yaml_mapping(path, _KEYS, error=RoverConfigError)
     for key in _REQUIRED:
         if key not in data or data[key] is None:
             raise RoverConfigError(f"{where}: missing key {key!r}")

@@ -9,6 +9,9 @@ Public surface (pybullet loads only when a scene is built, so ``import sim`` sta
     truth = scene.truth()                        # FrameTruth: sinkage, angles, centre, patch, forces, slip
     det = wheelsink.Detector(scene.vision_config())
 
+    from sim import run_loop, write_outputs      # the closed loop (frames -> estimate -> setpoint)
+    result = run_loop(None); write_outputs(result, "out")
+
 The wheel-soil physics is :mod:`terramech` only; sim holds no soil model of its own.
 """
 from __future__ import annotations
@@ -16,13 +19,15 @@ from __future__ import annotations
 import importlib
 
 __all__ = ["Scenario", "ScenarioError", "Patch", "load_scenario", "scenario_from_dict", "default_scenario_path",
-           "ProbeScene", "FrameTruth", "time_split", "CameraPose", "LimbCamera", "TINY_RENDERER_OFFSET_PX"]
+           "ProbeScene", "FrameTruth", "time_split", "CameraPose", "LimbCamera", "TINY_RENDERER_OFFSET_PX",
+           "run_loop", "write_outputs", "LoopResult"]
 
 _WHERE = {
     "Scenario": "scenario", "ScenarioError": "scenario", "Patch": "scenario", "load_scenario": "scenario",
     "scenario_from_dict": "scenario", "default_scenario_path": "scenario",
     "ProbeScene": "scene", "FrameTruth": "scene", "time_split": "scene",
     "CameraPose": "camera", "LimbCamera": "camera", "TINY_RENDERER_OFFSET_PX": "camera",
+    "run_loop": "loop", "write_outputs": "loop", "LoopResult": "loop",
 }
 
 

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 __all__ = ["ScenarioError", "Patch", "Scenario", "load_scenario", "scenario_from_dict", "default_scenario_path"]
 
@@ -110,12 +109,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     path = Path(path) if path is not None else default_scenario_path()
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise ScenarioError(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark else ''}") from None
-    return scenario_from_dict(data, source=str(path))
+    from terramech.library import read_yaml_mapping
+
+    return scenario_from_dict(read_yaml_mapping(path, error=ScenarioError), source=str(path))
 
 
 class _Sec:

@@ -27,7 +27,7 @@ from .errors import SoilConfigError, TerramechError
 from .params import Soil, Wheel
 
 __all__ = ["soil_config_dir", "wheel_config_dir", "list_soils", "load_soil", "list_wheels", "load_wheel",
-           "UNIT_FACTORS"]
+           "UNIT_FACTORS", "read_yaml_mapping"]
 
 _PSI = 6894.757293168361  # Pa per lbf/in^2
 _LBF_PER_IN3 = 4.4482216152605 / 0.0254**3  # N/m^3 per lbf/in^3
@@ -87,16 +87,34 @@ def _resolve(name_or_path, directory: Path, kind: str, known: list[str]) -> Path
     return path
 
 
-def _read_mapping(path: Path, allowed: set[str]) -> dict[str, Any]:
+def read_yaml_mapping(path, allowed=None, *, error=SoilConfigError) -> dict[str, Any]:
+    """The top-level mapping of a YAML config file; every problem is one ``error`` line naming the file.
+
+    Shared by the soil, wheel, rover and scenario loaders.
+
+    Parameters
+    ----------
+    path : str or Path
+    allowed : set of str, optional
+        Keys the file may hold; any other is an error naming it and the allowed ones.
+    error : exception class
+        Raised with the one-line message.
+    """
+    path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise error(f"{path}: cannot read the file ({exc.strerror or exc})") from None
     except yaml.YAMLError as exc:
-        raise SoilConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from exc
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise error(f"{path}: not valid YAML{where} ({str(exc).splitlines()[0]})") from None
     if not isinstance(data, dict):
-        raise SoilConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise SoilConfigError(f"{path}: key '{unknown[0]}': unknown key (allowed: {', '.join(sorted(allowed))})")
+        raise error(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    if allowed is not None:
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise error(f"{path}: key '{unknown[0]}': unknown key (allowed: {', '.join(sorted(allowed))})")
     return data
 
 
@@ -161,7 +179,7 @@ def load_soil(name_or_path) -> Soil:
         non-physical key (n <= 0, phi outside (0, 90) deg, negative moduli ...).
     """
     path = _resolve(name_or_path, soil_config_dir(), "soil", list_soils())
-    data = _read_mapping(path, _SOIL_KEYS)
+    data = read_yaml_mapping(path, _SOIL_KEYS)
     citation = _text(path, data, "citation")
     _text(path, data, "description", required=False)
     form = data.get("form")
@@ -225,7 +243,7 @@ def load_wheel(name_or_path) -> Wheel:
         Unknown name (listing the known ones), or a missing, unknown or non-positive key.
     """
     path = _resolve(name_or_path, wheel_config_dir(), "wheel", list_wheels())
-    data = _read_mapping(path, _WHEEL_KEYS)
+    data = read_yaml_mapping(path, _WHEEL_KEYS)
     citation = _text(path, data, "citation")
     _text(path, data, "description", required=False)
     _text(path, data, "width_source")
