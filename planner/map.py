@@ -465,14 +465,11 @@ class PassabilityMap:
     @classmethod
     def load(cls, path) -> "PassabilityMap":
         """Read a map written by :meth:`save` (errors name the file and the key)."""
+        from terramech.library import read_yaml_mapping
+
         path = Path(path)
-        try:
-            meta = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise PlannerError(f"{path}: cannot read the map metadata ({exc.strerror})") from exc
-        except yaml.YAMLError as exc:
-            raise PlannerError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from exc
-        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+        meta = read_yaml_mapping(path, error=PlannerError)
+        if meta.get("format") != _FORMAT:
             raise PlannerError(f"{path}: format is not {_FORMAT!r}")
         try:
             rover = RoverConfig(**meta["rover"])
