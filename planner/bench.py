@@ -68,6 +68,8 @@ def time_controller_step(n_steps: int = 500, seed: int = 0, solver: str = "qpoas
         sim = simulate_force_tracking(ctrl, soil, wheel, ref, duration_s=duration, seed=seed)
         out[f"{name}_step_ms_median"] = sim["step_ms_median"]
         out[f"{name}_step_ms_max"] = sim["step_ms_max"]
+        out[f"{name}_step_ms_p99"] = sim["step_ms_p99"]
+        out[f"{name}_step_ms_first"] = sim["step_ms_first"]
     sp = ForceSetpoint.for_rover(load_rover("reference_rover"), float(wheel.radius_m), float(wheel.width_m))
     rng = np.random.default_rng(seed)
     times = []
@@ -90,8 +92,9 @@ def format_bench(seed: int = 0) -> str:
     rows = [
         ("map point queries, 1000 x 1000 map, one slope", f"{q['scalar_slope_points_per_s'] / 1e6:.1f} M/s", ">= 1 M/s"),
         ("map point queries, a slope per point", f"{q['per_point_slope_points_per_s'] / 1e6:.1f} M/s", ""),
-        (f"force MPC step ({c['mpc_solver']}, horizon 20), median / max",
-         f"{c['mpc_step_ms_median']:.3f} / {c['mpc_step_ms_max']:.3f} ms", "<= 1 ms"),
+        (f"force MPC step ({c['mpc_solver']}, horizon 20), median / 99th percentile / max",
+         f"{c['mpc_step_ms_median']:.3f} / {c['mpc_step_ms_p99']:.3f} / {c['mpc_step_ms_max']:.3f} ms", "<= 1 ms"),
+        ("  first MPC step (solver set-up)", f"{c['mpc_step_ms_first']:.3f} ms", ""),
         ("admittance law step, median", f"{c['admittance_step_ms_median']:.4f} ms", ""),
         ("setpoint update, median", f"{c['setpoint_update_ms_median']:.4f} ms", "<= 1 ms"),
     ]

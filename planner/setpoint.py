@@ -433,5 +433,7 @@ def simulate_force_tracking(controller, soil, wheel, force_ref_n: Callable[[floa
             out[key][i] = val
         z = min(max(z + v * lim.dt_s, 0.0), z_grid[-1])
     out["step_ms_median"] = float(np.median(times))
+    out["step_ms_p99"] = float(np.percentile(times, 99))
     out["step_ms_max"] = float(np.max(times))
+    out["step_ms_first"] = float(times[0])  # includes the solver's first-call set-up
     return out

@@ -57,7 +57,9 @@ class SoilChangeDetector:
     relative miss ``W_meas / W_pred - 1`` stays within a few per cent inside one soil (2 % load
     noise, the theta1 noise propagated through dW/dtheta1, the estimate's own error) and jumps
     by tens of per cent where the soil changes. ``run`` consecutive frames beyond
-    ``max(rel_threshold, k_sigma x the theta1-propagated spread)`` make a change.
+    ``max(rel_threshold, k_sigma x the theta1-propagated spread)`` make a change. The frames
+    are tested against the estimate of the run's first frame (:attr:`reference`), not the
+    latest one, which already starts to follow the new soil.
 
     Parameters
     ----------
@@ -77,18 +79,24 @@ class SoilChangeDetector:
         self.run, self.min_samples = run, min_samples
         self._count = 0
         self._soil_of = (None, None)
+        self.reference = None  #: the estimate the current run of misses is tested against
 
     def update(self, estimate, record) -> bool:
         """True when this record completes a run of frames the estimate's soil does not explain."""
         import terramech as tm
 
+        if self._count == 0:
+            self.reference = estimate
+        estimate = self.reference
         if estimate is None or not estimate.success or estimate.samples_used < self.min_samples:
             self._count = 0
             return False
         th1, th2 = record.raw_theta1_rad, record.raw_theta2_rad
         s1 = record.raw_theta1_std_rad
         W, slip = record.load_n, record.slip
-        if not (record.updated and all(map(math.isfinite, (th1, th2, s1, W, slip))) and W > 0
+        # raw values, not the filter's verdict: its gate also rejects the frames of load ramps,
+        # and a run of six frames is this test's own guard against single outliers
+        if not (record.status == "ok" and all(map(math.isfinite, (th1, th2, s1, W, slip))) and W > 0
                 and 0.0 < th1 < math.pi / 2 and 0.0 <= th2 <= math.pi / 2 and 0.0 <= slip < 1.0):
             return False  # nothing to test on this frame; the run is neither broken nor extended
         if self._soil_of[0] is not estimate:
@@ -232,8 +240,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             record = stream.push(sample)
             if change.update(last_est, record):
                 # the load the estimate predicts at the measured geometry has stopped matching the
-                # load cell: the soil changed under the probe; estimate it afresh
-                segments[-1]["estimate"] = last_est
+                # load cell: the soil changed under the probe; estimate it afresh. The old soil's
+                # estimate is the one from before the first frame that did not fit.
+                segments[-1]["estimate"] = change.reference
                 segments.append({"index": len(segments), "start_time_s": truth.time_s, "x_m": [], "estimate": None})
                 estimator = new_estimator()
                 last_est = None

@@ -46,8 +46,8 @@ def test_loop_estimates_are_within_the_estimation_tolerances(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: k_eq within 5 % and 2-sigma coverage of k_eq and n hold on the "
-                                       "dry sand patch only (HIT-LSS1 k_eq -13 %, DLR -7.5 %, intervals too narrow)")
+@pytest.mark.xfail(strict=True, reason="measured: HIT-LSS1 k_eq -13 % with k_eq and n outside their 2-sigma "
+                                       "intervals; DLR k_eq -5.1 %, phi 0.05 deg outside its interval")
 def test_loop_k_eq_within_tolerance_and_intervals_cover(default_run):
     for p in default_run.summary["patches"]:
         params = p["parameters"]
