@@ -79,6 +79,20 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--rover", default="probe_rover", help="rover config the verdicts are for (configs/rovers)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    w = sub.add_parser("sweep", help="a study: many closed-loop runs over soils, loads, slips, camera noise",
+                       description="Run a study (configs/studies/*.yaml: base scenario, axes, metrics, seed): "
+                                   "each run is a closed loop in its own PyBullet DIRECT client, on a local "
+                                   "process pool (default) or a Dask cluster. Rows are appended run by run to "
+                                   "OUT/results.csv (a rerun skips finished runs); OUT/report.html has the plots.")
+    w.add_argument("study", nargs="?", metavar="STUDY.yaml", help="study (default: configs/studies/default.yaml)")
+    w.add_argument("--out", metavar="DIR", help="output folder (default: out/studies/<study name>)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N", help="local process pool of N workers (default 2)")
+    where.add_argument("--scheduler", metavar="tcp://host:port", help="run on the Dask scheduler at this address")
+    where.add_argument("--dask-local", type=int, metavar="N",
+                       help="start a Dask LocalCluster of N worker processes on 127.0.0.1")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     d = sub.add_parser("demo", help="vision only: measure a built-in set of generated frames (writes out/demo)")
     d.add_argument("--out", default="out", metavar="DIR")
     d.add_argument("--frames", type=int, default=60)
@@ -246,6 +260,41 @@ def _simulate(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from pathlib import Path
+
+    from sim.sweep import StudyError, load_study, open_backend, run_study
+
+    try:
+        study = load_study(args.study)
+        backend = open_backend(workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
+    except StudyError as exc:
+        return _err(str(exc))
+    out = Path(args.out) if args.out else Path("out") / "studies" / study.name
+    try:
+        backend.__enter__()  # connects (or starts the cluster) before any run
+    except StudyError as exc:
+        return _err(str(exc))
+    try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            return _err(f"{out}: {exc.strerror or exc}")
+        print(f"{study.name}: {len(study.runs)} runs on {backend.describe()}", flush=True)
+        result = run_study(study, out, backend=backend, progress=not args.no_progress)
+    except OSError as exc:
+        return _err(f"{exc.filename or out}: {exc.strerror or exc}")
+    finally:
+        backend.__exit__(None, None, None)
+    print(f"{result.total} runs: {result.skipped} already finished, {result.ran} run in {result.wall_s:.1f} s, "
+          f"{result.failed} failed")
+    for r in result.rows:
+        if r.get("status") != "ok":
+            print(f"  run {r.get('index')} ({r.get('run_id')}) failed: {r.get('reason')}")
+    print(f"wrote {result.results_csv} and {result.report_html}")
+    return 1 if result.failed else 0
+
+
 def _demo(args) -> int:
     from .demo import run_demo
 
@@ -253,12 +302,13 @@ def _demo(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted)."""
+    """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted; sweep: 1 when a
+    run failed)."""
     args = _parser().parse_args(argv)
     if args.command == "passability":
         return args.func(args)
     handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "simulate": _simulate,
-               "bench": _bench, "demo": _demo}[args.command]
+               "bench": _bench, "sweep": _sweep, "demo": _demo}[args.command]
     return handler(args)
 
 
