@@ -168,13 +168,20 @@ def write_report(path, *, title: str, frames: dict, estimates: dict, summary: di
             parts.append(f"<figure><img src='data:image/png;base64,{b64}'><figcaption>{html.escape(caption)}"
                          "</figcaption></figure>")
         parts.append("</div>")
-    style = ("body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-             "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
-             "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f3f3f3}"
-             "img{max-width:100%}.ov figure{display:inline-block;width:31%;margin:0.5%}"
-             ".ov figcaption{font-size:11px}")
+    return write_page(path, title, parts)
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
+          "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
+          "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f3f3f3}"
+          "img{max-width:100%}.ov figure{display:inline-block;width:31%;margin:0.5%}"
+          ".ov figcaption{font-size:11px}")
+
+
+def write_page(path, title: str, parts: list[str]) -> Path:
+    """A self-contained HTML page of ``parts`` (HTML fragments) under ``title``."""
     doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-           f"<style>{style}</style></head><body>{''.join(parts)}</body></html>")
+           f"<style>{_STYLE}</style></head><body>{''.join(parts)}</body></html>")
     path = Path(path)
     path.write_text(doc)
     return path

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .report import _png, _table
+from .report import _png, _table, write_page
 
 __all__ = ["write_study_report", "study_summary", "patch_records"]
 
@@ -236,11 +236,4 @@ def write_study_report(path, study, rows: list[dict]) -> Path:
                      [f"{r.get('p0.verdict_estimate', '')} / {r.get('p0.verdict_truth', '')}",
                       r.get("mean_abs_dz_mm", ""), r.get("wall_s", ""), r.get("reason", "")])
     parts.append("<h2>Runs</h2>" + _table(table, header))
-    style = ("body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-             "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
-             "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f3f3f3}img{max-width:100%}")
-    doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-           f"<style>{style}</style></head><body>{''.join(parts)}</body></html>")
-    path = Path(path)
-    path.write_text(doc)
-    return path
+    return write_page(path, title, parts)
