@@ -507,6 +507,11 @@ IPOPT_OPTIONS = (
 )
 
 
+#: Share of the window above which the first gating pass of a solve is taken as a sign of a wrong
+#: estimate rather than of outliers (see :meth:`WindowEstimator.estimate`).
+MAX_GATED_SHARE = 0.3
+
+
 # --------------------------------------------------------------------------- result
 
 @dataclass(frozen=True, eq=False)
@@ -882,6 +887,12 @@ class WindowEstimator:
         for it in range(self.max_passes + 1):
             A, d2 = self._weights(x, rows, present)
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
+            if it == 0 and gate.mean() > MAX_GATED_SHARE:
+                # Outliers are a few per cent of a stream: a gate that rejects most of the window
+                # says the estimate is wrong, not the data (an early solve on a handful of samples
+                # far from the prior would otherwise keep every later sample out). Solve ungated,
+                # then re-gate at that solution, as a cold start does.
+                gate = np.zeros(n, bool)
             if gate_prev is not None and np.array_equal(gate, gate_prev):
                 break
             if it == self.max_passes:

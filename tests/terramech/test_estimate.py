@@ -360,3 +360,18 @@ def test_issue_tolerances_in_90_percent_of_runs(soil_name, key):
     tolerance = {"k_eq_rel": 0.05, "n": 0.05, "phi_deg": 1.0, "c_pa": c_tolerance(runs[0][1])}[key]
     rate = np.mean([errors(r, t)[key] <= tolerance for r, t in runs])
     assert rate >= 0.9, f"{soil_name} {key}: {rate:.0%} of runs within {tolerance:g}"
+
+
+def test_an_early_solve_far_from_the_truth_does_not_gate_the_rest_out():
+    # a solve on 3 samples under a prior for the wrong kind of soil (clay for a lunar simulant)
+    # lands far off; gating the following samples at that estimate would keep them all out
+    soil, wheel = tm.load_soil("hit_lss1_ding2015"), tm.load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(150, 45.0),
+                                     slip=slip_schedule(150, low=0.3, high=0.55), seed=2)
+    est = WindowEstimator(wheel, SoilPrior.generic("clay"), window=100, solve_every=5)
+    est.update(samples[:3])
+    for sample in samples[3:]:
+        result = est.push(sample)
+    assert result.samples_used >= 90  # the stream has 5 % outliers
+    assert abs(result.value("n") - float(soil.n0)) <= 0.05
+    assert abs(result.value("k_eq") / truth.pressure_modulus - 1.0) <= 0.15
