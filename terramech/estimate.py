@@ -697,6 +697,22 @@ def identifiability(information: np.ndarray, ratio: float) -> tuple[np.ndarray, 
 
 # --------------------------------------------------------------------------- estimator
 
+def estimator_inputs(wheel, prior, noise):
+    """Checked (wheel, radius_m, width_m, prior, noise) of an estimator; defaults for None.
+
+    The prior defaults to :meth:`SoilPrior.generic` ``("sand")``, the noise to
+    :class:`MeasurementNoise` ``()``.
+    """
+    if not isinstance(wheel, Wheel) or wheel.shape != ():
+        raise TypeError("wheel must be a scalar terramech.Wheel")
+    if prior is not None and not isinstance(prior, SoilPrior):
+        raise TypeError(f"prior must be a SoilPrior, got {type(prior).__name__}")
+    if noise is not None and not isinstance(noise, MeasurementNoise):
+        raise TypeError(f"noise must be a MeasurementNoise, got {type(noise).__name__}")
+    return (wheel, float(wheel.radius_m), float(wheel.width_m),
+            SoilPrior.generic("sand") if prior is None else prior, MeasurementNoise() if noise is None else noise)
+
+
 class WindowEstimator:
     """Sliding-window soil estimator (casadi + IPOPT), warm-started, with an arrival cost.
 
@@ -740,12 +756,7 @@ class WindowEstimator:
                  noise: MeasurementNoise | None = None, huber_prob: float = 0.99, gate_prob: float = 0.9999,
                  arrival_cost: bool = True, identifiable_ratio: float = 0.5, solve_every: int = 1,
                  max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False):
-        if not isinstance(wheel, Wheel) or wheel.shape != ():
-            raise TypeError("wheel must be a scalar terramech.Wheel")
-        if prior is not None and not isinstance(prior, SoilPrior):
-            raise TypeError(f"prior must be a SoilPrior, got {type(prior).__name__}")
-        if noise is not None and not isinstance(noise, MeasurementNoise):
-            raise TypeError(f"noise must be a MeasurementNoise, got {type(noise).__name__}")
+        self.wheel, self.radius_m, self.width_m, self.prior, self.noise = estimator_inputs(wheel, prior, noise)
         for key, value in (("window", window), ("solve_every", solve_every), ("max_passes", max_passes),
                            ("nodes", nodes)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -754,13 +765,8 @@ class WindowEstimator:
                            ("identifiable_ratio", identifiable_ratio)):
             if not 0.0 < value < 1.0:
                 raise TerramechError(f"{key} = {value!r} must be in (0, 1)")
-        self.wheel = wheel
-        self.radius_m = float(wheel.radius_m)
-        self.width_m = float(wheel.width_m)
-        self.prior = SoilPrior.generic("sand") if prior is None else prior
         self.window = window
         self.nodes = nodes
-        self.noise = MeasurementNoise() if noise is None else noise
         self.arrival_cost = bool(arrival_cost)
         self.identifiable_ratio = float(identifiable_ratio)
         self.solve_every = solve_every

@@ -47,6 +47,7 @@ from .estimate import (
     MeasurementNoise,
     SoilEstimate,
     SoilPrior,
+    estimator_inputs,
     identifiability,
     _from_estimation,
     _LOG,
@@ -87,19 +88,11 @@ class UKFSoilEstimator:
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, noise: MeasurementNoise | None = None,
                  nodes: int = 8, q_std: float = 0.02, gate_prob: float = 0.9999, alpha: float = 0.5,
                  beta: float = 2.0, kappa: float = 0.0, identifiable_ratio: float = 0.5):
-        if not isinstance(wheel, Wheel) or wheel.shape != ():
-            raise TypeError("wheel must be a scalar terramech.Wheel")
-        if prior is not None and not isinstance(prior, SoilPrior):
-            raise TypeError(f"prior must be a SoilPrior, got {type(prior).__name__}")
+        self.wheel, self.radius_m, self.width_m, self.prior, self.noise = estimator_inputs(wheel, prior, noise)
         if not (math.isfinite(q_std) and q_std >= 0.0):
             raise TerramechError(f"q_std = {q_std!r} must be finite and >= 0")
         if not 0.0 < gate_prob < 1.0:
             raise TerramechError(f"gate_prob = {gate_prob!r} must be in (0, 1)")
-        self.wheel = wheel
-        self.radius_m = float(wheel.radius_m)
-        self.width_m = float(wheel.width_m)
-        self.prior = SoilPrior.generic("sand") if prior is None else prior
-        self.noise = MeasurementNoise() if noise is None else noise
         self.nodes = int(nodes)
         self.q_std = float(q_std)
         self.identifiable_ratio = float(identifiable_ratio)
