@@ -156,7 +156,10 @@ class Detector:
         y = center[1] + D[:, 1:] * rs
         ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor)
         if per_ray is not None and ri.size:
-            order = np.lexsort((-strength, ri))
+            # by ray, strongest first: one stable sort on a combined key (exact in float64,
+            # strengths are below ``span``) costs a third of np.lexsort on the two keys
+            span = float(strength.max()) + 1.0
+            order = np.argsort(ri * span - strength.astype(np.float64), kind="stable")
             ri, pos, strength = ri[order], pos[order], strength[order]
             start = np.searchsorted(ri, ri, side="left")
             keep = (np.arange(ri.size) - start) < per_ray

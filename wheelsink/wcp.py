@@ -85,7 +85,8 @@ def _robust_level(g: np.ndarray, valid: np.ndarray, stride: int = 4) -> float:
     Every ``stride``-th sample along the rays is enough for a median of tens of thousands of
     values, at a quarter of the cost.
     """
-    sub = g[:, ::stride][valid[:, ::stride]]
+    v = valid[:, ::stride]
+    sub = g[:, ::stride].ravel() if v.all() else g[:, ::stride][v]  # (a mask copy costs more)
     if sub.size < 50:
         sub = g[valid]
     return 1.4826 * median(sub) if sub.size else 0.0
@@ -97,14 +98,24 @@ def radial_gradient(profiles: np.ndarray, step_px: float, *, smooth_px=1.0):
     Returns (g, valid): arrays of the profiles' shape; g is 0 where not valid (near NaN).
     """
     valid = np.isfinite(profiles)
-    prof = np.where(valid, profiles, 0.0).astype(np.float32)
+    all_valid = bool(valid.all())  # the usual case: every ray inside the frame
+    prof = np.asarray(profiles if all_valid else np.where(valid, profiles, 0.0), dtype=np.float32)
     sigma = smooth_px / step_px
     if sigma > 0.3:
         k = int(np.ceil(3 * sigma)) * 2 + 1
         prof = cv2.GaussianBlur(prof, (k, 1), sigmaX=sigma, sigmaY=0, borderType=cv2.BORDER_REPLICATE)
-        valid = cv2.erode(valid.astype(np.uint8), np.ones((1, k), np.uint8)).astype(bool)
-    g = np.abs(np.gradient(prof, axis=1)) / step_px
-    g[~valid] = 0.0
+        if not all_valid:
+            valid = cv2.erode(valid.astype(np.uint8), np.ones((1, k), np.uint8)).astype(bool)
+    # np.gradient's central and one-sided differences, written out (it costs twice as much)
+    g = np.empty_like(prof)
+    g[:, 1:-1] = prof[:, 2:] - prof[:, :-2]
+    g[:, 1:-1] *= 0.5
+    g[:, 0] = prof[:, 1] - prof[:, 0]
+    g[:, -1] = prof[:, -1] - prof[:, -2]
+    np.abs(g, out=g)
+    g *= 1.0 / step_px
+    if not all_valid:
+        g[~valid] = 0.0
     return g, valid
 
 
@@ -180,11 +191,11 @@ def edge_peaks(profiles: np.ndarray, step_px: float, *, smooth_px=1.0, min_gradi
     levels per pixel.
     """
     g, valid = radial_gradient(profiles, step_px, smooth_px=smooth_px)
-    noise = _robust_level(g, valid)
-    thr = max(min_gradient, noise_factor * noise)
+    thr = max(min_gradient, noise_factor * _robust_level(g, valid)) if noise_factor > 0 else min_gradient
     left, mid, right = g[:, :-2], g[:, 1:-1], g[:, 2:]
-    ray_max = mid.max(axis=1, keepdims=True)
-    is_peak = (mid >= left) & (mid > right) & (mid >= thr) & (mid >= rel_gradient * ray_max)
+    is_peak = (mid >= left) & (mid > right) & (mid >= thr)
+    if rel_gradient > 0:
+        is_peak &= mid >= rel_gradient * mid.max(axis=1, keepdims=True)
     ri, si = np.nonzero(is_peak)
     l, m, r = left[ri, si], mid[ri, si], right[ri, si]
     denom = l - 2 * m + r
@@ -203,6 +214,22 @@ def _circles_through(p1, p2, p3):
     ux = (a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d
     uy = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d
     return np.column_stack([ux, uy]), np.hypot(ax - ux, ay - uy)
+
+
+def _in_annulus(points, c, r, band_px):
+    """(T, M) bool: point m within ``band_px`` of circle t, i.e. |hypot - r| <= band. Squared
+    distances against the annulus' squared radii, in float32 on coordinates relative to the
+    points' mean: no square root, and a third of the memory traffic of float64."""
+    o = points.mean(axis=0)
+    p = (points - o).astype(np.float32)
+    cc = (c - o).astype(np.float32)
+    dx = p[None, :, 0] - cc[:, :1]
+    dy = p[None, :, 1] - cc[:, 1:]
+    d2 = dx * dx
+    d2 += dy * dy
+    lo = np.maximum(r - band_px, 0.0).astype(np.float32)[:, None]
+    hi = (r + band_px).astype(np.float32)[:, None]
+    return (d2 >= lo * lo) & (d2 <= hi * hi)
 
 
 def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius_px, *, center_hint=None,
@@ -244,11 +271,9 @@ def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius
         return None
     # score every circle on a subset of the points, then the best few on all of them
     sub = rng.choice(m, size=min(m, 256), replace=False)
-    d = np.abs(np.hypot(points[None, sub, 0] - c[:, :1], points[None, sub, 1] - c[:, 1:]) - r[:, None])
-    top = np.argsort(-(d <= band_px).sum(axis=1))[:8]
+    top = np.argsort(-_in_annulus(points[sub], c, r, band_px).sum(axis=1))[:8]
     c, r = c[top], r[top]
-    d = np.abs(np.hypot(points[None, :, 0] - c[:, :1], points[None, :, 1] - c[:, 1:]) - r[:, None])
-    near = d <= band_px
+    near = _in_annulus(points, c, r, band_px)
     # distinct rays with support: one vote per ray per circle
     votes = np.zeros((len(r), n_rays), dtype=bool)
     t_idx, p_idx = np.nonzero(near)
@@ -260,11 +285,13 @@ def ransac_circle(points: np.ndarray, ray_index: np.ndarray, n_rays: int, radius
     cx, cy, rk = float(c[k, 0]), float(c[k, 1]), float(r[k])
     # a 3-point circle is noisy: refit it on all edge points near it (both edges of a thin
     # dark ring, so neither is preferred on one side of the wheel, which would shift the centre)
+    prev = None
     for band in (2.0 * band_px,) * 3:
         d = np.abs(np.hypot(points[:, 0] - cx, points[:, 1] - cy) - rk)
         sel = d <= band
-        if sel.sum() < 5:
-            break
+        if sel.sum() < 5 or (prev is not None and np.array_equal(sel, prev)):
+            break  # too few, or the same points as the last refit: it has converged
+        prev = sel
         fit = fit_circle(points[sel], init=(cx, cy, rk), inlier_px=band)
         if not fit:
             break
@@ -295,6 +322,25 @@ def fit_circle_algebraic(points: np.ndarray):
     if not np.isfinite(r2) or r2 <= 0:
         return None
     return cx + mean[0], cy + mean[1], float(np.sqrt(r2))
+
+
+def _solve3(M, b):
+    """x with (M + 1e-9 I) x = b for a symmetric 3x3 M, by Cramer's rule in Python floats
+    (np.linalg.solve costs more in call overhead than the 3x3 arithmetic); None if singular."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = M.tolist()
+    a00, a11, a22 = a00 + 1e-9, a11 + 1e-9, a22 + 1e-9
+    b0, b1, b2 = b.tolist()
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not np.isfinite(det) or abs(det) <= 1e-300:
+        return None
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return ((c00 * b0 + c01 * b1 + c02 * b2) / det, (c01 * b0 + c11 * b1 + c12 * b2) / det,
+            (c02 * b0 + c12 * b1 + c22 * b2) / det)
 
 
 def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> CircleFit:
@@ -329,14 +375,17 @@ def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> Cir
         k = 1.5 * sigma
         w = np.where(ares <= k, 1.0, k / np.maximum(ares, 1e-12))  # Huber IRLS weights
         w[ares > max(6 * sigma, 3 * inlier_px)] = 0.0
-        J = np.stack([-dx / d, -dy / d, -np.ones_like(d)])  # (3, N)
+        J = np.empty((3, len(d)))  # rows: d res / d (cx, cy, r)
+        np.divide(dx, d, out=J[0])
+        np.divide(dy, d, out=J[1])
+        J[:2] *= -1.0
+        J[2] = -1.0
         JW = J * w
-        try:
-            step = np.linalg.solve(JW @ J.T + 1e-9 * np.eye(3), -(JW @ res))
-        except np.linalg.LinAlgError:
+        step = _solve3(JW @ J.T, -(JW @ res))
+        if step is None:
             return CircleFit(reason="circle fit is singular", n_points=len(points))
         cx, cy, r = cx + step[0], cy + step[1], r + step[2]
-        if abs(step).max() < 1e-3:
+        if max(abs(step[0]), abs(step[1]), abs(step[2])) < 1e-3:
             break
     res = np.hypot(points[:, 0] - cx, points[:, 1] - cy) - r
     sigma = max(1.4826 * median(np.abs(res)), 0.05)

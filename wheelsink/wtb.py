@@ -74,7 +74,8 @@ def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0, 
         d = np.linalg.norm(samples - med, axis=1)
         core = samples[d <= quantile(d, 0.9)] if len(samples) > 20 else samples
     mean = core.mean(axis=0)
-    cov = np.cov(core.T) if len(core) > 3 else np.zeros((3, 3))
+    dev = core - mean
+    cov = (dev.T @ dev) / (len(core) - 1) if len(core) > 3 else np.zeros((3, 3))  # np.cov, less overhead
     W, logdet = _gaussian(mean, cov, brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
     return mean, W, logdet
 
@@ -124,7 +125,7 @@ def colour_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes
     means = means[far]
     dev = wheel_samples[None, :, :] - means[:, None, :]  # (K, M, 3)
     w = onehot[modes][:, :, None]
-    covs = np.einsum("kmi,kmj->kij", dev * w, dev) / (count[modes] - 1)[:, None, None]
+    covs = np.matmul((dev * w).transpose(0, 2, 1), dev) / (count[modes] - 1)[:, None, None]
     Ws, logdets = _gaussians(means, covs, brightness_rel_sd=brightness_rel_sd, floor_sd=floor_sd)
     return ColourModel(mean, W, logdet, means, Ws, logdets)
 
@@ -139,18 +140,26 @@ def soil_log_ratio(colours: np.ndarray, model: ColourModel, *, max_soil_d2=16.0)
     # channels-first (3, N) layout: numpy reduces fast over a leading axis, slowly over a
     # trailing axis of 3
     cT = np.ascontiguousarray(colours.reshape(-1, 3).T, dtype=np.float32)
-    zs = model.soil_whitener.astype(np.float32) @ cT - (model.soil_whitener @ model.soil_mean).astype(np.float32)[:, None]
-    d2_soil = (zs * zs).sum(axis=0)
-    ll_soil = -0.5 * d2_soil - 0.5 * model.soil_logdet
-    # every wheel mode in one product: z_k = W_k c - W_k m_k, stacked (3K, N)
+    n = cT.shape[1]
+    # soil and every wheel mode in one product: z_k = W_k c - W_k m_k, stacked (3 (K + 1), N)
     K = len(model.wheel_means)
-    Wk = model.wheel_whiteners.reshape(3 * K, 3).astype(np.float32)
-    off = np.einsum("kdc,kc->kd", model.wheel_whiteners, model.wheel_means).reshape(-1, 1).astype(np.float32)
-    zk = Wk @ cT - off
-    d2k = (zk * zk).reshape(K, 3, -1).sum(axis=1)
-    ll_wheel = (-0.5 * d2k - 0.5 * model.wheel_logdets.astype(np.float32)[:, None]).max(axis=0)
+    W = np.concatenate([model.soil_whitener[None], model.wheel_whiteners])
+    means = np.concatenate([model.soil_mean[None], model.wheel_means])
+    z = W.reshape(3 * (K + 1), 3).astype(np.float32) @ cT
+    z -= np.einsum("kdc,kc->kd", W, means).reshape(-1, 1).astype(np.float32)
+    np.square(z, out=z)
+    z3 = z.reshape(K + 1, 3, n)
+    d2 = z3[:, 0] + z3[:, 1]
+    d2 += z3[:, 2]
+    d2_soil = d2[0]
+    # -2 log-likelihood of each Gaussian up to the shared constant
+    ll_soil = -0.5 * (d2_soil + np.float32(model.soil_logdet))
+    d2k = d2[1:]
+    d2k += model.wheel_logdets.astype(np.float32)[:, None]
+    ll_wheel = -0.5 * d2k.min(axis=0)
     llr = ll_wheel - ll_soil
-    llr = np.where(d2_soil > max_soil_d2, np.maximum(llr, 1.0), llr)
+    far = d2_soil > max_soil_d2
+    llr[far] = np.maximum(llr[far], 1.0)
     return llr.reshape(colours.shape[:-1])
 
 
@@ -176,7 +185,8 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
     """
     n_rows, n_cols = colours.shape[:2]
     valid = np.isfinite(colours[..., 0])  # samples are NaN in all channels or none
-    filled = np.nan_to_num(colours)
+    filled = colours.copy()
+    filled[~valid] = 0.0
     llr = soil_log_ratio(filled, model)
     # a 3-row running mean: one noisy pixel does not make or break a run of soil
     lv = np.where(valid, llr, 0.0)
