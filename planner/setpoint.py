@@ -24,8 +24,11 @@ Safety (in this order, each step keeps the command inside [force_min_n, force_ma
 
 Excitation (aimed at the go/no-go answer)
 -----------------------------------------
-Load steps of +-``step_fraction`` (30 %) around the baseline, ``dwell_s`` each, starting upward,
-run only while the go/no-go answer is open and load steps can close it:
+Load steps of +-``step_fraction`` (30 %) around the baseline, ``dwell_s`` each, starting upward.
+``excitation`` chooses when they run:
+
+``"verdict"`` (default: the probe serves the path planner) -- only while the go/no-go answer is
+open and load steps can close it:
 
 * with a passability :class:`~planner.passability.Assessment`: only while the verdict is
   UNKNOWN and a parameter that load changes separate (k_eq, n: pressure-sinkage; c, phi: shear
@@ -35,6 +38,13 @@ run only while the go/no-go answer is open and load steps can close it:
   holds the baseline and the reason says what would help;
 * without one: while any of k_eq, n, c, phi is unresolved (``identifiable`` False or
   ``std_ratio`` >= ``resolve_ratio``).
+
+``"until_resolved"`` (soil characterisation: the parameters are the product, as in the soil bin
+of the simulator) -- while any of k_eq, n, c, phi is unresolved, whatever the verdict: under a
+constant load the window constrains only a ridge of (k_eq, n, c, phi) and the estimate can sit
+25-50 % off in k_eq with the verdict long decided. Resolved here means the 2-sigma interval fits
+the estimation tolerances (``SoilEstimate.resolved``: k_eq 5 %, n 0.05, phi 1 deg, c
+max(20 %, 150 Pa)) where the estimate offers that, else the ``std_ratio`` test above.
 
 Force controller
 ----------------
@@ -91,6 +101,10 @@ def baseline_load(rover: RoverConfig, probe_radius_m: float, probe_width_m: floa
     return rover.wheel_load_n * (bp / rover.wheel_width_m) * math.sqrt(rp / rover.wheel_radius_m)
 
 
+#: when load steps run (module docstring)
+EXCITATION_MODES = ("verdict", "until_resolved")
+
+
 @dataclass(frozen=True)
 class SetpointConfig:
     """Limits and excitation of the probe's force setpoint (SI)."""
@@ -105,9 +119,12 @@ class SetpointConfig:
     dwell_s: float = 3.0
     resolve_ratio: float = 0.5
     min_share: float = 0.15
+    excitation: str = "verdict"
 
     def __post_init__(self) -> None:
         w = "SetpointConfig"
+        if self.excitation not in EXCITATION_MODES:
+            raise PlannerError(f"{w}.excitation = {self.excitation!r} must be one of {', '.join(EXCITATION_MODES)}")
         for key in ("force_min_n", "force_max_n", "rate_up_n_per_s", "rate_down_n_per_s", "probe_sinkage_limit_m",
                     "dwell_s", "resolve_ratio"):
             object.__setattr__(self, key, _positive(w, key, getattr(self, key)))
@@ -140,23 +157,33 @@ class ForceSetpoint:
     baseline_n : float
         Baseline load (:func:`baseline_load`), clipped into the force band.
     config : SetpointConfig
+    initial_force_n : float, optional
+        The load the limb applies when the setpoint takes over (clipped into the force band);
+        default ``config.force_min_n``, the limb coming down onto the soil from light contact.
+        Until a sinkage is measured the setpoint never rises above it.
     """
 
-    def __init__(self, baseline_n: float, config: SetpointConfig = SetpointConfig()):
+    def __init__(self, baseline_n: float, config: SetpointConfig = SetpointConfig(),
+                 initial_force_n: float | None = None):
         if not isinstance(config, SetpointConfig):
             raise PlannerError(f"config must be a SetpointConfig, got {type(config).__name__}")
         self.config = config
         self.baseline_n = min(max(_positive("ForceSetpoint", "baseline_n", baseline_n), config.force_min_n),
                               config.force_max_n)
+        if initial_force_n is not None:
+            _positive("ForceSetpoint", "initial_force_n", initial_force_n)
+        self._initial_force_n = initial_force_n
         self.reset()
 
     @classmethod
     def for_rover(cls, rover: RoverConfig, probe_radius_m: float, probe_width_m: float,
-                  config: SetpointConfig = SetpointConfig()) -> "ForceSetpoint":
-        return cls(baseline_load(rover, probe_radius_m, probe_width_m), config)
+                  config: SetpointConfig = SetpointConfig(), initial_force_n: float | None = None) -> "ForceSetpoint":
+        return cls(baseline_load(rover, probe_radius_m, probe_width_m), config, initial_force_n)
 
     def reset(self) -> None:
-        self._force = self.config.force_min_n  # the limb comes down onto the soil from light contact
+        cfg = self.config
+        f0 = cfg.force_min_n if self._initial_force_n is None else self._initial_force_n
+        self._force = min(max(float(f0), cfg.force_min_n), cfg.force_max_n)
         self._t: float | None = None
         self._excite_t0: float | None = None
 
@@ -182,6 +209,13 @@ class ForceSetpoint:
             if bad:
                 unresolved.add(name)
         load_open = [n for n in LOAD_RESOLVABLE if n in unresolved]
+        if cfg.excitation == "until_resolved":
+            resolved = getattr(estimate, "resolved", None)
+            if callable(resolved):  # to the estimation tolerances, not just against the prior
+                load_open = [n for n in LOAD_RESOLVABLE if n in names and not resolved(n)]
+            if load_open:
+                return True, "unresolved " + ", ".join(load_open) + ": load steps until resolved"
+            return False, "k_eq, n, c, phi resolved: baseline"
         if assessment is not None:
             if assessment.verdict != Verdict.UNKNOWN:
                 return False, f"verdict {assessment.verdict.name} is decided (P(go) {assessment.p_go:.3f}): baseline"

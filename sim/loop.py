@@ -29,10 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["LoopResult", "run_loop", "write_outputs", "SoilChangeDetector", "TOLERANCES"]
-
-#: issue 4's tolerances on the identifiable parameters (c: max(20 %, 150 Pa))
-TOLERANCES = {"k_eq": ("rel", 0.05), "n": ("abs", 0.05), "phi": ("abs_deg", 1.0), "c": ("c", None)}
+__all__ = ["LoopResult", "run_loop", "write_outputs", "SoilChangeDetector"]
 
 _FORCE_NOISE = 0.02
 _SLIP_NOISE = 0.005
@@ -129,17 +126,6 @@ def _true_parameters(soil, width_m: float) -> dict:
             "c2": float(soil.c2)}
 
 
-def _within(name: str, est: float, true: float) -> bool:
-    kind, tol = TOLERANCES[name]
-    if kind == "rel":
-        return abs(est / true - 1.0) <= tol
-    if kind == "abs":
-        return abs(est - true) <= tol
-    if kind == "abs_deg":
-        return abs(math.degrees(est - true)) <= tol
-    return abs(est - true) <= max(0.2 * true, 150.0)
-
-
 def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rover", window: int = 100,
              solve_every: int = 5, assess_every: int = 5, n_overlays: int = 6,
              progress: Callable[[int], None] | None = None) -> LoopResult:
@@ -193,12 +179,14 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     # the probe's own sinkage limit: 55 % of its radius (theta1 about 63 deg), inside the
     # model's range and the camera's view of the rim
     setpoint = ForceSetpoint.for_rover(rover_cfg, float(wheel.radius_m), float(wheel.width_m),
-                                       SetpointConfig(probe_sinkage_limit_m=0.55 * float(wheel.radius_m)))
+                                       SetpointConfig(probe_sinkage_limit_m=0.55 * float(wheel.radius_m),
+                                                      excitation=sc.excitation),
+                                       initial_force_n=sc.normal_load_n)  # the scene starts settled under it
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}
 
     cols = ("time_s", "x_m", "patch", "status", "true_sinkage_m", "true_view_sinkage_m", "true_theta1_rad",
-            "true_theta2_rad", "meas_sinkage_m", "meas_theta1_rad", "meas_theta2_rad", "meas_sinkage_std_m",
+            "true_theta2_rad", "true_view_theta1_rad", "true_view_theta2_rad", "meas_sinkage_m", "meas_theta1_rad", "meas_theta2_rad", "meas_sinkage_std_m",
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
             "true_torque_nm", "torque_nm", "true_slip", "slip", "setpoint_n", "setpoint_mode", "p_go", "p_go_true",
@@ -213,7 +201,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     overlays = []
     split = {"physics_s": 0.0, "render_s": 0.0, "vision_s": 0.0, "estimation_s": 0.0, "planner_s": 0.0}
     force_cmd = setpoint.force_n
-    last_est = None
+    last_est = assessment = None
     p_go = math.nan
     change = SoilChangeDetector(wheel)
     wall0 = time.perf_counter()
@@ -264,12 +252,13 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                     estimates[name].append(est.value(name))
                     estimates[name + "_lo"].append(lo)
                     estimates[name + "_hi"].append(hi)
-            assessment = None
+            # the latest assessment stands until the next one: the setpoint's excitation decision
+            # must not flip between the frames that have one and those that do not
             if last_est is not None and last_est.samples_used >= 20 and k % assess_every == 0:
                 assessment = model.assess(last_est, 0.0)
                 p_go = float(assessment.p_go)
             elif last_est is None:
-                p_go = math.nan
+                assessment, p_go = None, math.nan
             # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
             # the entry angle gives the sinkage below the undisturbed soil ahead
             th1 = record.theta1_rad
@@ -288,6 +277,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             row = dict(time_s=truth.time_s, x_m=truth.x_m, patch=truth.patch_name, status=m.status,
                        true_sinkage_m=truth.sinkage_m, true_view_sinkage_m=truth.view_sinkage_m,
                        true_theta1_rad=truth.theta1_rad, true_theta2_rad=truth.theta2_rad,
+                       true_view_theta1_rad=truth.entry_angle_rad, true_view_theta2_rad=truth.departure_angle_rad,
                        meas_sinkage_m=m.sinkage_m, meas_theta1_rad=m.entry_angle_rad,
                        meas_theta2_rad=m.departure_angle_rad, meas_sinkage_std_m=m.sinkage_std_m,
                        filt_sinkage_m=record.sinkage_m, filt_theta1_rad=record.theta1_rad,
@@ -320,11 +310,18 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
 
 
 def _vision_stats(frames: dict, sel: np.ndarray) -> dict:
+    """Vision against what the frame shows: the soil line visible on the wheel face (its sinkage by
+    eq. 16 and its angles), not the terramech contact, which it leaves when the wheel rises out of
+    a deeper rut of its own (the rear then shows the old rut floor)."""
     status = np.asarray(frames["status"])[sel]
     ok = (status == "ok") & np.isfinite(np.asarray(frames["true_view_sinkage_m"], float)[sel])
-    dz = (np.asarray(frames["meas_sinkage_m"], float) - np.asarray(frames["true_view_sinkage_m"], float))[sel][ok]
-    d1 = (np.asarray(frames["meas_theta1_rad"], float) - np.asarray(frames["true_theta1_rad"], float))[sel][ok]
-    d2 = (np.asarray(frames["meas_theta2_rad"], float) - np.asarray(frames["true_theta2_rad"], float))[sel][ok]
+
+    def err(meas, true):
+        return (np.asarray(frames[meas], float) - np.asarray(frames[true], float))[sel][ok]
+
+    dz = err("meas_sinkage_m", "true_view_sinkage_m")
+    d1 = err("meas_theta1_rad", "true_view_theta1_rad")
+    d2 = err("meas_theta2_rad", "true_view_theta2_rad")
     ang = np.degrees(np.abs(np.concatenate([d1, d2])))
 
     def r(v, nd=3):
@@ -339,6 +336,7 @@ def _vision_stats(frames: dict, sel: np.ndarray) -> dict:
 
 def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover) -> dict:
     from planner.passability import Verdict
+    from terramech.estimate import TOLERANCES, within_tolerance
 
     patch_of = np.asarray(frames["patch"])
     x = np.asarray(frames["x_m"], float)
@@ -376,7 +374,7 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
                          "identifiable": bool(est.identifiable[est.names.index(name)]),
                          "covered": bool(lo <= true[name] <= hi)}
                 if name in TOLERANCES:
-                    entry["within_tolerance"] = _within(name, est.value(name), true[name])
+                    entry["within_tolerance"] = within_tolerance(name, est.value(name), true[name])
                 params[name if name != "phi" else "phi_deg"] = entry
             info["parameters"] = params
             info["samples_used"] = int(est.samples_used)
@@ -426,7 +424,7 @@ def write_outputs(result: LoopResult, out_dir) -> dict:
                  for k, v in result.estimates.items()}
     frames_plot = dict(frames)
     for key in ("sinkage_m", "theta1_rad", "theta2_rad"):
-        frames_plot["true_" + key] = frames["true_view_sinkage_m"] if key == "sinkage_m" else frames["true_" + key]
+        frames_plot["true_" + key] = frames["true_view_" + key]
     paths["report.html"] = write_report(out / "report.html", title="wheelsink closed loop: probe wheel in the soil bin",
                                         frames=frames_plot, estimates=estimates, summary=result.summary,
                                         truth_by_patch=result.truth_by_patch, overlays=result.overlays)

@@ -48,6 +48,7 @@ class Scenario:
     duration_s: float
     carriage_speed_m_s: float
     normal_load_n: float
+    excitation: str  # planner.SetpointConfig.excitation
     slip_schedule: tuple[tuple[float, float], ...]
     rate_hz: int
     rebound_ratio: float
@@ -223,6 +224,11 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     duration = d.number("duration_s", positive=True, high=3600.0)
     speed = d.number("carriage_speed_m_s", positive=True, high=1.0)
     load = d.number("normal_load_n", positive=True, high=1e4)
+    from planner.setpoint import EXCITATION_MODES
+
+    excitation = d.raw("excitation", "until_resolved")
+    if excitation not in EXCITATION_MODES:
+        d.fail("excitation", f"expected one of {', '.join(EXCITATION_MODES)}, got {excitation!r}")
     sched = d.raw("slip_schedule", [[0.0, 0.2]])
     try:
         arr = np.asarray(sched, dtype=float)
@@ -297,6 +303,6 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     return Scenario(
         source=source, seed=seed, wheel=wheel, bin_start_x_m=start, bin_width_m=width, grid_m=grid,
         lateral_grid_m=lat, tile_length_m=tile, patches=tuple(patches), duration_s=duration,
-        carriage_speed_m_s=speed, normal_load_n=load, slip_schedule=tuple(map(tuple, arr.tolist())),
+        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, slip_schedule=tuple(map(tuple, arr.tolist())),
         rate_hz=rate, rebound_ratio=rebound, moving_mass_kg=mass, damping_ratio=zeta, camera_rate_hz=cam_rate,
         camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win)

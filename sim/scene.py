@@ -59,6 +59,17 @@ _TREAD_GREY = 38.0
 #: soil tiles exist as bodies only within this distance of the wheel centre (the camera is fixed
 #: to the limb and sees about +-0.35 m of the bin); the heights outside are kept in the array
 TILE_WINDOW_M = 0.45
+#: tiles within this distance of the wheel (|x - x_wheel| < R + margin) are drawn on the full grid:
+#: all the soil the camera sees inside the wheel's circle, where the vision looks; the others,
+#: beside and behind the wheel (undisturbed soil ahead, the rut floor behind), on every
+#: COARSE_STRIDE-th node: a fifth of the triangles, which is what TinyRenderer's time grows with
+#: once the fill is paid
+FINE_MARGIN_M = 0.02
+COARSE_STRIDE = 5
+#: what TinyRenderer drew, under the scene's light, for a dark wall quad (0.16, 0.17, 0.19) behind
+#: the bin; the frame's background pixels (depth at the far plane) get it instead, which gives the
+#: same frame for a fifth of the render time (a wall filling a third of the frame costs 20 ms)
+BACKDROP_RGB = (33, 35, 39)
 
 
 @dataclass(frozen=True)
@@ -177,10 +188,10 @@ class ProbeScene:
         self._tiles = self._tile_ranges()
         self._tile_bodies = [None] * len(self._tiles)
         self._tile_shapes = [None] * len(self._tiles)
+        self._tile_strides = [0] * len(self._tiles)
         self._soil_textures = {}
 
         self._build_limb()
-        self._build_backdrop()
         self._wheel_texture()
 
         # start at the first patch's equilibrium for the first slip command
@@ -272,19 +283,6 @@ class ProbeScene:
                             rebound_ratio=sc.rebound_ratio)
         return float(np.diff(loads)[0] / np.diff(sol.sinkage_m)[0])
 
-    def _build_backdrop(self):
-        """A dark wall along the far side of the bin (one quad: TinyRenderer fill is per triangle box)."""
-        p, cid, sc = self.p, self.cid, self.sc
-        # it follows the carriage (moved before each render): uniform, so it looks fixed, and a
-        # short quad costs TinyRenderer half the fill of one spanning the whole bin
-        x0, x1 = -0.7, 0.7
-        y, z0, z1 = sc.bin_width_m / 2, -0.1, 0.6
-        verts = [[x0, y, z0], [x1, y, z0], [x1, y, z1], [x0, y, z1]]
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=[0, 1, 2, 0, 2, 3],
-                                  normals=[[0, -1, 0]] * 4, uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
-                                  rgbaColor=[0.16, 0.17, 0.19, 1.0], physicsClientId=cid)
-        self.backdrop = p.createMultiBody(0, -1, vis, physicsClientId=cid)
-
     def _wheel_texture(self):
         import cv2
 
@@ -316,26 +314,40 @@ class ProbeScene:
         x = self._state["x"] if self._state else 0.0
         return self.grid_x[b] > x - TILE_WINDOW_M and self.grid_x[a] < x + TILE_WINDOW_M
 
+    def _tile_stride(self, t: int) -> int:
+        """Node stride along x of tile t as drawn now: 1 near the wheel, else the largest of
+        COARSE_STRIDE .. 1 that divides the tile (its end nodes stay shared with its neighbours)."""
+        a, b, _ = self._tiles[t]
+        x = self._state["x"] if self._state else 0.0
+        reach = self.R + FINE_MARGIN_M
+        if self.all_tiles or (self.grid_x[b] > x - reach and self.grid_x[a] < x + reach):
+            return 1
+        return next(k for k in range(COARSE_STRIDE, 0, -1) if (b - a) % k == 0)
+
     def _refresh_tiles(self, all_tiles: bool = False, changed=None):
-        """Recreate the changed tiles near the wheel; drop tiles that left the camera window."""
+        """Recreate the changed tiles near the wheel and those whose resolution changes; drop
+        tiles that left the camera window."""
         p, cid, sc = self.p, self.cid, self.sc
         ny = len(self.grid_y)
         for t, (a, b, k) in enumerate(self._tiles):
             want = self.all_tiles or self._tile_visible(t)
+            stride = self._tile_stride(t)
             have = self._tile_bodies[t] is not None
-            if have and (not want or all_tiles or (changed is not None and changed[a:b + 1].any())):
+            if have and (not want or all_tiles or stride != self._tile_strides[t]
+                         or (changed is not None and changed[a:b + 1].any())):
                 # (removeCollisionShape refuses heightfield shapes that a removed body used; they are small)
                 p.removeBody(self._tile_bodies[t], physicsClientId=cid)
                 self._tile_bodies[t] = self._tile_shapes[t] = None
                 have = False
             if not want or have:
                 continue
-            h = self.heights[a:b + 1]
+            h = self.heights[a:b + 1:stride]
             lo, hi = float(h.min()), float(h.max())
             shape = p.createCollisionShape(
-                p.GEOM_HEIGHTFIELD, meshScale=[sc.grid_m, sc.lateral_grid_m, 1.0],
-                heightfieldData=h.ravel(order="F").tolist(), numHeightfieldRows=b - a + 1,
+                p.GEOM_HEIGHTFIELD, meshScale=[sc.grid_m * stride, sc.lateral_grid_m, 1.0],
+                heightfieldData=h.ravel(order="F").tolist(), numHeightfieldRows=len(h),
                 numHeightfieldColumns=ny, physicsClientId=cid)
+            self._tile_strides[t] = stride
             x_mid = 0.5 * (self.grid_x[a] + self.grid_x[b])
             body = p.createMultiBody(0, shape, basePosition=[x_mid, 0.5 * (self.grid_y[0] + self.grid_y[-1]),
                                                              0.5 * (lo + hi)], physicsClientId=cid)
@@ -485,15 +497,15 @@ class ProbeScene:
 
     def _render(self) -> np.ndarray:
         p, pose = self.p, self.sc.camera
-        p.resetBasePositionAndOrientation(self.backdrop, [self._state["x"], 0.0, 0.0], [0, 0, 0, 1],
-                                          physicsClientId=self.cid)
         img = p.getCameraImage(pose.width_px, pose.height_px, self.camera.view_matrix(self.limb_position()),
                                self.camera.projection_matrix, renderer=p.ER_TINY_RENDERER, shadow=0,
                                lightDirection=[0.3, -1.0, 1.2], lightColor=[1, 1, 1], lightDistance=5.0,
                                lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.0,
                                flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.cid)
         rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (pose.height_px, pose.width_px, 4))
-        return np.ascontiguousarray(rgba[:, :, 2::-1])
+        bgr = np.ascontiguousarray(rgba[:, :, 2::-1])
+        bgr[np.reshape(np.asarray(img[3]), (pose.height_px, pose.width_px)) >= 1.0] = BACKDROP_RGB[::-1]
+        return bgr
 
     def vision_config(self, **detection):
         """The wheelsink Config of this camera (closed-form homography, radius window)."""

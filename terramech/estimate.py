@@ -99,6 +99,8 @@ __all__ = [
     "SoilPrior",
     "MeasurementNoise",
     "SoilEstimate",
+    "TOLERANCES",
+    "within_tolerance",
     "WindowEstimator",
     "identifiability",
     "prepare_sample",
@@ -118,6 +120,20 @@ _LOG = np.array(LOG_SCALE)
 #: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2) and broad ones on the moduli
 #: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65).
 DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2])
+
+#: The estimation issue's tolerances on the identifiable parameters: |estimate / truth - 1| <= 5 %
+#: for k_eq, |error| <= 0.05 for n, 1 deg for phi, max(20 %, 150 Pa) for c. Each entry maps
+#: (value) -> the allowed |error| in SI (k_eq: relative).
+TOLERANCES = {"k_eq": lambda v: 0.05, "n": lambda v: 0.05, "phi": lambda v: math.radians(1.0),
+              "c": lambda v: max(0.2 * abs(v), 150.0)}
+
+
+def within_tolerance(name: str, estimate: float, truth: float) -> bool:
+    """Is ``estimate`` of parameter ``name`` (SI) within :data:`TOLERANCES` of ``truth``?"""
+    tol = TOLERANCES[name](truth)
+    err = estimate / truth - 1.0 if name == "k_eq" else estimate - truth
+    return abs(err) <= tol
+
 
 # Physical bounds in estimation coordinates (the NLP's box).
 _LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
@@ -606,6 +622,15 @@ class SoilEstimate:
         if LOG_SCALE[i]:
             return math.exp(lo), math.exp(hi)
         return lo, hi
+
+    def resolved(self, name: str, sigmas: float = 2.0) -> bool:
+        """Is the ``sigmas``-sigma half-width of ``name`` within its :data:`TOLERANCES` (at the
+        estimate)? For k_eq the half-width is taken on the log scale (a relative error)."""
+        i = self._index(name)
+        half = sigmas * math.sqrt(max(float(self.est_covariance[i, i]), 0.0))
+        if name == "k_eq":
+            half = math.expm1(half)
+        return bool(self.identifiable[i]) and half <= TOLERANCES[name](self.value(name))
 
     @property
     def poorly_identified(self) -> tuple[str, ...]:

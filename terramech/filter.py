@@ -39,7 +39,8 @@ as q goes to zero. Two mechanisms prevent that lock-out:
   gross outlier at the step is still gated where the sinkage is small compared with it.
 * *Unexplained jumps (re-initialisation from agreeing gated samples).* Gated samples seed a
   candidate track: the first one initialises a fresh constant-velocity filter (position from the
-  measurement, rates zero with ``rate_std_init``); each further gated sample must pass the
+  measurement, rates zero with the wide ``candidate_rate_std``, so the second sample sets the
+  rates: a jump onto a ramp is followed too); each further gated sample must pass the
   candidate's own chi-square gate, else it restarts the candidate. When ``reinit_count``
   consecutive gated samples agree (default 3), the candidate replaces the main filter. A genuine
   jump costs ``reinit_count - 1`` gated frames; a false re-initialisation needs three gross
@@ -242,6 +243,11 @@ class GeometryFilter:
         Measurement 1-sigma used when a sample gives NaN (issue 4: 0.3 mm, 0.5 deg).
     rate_std_init : float or sequence of 3 floats
         1-sigma of the rates when a track starts (they are not measured): m/s, rad/s, rad/s.
+    candidate_rate_std : float or sequence of 3 floats
+        The same for the candidate track of a re-initialisation. Wide (default 50 mm/s and
+        1 rad/s): the geometry may be on a fast ramp (the limb shedding load at its sinkage
+        guard moves theta1 by 2-7 deg per frame), so the candidate's second sample fixes its
+        rates and only the third is a test (two-point track initiation).
     gate_probability : float or None
         Probability of the chi-square gate on the 3-dof innovation; None disables the gate.
     reinit_count : int or None
@@ -281,6 +287,7 @@ class GeometryFilter:
         theta1_std_rad: float = math.radians(0.5),
         theta2_std_rad: float = math.radians(0.5),
         rate_std_init=(5e-3, 0.05, 0.05),
+        candidate_rate_std=(0.05, 1.0, 1.0),
         gate_probability: float | None = 0.999,
         reinit_count: int | None = 3,
         load_step_frac: float | None = 0.1,
@@ -291,6 +298,7 @@ class GeometryFilter:
         self.default_std = _positive_triple("default measurement std",
                                             (sinkage_std_m, theta1_std_rad, theta2_std_rad))
         self.rate_std_init = _positive_triple("rate_std_init", rate_std_init)
+        self.candidate_rate_std = _positive_triple("candidate_rate_std", candidate_rate_std)
         if gate_probability is None:
             self.threshold = math.inf
         elif not 0.0 < gate_probability < 1.0:
@@ -366,12 +374,12 @@ class GeometryFilter:
             self._dt = dt
         return self._F_dt, self._Q_dt
 
-    def _start(self, kf: KalmanFilter, z, R: np.ndarray) -> None:
+    def _start(self, kf: KalmanFilter, z, R: np.ndarray, rate_std=None) -> None:
         # Position from the measurement, rates unknown (zero mean, rate_std_init).
         kf.x = np.concatenate([np.asarray(z, dtype=np.float64), np.zeros(_DIM_Z)])
         P = np.zeros((_DIM_X, _DIM_X))
         P[:_DIM_Z, :_DIM_Z] = R
-        P[_DIM_Z:, _DIM_Z:] = np.diag(self.rate_std_init**2)
+        P[_DIM_Z:, _DIM_Z:] = np.diag((self.rate_std_init if rate_std is None else rate_std) ** 2)
         kf.P = P
         kf.R = R
 
@@ -498,7 +506,7 @@ class GeometryFilter:
             self._update(cand, z, R)
             self._candidate_count += 1
         else:
-            self._start(cand, z, R)
+            self._start(cand, z, R, self.candidate_rate_std)
             self._candidate_count = 1
         self._candidate_time = self.time_s
         if not self._finite(cand):

@@ -98,6 +98,46 @@ def test_excitation_follows_the_verdict():
     assert need is False and "second width" in why
 
 
+def test_until_resolved_excites_whatever_the_verdict_until_the_tolerances_hold():
+    """Soil characterisation: steps go on with the verdict decided, until the estimate says its
+    2-sigma intervals fit the estimation tolerances (SoilEstimate.resolved), then stop."""
+    sp = ForceSetpoint(45.0, SetpointConfig(excitation="until_resolved"))
+    decided = SimpleNamespace(verdict=Verdict.GO, p_go=0.999, variance_shares={"c": 0.8})
+    loose = SimpleNamespace(names=NAMES, identifiable=np.ones(7, bool), std_ratio=np.full(7, 0.1),
+                            resolved=lambda name: name != "k_eq")  # resolved against the prior, not to 5 %
+    need, why = sp.excitation_needed(loose, decided)
+    assert need is True and "k_eq" in why and "n," not in why
+    cmds = _run(sp, loose, assessment=decided)
+    assert {c.mode for c in cmds[200:]} == {"excite_up", "excite_down"}
+    tight = SimpleNamespace(names=NAMES, identifiable=np.ones(7, bool), std_ratio=np.full(7, 0.1),
+                            resolved=lambda name: True)
+    cmds = _run(sp, tight, assessment=decided, seconds=5.0)
+    assert cmds[-1].mode == "baseline" and cmds[-1].force_n == pytest.approx(45.0)
+    # the default policy stops at once on the decided verdict
+    assert ForceSetpoint(45.0).excitation_needed(loose, decided)[0] is False
+    with pytest.raises(PlannerError, match="excitation"):
+        SetpointConfig(excitation="always")
+
+
+def test_initial_force_starts_the_setpoint_where_the_limb_is():
+    """A limb already pressing with 50 N is not dropped to the 5 N minimum while no sinkage is
+    measured yet: the setpoint moves to the baseline (down, which needs no z) and rises only with
+    a measured z."""
+    sp = ForceSetpoint(45.0, initial_force_n=50.0)
+    assert sp.force_n == 50.0
+    cmds = _run(sp, None, z=math.nan, seconds=2.0)
+    assert all(c.mode == "sinkage_unknown" and 45.0 <= c.force_n <= 50.0 for c in cmds)
+    assert cmds[-1].force_n == pytest.approx(45.0)
+    low = ForceSetpoint(45.0, initial_force_n=30.0)
+    assert all(c.force_n == 30.0 for c in _run(low, None, z=math.nan, seconds=2.0))  # no rise blind
+    assert _run(low, None, z=0.01, seconds=2.0)[-1].force_n == pytest.approx(45.0)
+    sp.reset()
+    assert sp.force_n == 50.0
+    assert ForceSetpoint(45.0, initial_force_n=500.0).force_n == SetpointConfig().force_max_n
+    with pytest.raises(PlannerError, match="initial_force_n"):
+        ForceSetpoint(45.0, initial_force_n=-1.0)
+
+
 def test_sinkage_guard_reduces_load():
     cfg = SetpointConfig()
     sp = ForceSetpoint(60.0, cfg)

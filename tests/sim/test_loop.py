@@ -6,7 +6,7 @@ import math
 import pytest
 import yaml
 
-from sim.loop import TOLERANCES, run_loop, write_outputs
+from sim.loop import run_loop, write_outputs
 from sim.scenario import default_scenario_path
 
 
@@ -46,8 +46,8 @@ def test_loop_estimates_are_within_the_estimation_tolerances(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: HIT-LSS1 k_eq -13 % with k_eq and n outside their 2-sigma "
-                                       "intervals; DLR k_eq -5.1 %, phi 0.05 deg outside its interval")
+@pytest.mark.xfail(strict=True, reason="measured: k_eq -5.2 % on HIT-LSS1 and -5.6 % on DLR (n -0.012 and -0.014 "
+                                       "along the k_eq-n ridge); every 2-sigma interval covers the truth")
 def test_loop_k_eq_within_tolerance_and_intervals_cover(default_run):
     for p in default_run.summary["patches"]:
         params = p["parameters"]
@@ -69,8 +69,9 @@ def test_loop_vision_against_truth(default_run):
     for p in default_run.summary["patches"]:
         v = p["vision"]
         assert v["frames_ok"] >= 0.85 * v["frames"], (p["name"], v)
+        # check 2, frame by frame, against what the frame shows (the soil line on the face)
         assert v["mean_abs_sinkage_err_mm"] <= 0.3 and v["max_abs_sinkage_err_mm"] <= 0.5, (p["name"], v)
-        assert v["mean_angle_err_deg"] <= 1.0, (p["name"], v)
+        assert v["max_angle_err_deg"] <= 1.0, (p["name"], v)
 
 
 @pytest.mark.slow

@@ -375,3 +375,34 @@ def test_an_early_solve_far_from_the_truth_does_not_gate_the_rest_out():
     assert result.samples_used >= 90  # the stream has 5 % outliers
     assert abs(result.value("n") - float(soil.n0)) <= 0.05
     assert abs(result.value("k_eq") / truth.pressure_modulus - 1.0) <= 0.15
+
+
+def _estimate_with(std_est, values_si):
+    """A SoilEstimate with a diagonal posterior of 1-sigma ``std_est`` (estimation coordinates)."""
+    from terramech.estimate import LOG_SCALE
+
+    v = np.asarray(values_si, float)
+    est = np.where(LOG_SCALE, np.log(v), v)
+    cov = np.diag(np.asarray(std_est, float) ** 2)
+    return SoilEstimate(names=PARAMETER_NAMES, values=v, covariance=cov, identifiable=np.ones(7, bool),
+                        prior_std=DEFAULT_PRIOR_STD, residual_rms=1.0, samples_used=100, rejected={},
+                        solver_status="Solve_Succeeded", success=True, est_values=est, est_covariance=cov,
+                        std_ratio=np.asarray(std_est, float) / DEFAULT_PRIOR_STD)
+
+
+def test_tolerances_and_resolved_to_them():
+    from terramech.estimate import within_tolerance
+
+    # the issue's tolerances: k_eq 5 %, n 0.05, phi 1 deg, c max(20 %, 150 Pa)
+    assert within_tolerance("k_eq", 1.049e6, 1e6) and not within_tolerance("k_eq", 0.949e6, 1e6)
+    assert within_tolerance("n", 0.849, 0.8) and not within_tolerance("n", 0.851, 0.8)
+    assert within_tolerance("phi", math.radians(30.99), math.radians(30.0))
+    assert not within_tolerance("phi", math.radians(31.01), math.radians(30.0))
+    assert within_tolerance("c", 249.0, 100.0) and not within_tolerance("c", 251.0, 100.0)  # 150 Pa floor
+    assert within_tolerance("c", 2390.0, 2000.0) and not within_tolerance("c", 2410.0, 2000.0)  # 20 %
+    values = (1e6, 0.8, 2000.0, math.radians(30.0), 0.02, 0.4, 0.3)
+    # 2 sigma = 4.8 % in k_eq (log 0.0235), 0.048 in n, 380 Pa in c, 0.96 deg in phi: all resolved
+    tight = _estimate_with((0.0235, 0.024, 190.0, math.radians(0.48), 0.1, 0.05, 0.05), values)
+    assert all(tight.resolved(n) for n in ("k_eq", "n", "c", "phi"))
+    loose = _estimate_with((0.025, 0.026, 210.0, math.radians(0.52), 0.1, 0.05, 0.05), values)
+    assert not any(loose.resolved(n) for n in ("k_eq", "n", "c", "phi"))

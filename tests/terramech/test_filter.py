@@ -198,6 +198,36 @@ def test_without_recovery_the_same_jump_locks_the_gate():
     assert abs(out[43].sinkage_m - truth[43, 0]) > 5e-3
 
 
+def _reversal_stream(candidate_rate_std=None):
+    """Geometry rising at 0.9 deg/frame for 40 frames, then falling ever faster (2 to 7 deg per
+    frame: the limb shedding load at its sinkage guard, as in the simulated DLR patch), the load
+    ramp itself below the load-step threshold in every frame."""
+    rng = np.random.default_rng(13)
+    n = 60
+    times = 0.1 * np.arange(n)
+    rate = np.where(np.arange(n) < 40, math.radians(0.9), -math.radians(2.0) - math.radians(0.25) * (np.arange(n) - 40))
+    th1 = 0.6 + np.concatenate([[0.0], np.cumsum(rate[:-1])])
+    truth = np.column_stack([0.08 * (1 - np.cos(th1)), th1, 0.45 * th1])
+    measured = truth + rng.normal(0.0, STD, (n, 3))
+    kwargs = {} if candidate_rate_std is None else {"candidate_rate_std": candidate_rate_std}
+    stream = FilteredStream(load_step_frac=None, **kwargs)
+    return stream.run(_samples(times, measured)), truth
+
+
+def test_gate_follows_a_rate_reversal_onto_a_fast_ramp():
+    out, truth = _reversal_stream()
+    err = np.degrees(np.abs(np.array([o.theta1_rad for o in out]) - truth[:, 1]))
+    assert err[10:40].max() < 1.0  # (the track starts with zero rates: a few frames to pick up the rise)
+    # re-acquired within a few frames of the reversal; the constant-velocity model lags the
+    # accelerating fall by up to a couple of degrees (it is gated again and re-acquired)
+    assert err[45:].max() < 3.0 and np.median(err[45:]) < 1.0
+    # with the main track's narrow rate prior the candidate restarts on every frame of the ramp and
+    # the track coasts on the old rising rate: the wide candidate rates are what does it
+    out, truth = _reversal_stream(candidate_rate_std=GeometryFilter().rate_std_init)
+    err = np.degrees(np.abs(np.array([o.theta1_rad for o in out]) - truth[:, 1]))
+    assert err[50:].max() > 10.0
+
+
 def test_load_step_opens_the_gate_at_once():
     rng = np.random.default_rng(12)
     n = 80
