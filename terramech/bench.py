@@ -18,10 +18,20 @@ from .library import load_soil, load_wheel
 from .reference import reference_forces, reference_solve_load
 from .solve import solve_load
 
-__all__ = ["run", "format_table", "run_estimation_bench"]
+__all__ = ["run", "format_table", "run_estimation_bench", "ESTIMATION_STREAMS", "information_bound",
+           "information_bound_table"]
 
 SOIL = "wong2008_dry_sand_lll"
 WHEEL = "probe_wheel"
+
+#: Issue 4's estimation streams: soil -> base load (N) of the probe wheel, stepped +-30 % by
+#: :func:`terramech.stream.load_schedule`, slips 0.05-0.5 (the test suite's Monte Carlo runs).
+ESTIMATION_STREAMS = {
+    "shibly2005_dry_sand": 60.0,
+    "wong2008_lete_sand": 150.0,
+    "lunar_nominal_ding2015": 60.0,
+    "shibly2005_clayey_soil": 150.0,
+}
 
 
 def _best_time(fn, repeats: int) -> tuple[float, object]:
@@ -155,4 +165,61 @@ def run_estimation_bench(seed: int = 0) -> str:
              "dry sand stream, probe wheel; medians", "",
              "| step | ms | target (ms) |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines)
+
+
+def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) -> dict:
+    """The best 1-sigma any estimator can have on issue 4's stream of ``soil_name``.
+
+    The window estimator's Gauss-Newton posterior at the truth (a noise-free stream, so the solve
+    lands on the truth; the nominal noise model (z 0.3 mm, angles 0.5 deg, forces 2 %) in the
+    weights; the default prior spread centred on the truth): prior plus Fisher information, the
+    Bayesian (Van Trees) bound in its Gaussian form. With a 1-sigma s on ln k_eq, even an efficient
+    estimator lands within 5 % in P(|N(0, s)| <= ln 1.05) of the runs.
+
+    Returns a dict with the 1-sigma of ln k_eq, n, c (Pa), phi (deg), the sinkage range (m) and
+    the probabilities of meeting each tolerance (c: max(20 %, 150 Pa)).
+    """
+    import dataclasses
+    import math
+
+    from scipy.stats import norm
+
+    from .estimate import SoilPrior, WindowEstimator, _to_estimation, _true_values
+    from .stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
+
+    quiet = StreamNoise(sinkage_m=1e-12, angle_rad=1e-12, force_frac=1e-12, slip=1e-12, outlier_frac=0.0)
+    samples, truth = simulate_stream(load_soil(soil_name), load_wheel(WHEEL), load_n=load_schedule(n_samples, base_load_n),
+                                     slip=slip_schedule(n_samples), seed=0, noise=quiet)
+    nominal = StreamNoise()
+    samples = [dataclasses.replace(s, sinkage_std_m=nominal.sinkage_m, theta1_std_rad=nominal.angle_rad,
+                                   theta2_std_rad=nominal.angle_rad) for s in samples]
+    est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(_true_values(truth)), name="truth"))
+    for start in range(0, n_samples, 10):
+        result = est.update(samples[start:start + 10])
+    sd = np.sqrt(np.diag(result.est_covariance))
+    c_tol = max(0.2 * float(truth.soil.c), 150.0)
+
+    def p_within(half_width, sigma):
+        return float(2.0 * norm.cdf(half_width / sigma) - 1.0)
+
+    z = np.array([s.sinkage_m for s in samples])
+    return {"soil": soil_name, "base_load_n": base_load_n, "sigma_ln_k_eq": float(sd[0]), "sigma_n": float(sd[1]),
+            "sigma_c_pa": float(sd[2]), "sigma_phi_deg": math.degrees(float(sd[3])),
+            "sinkage_range_m": (float(z.min()), float(z.max())),
+            "p_k_eq": p_within(math.log(1.05), sd[0]), "p_n": p_within(0.05, sd[1]),
+            "p_c": p_within(c_tol, sd[2]), "p_phi": p_within(math.radians(1.0), sd[3])}
+
+
+def information_bound_table(streams: dict | None = None) -> str:
+    """:func:`information_bound` for each of issue 4's streams, as a Markdown table."""
+    rows = [information_bound(name, load) for name, load in (streams or ESTIMATION_STREAMS).items()]
+    lines = ["| soil (base load) | sinkage mm | 1-sigma: ln k_eq / n / c / phi | best share within tolerance: "
+             "k_eq / n / c / phi |", "|---|---|---|---|"]
+    for r in rows:
+        lo, hi = r["sinkage_range_m"]
+        lines.append(f"| {r['soil']} ({r['base_load_n']:g} N) | {lo * 1e3:.1f}-{hi * 1e3:.1f} | "
+                     f"{100 * r['sigma_ln_k_eq']:.1f} % / {r['sigma_n']:.3f} / {r['sigma_c_pa']:.0f} Pa / "
+                     f"{r['sigma_phi_deg']:.2f} deg | {r['p_k_eq']:.0%} / {r['p_n']:.0%} / {r['p_c']:.0%} / "
+                     f"{r['p_phi']:.0%} |")
     return "\n".join(lines)

@@ -211,9 +211,12 @@ def _bench(args) -> int:
         print(format_bench())
         return 0
     if args.what == "estimate":
-        from terramech.bench import run_estimation_bench
+        from terramech.bench import information_bound_table, run_estimation_bench
 
         print(run_estimation_bench())
+        print("\nInformation bound on issue 4's streams (200 samples; the Gauss-Newton posterior at the "
+              "truth):\nno estimator does better than these on average\n")
+        print(information_bound_table())
         return 0
     if args.what == "terramech":
         from terramech import bench

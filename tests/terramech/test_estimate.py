@@ -33,14 +33,10 @@ from terramech.estimate import (
     prepare_sample,
     time_window_solve,
 )
+from terramech.bench import ESTIMATION_STREAMS, information_bound
 from terramech.stream import ProbeSample, load_schedule, simulate_stream, slip_schedule
 
-BASE_LOAD_N = {
-    "shibly2005_dry_sand": 60.0,
-    "wong2008_lete_sand": 150.0,
-    "lunar_nominal_ding2015": 60.0,
-    "shibly2005_clayey_soil": 150.0,
-}
+BASE_LOAD_N = ESTIMATION_STREAMS  # soil -> base load of the probe (N)
 SOILS = tuple(BASE_LOAD_N)
 N_SAMPLES = 200
 CHUNK = 10  # solve every 10 samples
@@ -406,3 +402,21 @@ def test_tolerances_and_resolved_to_them():
     assert all(tight.resolved(n) for n in ("k_eq", "n", "c", "phi"))
     loose = _estimate_with((0.025, 0.026, 210.0, math.radians(0.52), 0.1, 0.05, 0.05), values)
     assert not any(loose.resolved(n) for n in ("k_eq", "n", "c", "phi"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("soil_name", ["shibly2005_dry_sand", "wong2008_lete_sand"])
+def test_no_estimator_beats_the_information_bound_on_k_eq(soil_name):
+    """The k_eq target (5 % in 90 % of runs) against the information the stream carries.
+
+    The bound is the estimator's own Gauss-Newton posterior at the truth (prior + Fisher
+    information); the Monte Carlo's 1-sigma of the ln k_eq error cannot be below it, and the
+    bound itself already puts 5 % out of reach in 90 % of runs for these streams."""
+    bound = information_bound(soil_name, BASE_LOAD_N[soil_name])
+    assert bound["p_k_eq"] < 0.9
+    runs = monte_carlo(soil_name)
+    err = np.array([math.log(r.values[0] / float(_true_values(t)[0])) for r, t in runs])
+    rms = float(np.sqrt(np.mean(err ** 2)))
+    # over the 10 runs the RMS of a N(0, s) error (a bias only adds) is above 0.5 s with
+    # probability 0.991 (chi-square, 10 degrees of freedom)
+    assert len(runs) == 10 and rms > 0.5 * bound["sigma_ln_k_eq"], (rms, bound["sigma_ln_k_eq"])
