@@ -180,7 +180,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     # model's range and the camera's view of the rim
     setpoint = ForceSetpoint.for_rover(rover_cfg, float(wheel.radius_m), float(wheel.width_m),
                                        SetpointConfig(probe_sinkage_limit_m=0.55 * float(wheel.radius_m),
-                                                      excitation=sc.excitation),
+                                                      excitation=sc.excitation, step_fraction=sc.load_step_fraction),
                                        initial_force_n=sc.normal_load_n)  # the scene starts settled under it
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}

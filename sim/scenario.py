@@ -49,6 +49,7 @@ class Scenario:
     carriage_speed_m_s: float
     normal_load_n: float
     excitation: str  # planner.SetpointConfig.excitation
+    load_step_fraction: float  # planner.SetpointConfig.step_fraction
     slip_schedule: tuple[tuple[float, float], ...]
     rate_hz: int
     rebound_ratio: float
@@ -229,6 +230,7 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     excitation = d.raw("excitation", "until_resolved")
     if excitation not in EXCITATION_MODES:
         d.fail("excitation", f"expected one of {', '.join(EXCITATION_MODES)}, got {excitation!r}")
+    step = d.number("load_step_fraction", 0.3, positive=True, high=0.9)
     sched = d.raw("slip_schedule", [[0.0, 0.2]])
     try:
         arr = np.asarray(sched, dtype=float)
@@ -303,6 +305,6 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     return Scenario(
         source=source, seed=seed, wheel=wheel, bin_start_x_m=start, bin_width_m=width, grid_m=grid,
         lateral_grid_m=lat, tile_length_m=tile, patches=tuple(patches), duration_s=duration,
-        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, slip_schedule=tuple(map(tuple, arr.tolist())),
+        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step, slip_schedule=tuple(map(tuple, arr.tolist())),
         rate_hz=rate, rebound_ratio=rebound, moving_mass_kg=mass, damping_ratio=zeta, camera_rate_hz=cam_rate,
         camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win)

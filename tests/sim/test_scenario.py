@@ -59,6 +59,23 @@ def test_non_positive(tmp_path, data, section, key, value):
     assert f"{section}.{key}" in _error(tmp_path, data)
 
 
+@pytest.mark.parametrize("key,value,expect", [("excitation", "always", "until_resolved"),
+                                              ("load_step_fraction", 0.95, "<= 0.9"),
+                                              ("load_step_fraction", 0.0, "positive")])
+def test_excitation_keys(tmp_path, data, key, value, expect):
+    data["drive"][key] = value
+    msg = _error(tmp_path, data)
+    assert f"drive.{key}" in msg and expect in msg
+
+
+def test_excitation_defaults(tmp_path, data):
+    del data["drive"]["excitation"], data["drive"]["load_step_fraction"]
+    path = tmp_path / "plain.yaml"
+    path.write_text(yaml.safe_dump(data))
+    sc = load_scenario(path)
+    assert sc.excitation == "until_resolved" and sc.load_step_fraction == 0.3
+
+
 @pytest.mark.parametrize("change", [{"azimuth_deg": 80.0}, {"distance_m": 0.08}, {"elevation_deg": -60.0},
                                     {"fov_deg": 10.0}])
 def test_camera_cannot_see_wheel(tmp_path, data, change):
