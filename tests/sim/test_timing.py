@@ -58,3 +58,28 @@ def test_tile_window_and_coarse_tiles_change_nothing_the_vision_sees():
             assert abs(ma.entry_angle_rad - mb.entry_angle_rad) < 1e-5, k
             assert abs(ma.departure_angle_rad - mb.departure_angle_rad) < 1e-5, k
         assert coarse_seen > 0  # the coarse drawing was exercised
+
+
+def test_background_colour_equals_the_wall_it_replaces():
+    """The far-plane pixels get BACKDROP_RGB; rendering the dark wall quad the scene used to carry
+    (0.16, 0.17, 0.19, on the far side of the bin, following the carriage) gives the same frame."""
+    import numpy as np
+
+    from sim import ProbeScene
+    from sim.scene import BACKDROP_RGB
+
+    with ProbeScene() as scene:
+        for _ in range(3):
+            scene.advance_frame()
+        composited = scene.render()
+        p, cid, sc = scene.p, scene.cid, scene.sc
+        y = sc.bin_width_m / 2
+        verts = [[-0.7, y, -0.1], [0.7, y, -0.1], [0.7, y, 0.6], [-0.7, y, 0.6]]
+        vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=[0, 1, 2, 0, 2, 3], normals=[[0, -1, 0]] * 4,
+                                  uvs=[[0, 0], [1, 0], [1, 1], [0, 1]], rgbaColor=[0.16, 0.17, 0.19, 1.0],
+                                  physicsClientId=cid)
+        p.createMultiBody(0, -1, vis, basePosition=[scene.limb_position()[0], 0.0, 0.0], physicsClientId=cid)
+        with_wall = scene.render()
+    background = np.all(composited == np.array(BACKDROP_RGB[::-1], np.uint8), axis=2)
+    assert background.mean() > 0.1  # the wall fills a good part of the frame
+    assert np.array_equal(composited, with_wall)
