@@ -185,7 +185,7 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
 
     from scipy.stats import norm
 
-    from .estimate import SoilPrior, WindowEstimator, _to_estimation, _true_values
+    from .estimate import PARAMETER_NAMES, TOLERANCES, SoilPrior, WindowEstimator, _to_estimation, _true_values
     from .stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
 
     quiet = StreamNoise(sinkage_m=1e-12, angle_rad=1e-12, force_frac=1e-12, slip=1e-12, outlier_frac=0.0)
@@ -194,21 +194,23 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
     nominal = StreamNoise()
     samples = [dataclasses.replace(s, sinkage_std_m=nominal.sinkage_m, theta1_std_rad=nominal.angle_rad,
                                    theta2_std_rad=nominal.angle_rad) for s in samples]
-    est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(_true_values(truth)), name="truth"))
+    true = _true_values(truth)
+    est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(true), name="truth"))
     for start in range(0, n_samples, 10):
         result = est.update(samples[start:start + 10])
     sd = np.sqrt(np.diag(result.est_covariance))
-    c_tol = max(0.2 * float(truth.soil.c), 150.0)
 
-    def p_within(half_width, sigma):
-        return float(2.0 * norm.cdf(half_width / sigma) - 1.0)
+    def p_within(name):
+        i = PARAMETER_NAMES.index(name)
+        tol = TOLERANCES[name](float(true[i]))
+        half = math.log1p(tol) if name == "k_eq" else tol  # k_eq's sigma is on the log scale
+        return float(2.0 * norm.cdf(half / sd[i]) - 1.0)
 
     z = np.array([s.sinkage_m for s in samples])
     return {"soil": soil_name, "base_load_n": base_load_n, "sigma_ln_k_eq": float(sd[0]), "sigma_n": float(sd[1]),
             "sigma_c_pa": float(sd[2]), "sigma_phi_deg": math.degrees(float(sd[3])),
             "sinkage_range_m": (float(z.min()), float(z.max())),
-            "p_k_eq": p_within(math.log(1.05), sd[0]), "p_n": p_within(0.05, sd[1]),
-            "p_c": p_within(c_tol, sd[2]), "p_phi": p_within(math.radians(1.0), sd[3])}
+            "p_k_eq": p_within("k_eq"), "p_n": p_within("n"), "p_c": p_within("c"), "p_phi": p_within("phi")}
 
 
 def information_bound_table(streams: dict | None = None) -> str:

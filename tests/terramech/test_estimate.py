@@ -211,16 +211,22 @@ def bad_samples(good: ProbeSample) -> dict[str, object]:
     }
 
 
+def with_bad_samples(samples, bad: dict, every: int) -> list:
+    """``samples`` with every bad kind of :func:`bad_samples` inserted after each ``every``-th one."""
+    mixed = []
+    for i, sample in enumerate(samples):
+        mixed.append(sample)
+        if i % every == 0:
+            mixed.extend(bad.values())
+    return mixed
+
+
 def test_bad_samples_are_rejected_with_a_counted_reason_and_do_not_change_the_estimate():
     samples, truth = stream("lunar_nominal_ding2015", 0)
     prior = perturbed_prior(truth, 0)
     clean = WindowEstimator(truth.wheel, prior).update(samples[:60])
     bad = bad_samples(samples[0])
-    mixed = []
-    for i, sample in enumerate(samples[:60]):
-        mixed.append(sample)
-        if i % 5 == 0:
-            mixed.extend(bad.values())
+    mixed = with_bad_samples(samples[:60], bad, every=5)
     est = WindowEstimator(truth.wheel, prior)
     result = est.update(mixed)
     expected = {key: 12 for key in bad}

@@ -18,7 +18,7 @@ import terramech as tm
 from terramech.estimate import PARAMETER_NAMES, WindowEstimator
 from terramech.ukf import UKFSoilEstimator, time_ukf_update
 
-from test_estimate import SOILS, bad_samples, errors, perturbed_prior, run, stream, z_scores
+from test_estimate import SOILS, bad_samples, errors, perturbed_prior, run, stream, with_bad_samples, z_scores
 
 
 def run_ukf(soil_name: str, seed: int, **kwargs):
@@ -62,11 +62,7 @@ def test_ukf_bad_input_is_counted_and_harmless():
     prior = perturbed_prior(truth, 0)
     clean = UKFSoilEstimator(truth.wheel, prior).update(samples[:50])
     bad = bad_samples(samples[0])
-    mixed = []
-    for i, sample in enumerate(samples[:50]):
-        mixed.append(sample)
-        if i % 10 == 0:
-            mixed.extend(bad.values())
+    mixed = with_bad_samples(samples[:50], bad, every=10)
     ukf = UKFSoilEstimator(truth.wheel, prior)
     result = None
     for record in mixed:
