@@ -671,6 +671,19 @@ def wheel_face_texture(size_px: int = 512) -> np.ndarray:
                         background_top_bgr=(_TREAD_GREY,) * 3, background_bottom_bgr=(_TREAD_GREY,) * 3,
                         background_texture=0.0, textures=False, soil_grain=0.0, soil_blob=0.0)
     img, _ = synth.render(scene)
+    # Texture padding: TinyRenderer samples the rim vertices' texels, which straddle the disc
+    # edge, so without it the face wears a ring blended towards the dark tread grey. That ring
+    # read as the rim edge wherever the soil beside the wheel is lighter than it, and put the
+    # rim 0.4-0.6 view px inside the true circle next to the soil. The band just outside the
+    # disc repeats the rim colour from 1.5 px inside it.
+    yy, xx = np.mgrid[0:big, 0:big].astype(np.float32)
+    dx, dy = xx - c, yy - c
+    rho = np.hypot(dx, dy)
+    r_disc = big / 2.0
+    band = (rho > r_disc - 1.5) & (rho < r_disc + 8.0)
+    scale = np.where(band, (r_disc - 1.5) / np.maximum(rho, 1e-6), 1.0).astype(np.float32)
+    padded = cv2.remap(img, c + dx * scale, c + dy * scale, cv2.INTER_LINEAR)
+    img = np.where(band[..., None], padded, img)
     return cv2.resize(img, (size_px, size_px), interpolation=cv2.INTER_AREA)
 
 

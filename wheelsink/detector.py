@@ -457,7 +457,7 @@ class Detector:
         ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=lower, noise_factor=0.0)
         ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
         seen = np.zeros(self.n_rays, dtype=bool)
-        seen[ray[st >= 0.35 * circle.edge_strength]] = True
+        seen[ray[st >= 0.3 * circle.edge_strength]] = True
         return lower, seen
 
     def _arc_consistent(self, circle, line, lower, seen) -> bool:

@@ -46,8 +46,9 @@ def test_loop_estimates_are_within_the_estimation_tolerances(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: k_eq -5.2 % on HIT-LSS1 and -5.6 % on DLR (n -0.012 and -0.014 "
-                                       "along the k_eq-n ridge); every 2-sigma interval covers the truth")
+@pytest.mark.xfail(strict=True, reason="measured: k_eq +9.7 % and n +0.021 on the dry sand, neither inside its 2-sigma "
+                                       "interval (HIT-LSS1 +2.1 %, DLR -1.0 %, covered): frames where the wheel rises "
+                                       "out of its own deeper rut after a load drop")
 def test_loop_k_eq_within_tolerance_and_intervals_cover(default_run):
     for p in default_run.summary["patches"]:
         params = p["parameters"]

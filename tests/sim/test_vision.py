@@ -44,8 +44,34 @@ def _check(rows, patches, seam_failures=0):
         print(f"patch {i}: {len(e)} frames, |dz| mean {np.abs(e[:, 0]).mean():.3f} max {np.abs(e[:, 0]).max():.3f} mm, "
               f"|d theta1| max {np.abs(e[:, 1]).max():.3f}, |d theta2| max {np.abs(e[:, 2]).max():.3f} deg, "
               f"centre max {e[:, 3].max():.2f} px, R(1-cos theta1_meas) - z_terramech max {np.abs(e[:, 4]).max():.3f} mm")
+        # no systematic offset: before the face texture was padded at the rim, the sinkage read
+        # 0.07-0.17 mm low by patch (a dark texel ring pulled the rim inward next to the soil)
+        assert abs(e[:, 0].mean()) <= 0.05, (i, e[:, 0].mean())
     assert np.abs(a[:, 0]).max() <= 0.5
     assert np.abs(a[:, 1:3]).max() <= 1.0
+
+
+def test_face_texture_is_padded_at_the_rim():
+    """The texels the rim vertices sample carry the rim band's grey, not a blend with the dark
+    tread grey outside the disc (TinyRenderer samples the texture there)."""
+    from sim.scene import _TREAD_GREY, wheel_face_texture
+
+    size = 512
+    tex = wheel_face_texture(size).astype(float).mean(axis=2)
+    c = (size - 1) / 2.0
+    ang = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
+
+    def grey_at(rho):
+        x = np.clip(np.rint(c + rho * np.cos(ang)).astype(int), 0, size - 1)
+        y = np.clip(np.rint(c + rho * np.sin(ang)).astype(int), 0, size - 1)
+        return tex[y, x]
+
+    inner = grey_at(size / 2 - 3.0)  # three texels inside, in the rim band (6 % of R wide)
+    edge = grey_at(size / 2 - 0.5)  # the last texel row of the disc
+    assert inner.mean() > _TREAD_GREY + 100
+    # unpadded, the edge texels are about halfway to the tread grey (about 80 grey levels down)
+    assert np.abs(edge - inner).max() <= 10.0, np.abs(edge - inner).max()
+    assert tex[1, 1] == pytest.approx(_TREAD_GREY, abs=1.0)  # the tread's texel (vt 0.002) stays tread grey
 
 
 def test_detector_on_rendered_frames_sparse():
