@@ -15,8 +15,11 @@ b 53.3 mm) and the reference rover (R 125 mm, b 160 mm, 170 N) this is 45.3 N.
 
 Safety (in this order, each step keeps the command inside [force_min_n, force_max_n])
 -------------------------------------------------------------------------------------
-1. Sinkage guard: above ``guard_start_frac`` of the probe's sinkage limit the target falls
-   linearly to ``force_min_n`` at the limit; a NaN sinkage (vision failed) allows no increase.
+1. Sinkage guard: above ``guard_start_frac`` of the probe's sinkage limit z0 the target falls
+   linearly to ``force_min_n`` at the limit, and never exceeds ``F (z0 / z)^(n + 1/2)``, the
+   present load scaled by Bekker's W ~ z^(n + 1/2) to the load that gives z0 (n from the
+   estimate, else 1): the guard settles the sinkage at z0 on any soil instead of cycling. A NaN
+   sinkage (vision failed) allows no increase.
 2. Clip to [force_min_n, force_max_n]; force_min_n > 0 keeps the wheel in contact (never a
    lift-off command).
 3. Rate limits: rise at most ``rate_up_n_per_s``, fall at most ``rate_down_n_per_s``. Because
@@ -272,19 +275,33 @@ class ForceSetpoint:
         else:
             z_lim = cfg.probe_sinkage_limit_m
             z0 = cfg.guard_start_frac * z_lim
-            if z > z0:
-                share = min(max((z_lim - z) / max(z_lim - z0, 1e-12), 0.0), 1.0)
-                guarded = cfg.force_min_n + (target - cfg.force_min_n) * share
-                if guarded < target:
-                    target = guarded
-                    mode = "sinkage_guard"
-                    reason = f"probe sinkage {z * 1e3:.1f} mm near its limit {z_lim * 1e3:.1f} mm: load reduced"
+            share = min(max((z_lim - z) / max(z_lim - z0, 1e-12), 0.0), 1.0)
+            guarded = cfg.force_min_n + (target - cfg.force_min_n) * share
+            if z > 1e-3 * z0:  # (below that the cap is far above the band anyway)
+                # never above the load that gives z0 by Bekker's W ~ z^(n + 1/2), from the
+                # present load and sinkage: a Newton step on the power law, on either side of z0.
+                # The taper alone has a loop gain (its dF/dz times the soil's dz/dW) above 1 on
+                # soft soil and cycled there (DLR simulant: 38-50 N every 0.8 s).
+                guarded = min(guarded, self._force * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5))
+            if guarded < target:
+                target = guarded
+                mode = "sinkage_guard"
+                reason = f"probe sinkage {z * 1e3:.1f} mm near its limit {z_lim * 1e3:.1f} mm: load reduced"
         target = min(max(target, cfg.force_min_n), cfg.force_max_n)
         step = min(max(target - self._force, -cfg.rate_down_n_per_s * dt), cfg.rate_up_n_per_s * dt)
         force = min(max(self._force + step, cfg.force_min_n), cfg.force_max_n)
         self._force = force
         return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
                                reason=reason)
+
+
+def _sinkage_exponent(estimate: Any) -> float:
+    """The estimate's sinkage exponent n where it offers a plausible one, else 1 (W ~ z^1.5)."""
+    try:
+        n = float(estimate.value("n"))
+    except (AttributeError, KeyError, TypeError, ValueError):  # no estimate, or one without n
+        return 1.0
+    return min(max(n, 0.1), 2.0) if math.isfinite(n) else 1.0
 
 
 # --------------------------------------------------------------------------- force controllers

@@ -23,7 +23,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -118,6 +118,14 @@ class SoilChangeDetector:
         return False
 
 
+def _measured_theta1(sample, record) -> float:
+    """The frame's own entry angle when vision measured it, else the filter's, rad."""
+    th1 = sample.theta1_rad
+    if sample.status == "ok" and math.isfinite(th1) and 0.0 < th1 < math.pi / 2:
+        return float(th1)
+    return float(record.theta1_rad)
+
+
 def _true_parameters(soil, width_m: float) -> dict:
     from terramech.equations import pressure_modulus, sinkage_exponent
 
@@ -155,7 +163,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     import cv2
 
     from planner import ForceSetpoint, PassabilityModel, SetpointConfig, load_rover
-    from terramech import FilteredStream, ProbeSample, SoilPrior, WindowEstimator
+    from terramech import FilteredStream, OwnRutGate, ProbeSample, SoilPrior, WindowEstimator
     from terramech.estimate import MeasurementNoise
     from wheelsink import Detector
     from wheelsink.overlay import draw_overlay
@@ -187,10 +195,11 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
 
     cols = ("time_s", "x_m", "patch", "status", "true_sinkage_m", "true_view_sinkage_m", "true_theta1_rad",
             "true_theta2_rad", "true_view_theta1_rad", "true_view_theta2_rad", "meas_sinkage_m", "meas_theta1_rad", "meas_theta2_rad", "meas_sinkage_std_m",
+            "meas_theta1_std_rad", "meas_theta2_std_rad", "meas_line_residual_px",
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
-            "true_torque_nm", "torque_nm", "true_slip", "slip", "setpoint_n", "setpoint_mode", "p_go", "p_go_true",
-            "segment")
+            "true_torque_nm", "torque_nm", "true_slip", "slip", "own_rut", "setpoint_n", "setpoint_mode", "p_go",
+            "p_go_true", "segment")
     frames = {c: [] for c in cols}
     est_cols = ["time_s", "x_m", "patch", "segment", "samples_used", "solver_status"]
     for name in ("k_eq", "n", "c", "phi", "K", "c1", "c2"):
@@ -204,6 +213,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     last_est = assessment = None
     p_go = math.nan
     change = SoilChangeDetector(wheel)
+    rut_gate = OwnRutGate(float(wheel.radius_m))
     wall0 = time.perf_counter()
     try:
         for k in range(sc.n_frames):
@@ -226,7 +236,10 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 sinkage_std_m=m.sinkage_std_m, theta1_std_rad=m.entry_angle_std_rad,
                 theta2_std_rad=m.departure_angle_std_rad, status=m.status)
             record = stream.push(sample)
-            if change.update(last_est, record):
+            # a frame whose rear contact is on the deeper rut of a heavier pass measures that rut,
+            # not the soil under the present load: the filter tracks it, the estimator skips it
+            own_rut = rut_gate.update(truth.x_m, _measured_theta1(sample, record), record.theta2_rad)
+            if not own_rut and change.update(last_est, record):
                 # the load the estimate predicts at the measured geometry has stopped matching the
                 # load cell: the soil changed under the probe; estimate it afresh. The old soil's
                 # estimate is the one from before the first frame that did not fit.
@@ -236,7 +249,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 last_est = None
             # the estimator takes the raw measurement: it has its own robust loss and gate, and
             # the filter's gate also drops the frames of fast load changes, the informative ones
-            est = estimator.push(sample)
+            est = estimator.push(replace(sample, status="own_rut") if own_rut else sample)
             segments[-1]["x_m"].append(truth.x_m)
             t4 = time.perf_counter()
             if est is not last_est and est.samples_used:
@@ -260,8 +273,11 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             elif last_est is None:
                 assessment, p_go = None, math.nan
             # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
-            # the entry angle gives the sinkage below the undisturbed soil ahead
-            th1 = record.theta1_rad
+            # the entry angle gives the sinkage below the undisturbed soil ahead. The guard acts
+            # on this frame's own angle where it has one: the filter's constant-rate prediction
+            # ran on upwards for several frames after each load drop (z 36 mm read for a true 20)
+            # and made the guard cut the load again, a 20-45 N cycle on the DLR simulant
+            th1 = _measured_theta1(sample, record)
             probe_sinkage = float(wheel.radius_m) * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
             cmd = setpoint.update(truth.time_s, probe_sinkage_m=probe_sinkage,
                                   estimate=last_est if last_est is not None and last_est.samples_used >= 20 else None,
@@ -280,12 +296,14 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                        true_view_theta1_rad=truth.entry_angle_rad, true_view_theta2_rad=truth.departure_angle_rad,
                        meas_sinkage_m=m.sinkage_m, meas_theta1_rad=m.entry_angle_rad,
                        meas_theta2_rad=m.departure_angle_rad, meas_sinkage_std_m=m.sinkage_std_m,
+                       meas_theta1_std_rad=m.entry_angle_std_rad, meas_theta2_std_rad=m.departure_angle_std_rad,
+                       meas_line_residual_px=m.line_residual_px,
                        filt_sinkage_m=record.sinkage_m, filt_theta1_rad=record.theta1_rad,
                        filt_theta2_rad=record.theta2_rad, filt_sinkage_std_m=record.sinkage_std_m,
                        filt_theta1_std_rad=record.theta1_std_rad, filt_theta2_std_rad=record.theta2_std_rad,
                        true_load_n=truth.load_n, load_n=sample.load_n, true_drawbar_pull_n=truth.drawbar_pull_n,
                        drawbar_pull_n=sample.drawbar_pull_n, true_torque_nm=truth.torque_nm,
-                       torque_nm=sample.torque_nm, true_slip=truth.slip, slip=sample.slip, setpoint_n=cmd.force_n,
+                       torque_nm=sample.torque_nm, true_slip=truth.slip, slip=sample.slip, own_rut=own_rut, setpoint_n=cmd.force_n,
                        setpoint_mode=cmd.mode, p_go=p_go, p_go_true=1.0 if bool(vt.go) else 0.0,
                        segment=len(segments) - 1)
             for c in cols:

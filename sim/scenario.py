@@ -230,7 +230,7 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     excitation = d.raw("excitation", "until_resolved")
     if excitation not in EXCITATION_MODES:
         d.fail("excitation", f"expected one of {', '.join(EXCITATION_MODES)}, got {excitation!r}")
-    step = d.number("load_step_fraction", 0.3, positive=True, high=0.9)
+    step = d.number("load_step_fraction", 0.5, positive=True, high=0.9)
     sched = d.raw("slip_schedule", [[0.0, 0.2]])
     try:
         arr = np.asarray(sched, dtype=float)

@@ -12,6 +12,7 @@ against known values.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +23,8 @@ from .errors import TerramechError
 from .params import Soil, Wheel
 from .solve import solve_load
 
-__all__ = ["ProbeSample", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule", "load_schedule"]
+__all__ = ["ProbeSample", "OwnRutGate", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule",
+           "load_schedule"]
 
 NAN = float("nan")
 
@@ -62,6 +64,71 @@ class ProbeSample:
     theta1_std_rad: float = NAN
     theta2_std_rad: float = NAN
     status: str = "ok"
+
+
+class OwnRutGate:
+    """Flags frames whose rear contact rides on a deeper rut the probe itself left.
+
+    When the load drops, the wheel rises out of its own rut: behind its lowest point the soil
+    was pressed lower by the heavier pass just before, so the rear of the face shows that old
+    rut floor, not the departure the terramech model gives on fresh soil, and the boundary is
+    no longer one straight line (the entry angle of the line fitted to it moves too). Such a
+    frame measures the old rut, not the soil's answer to the present load. The gate keeps the
+    sinkage below the undisturbed soil, ``R (1 - cos theta1)``, at each position the wheel's
+    lowest point passed, and flags a frame while a position inside the present departure region
+    ``[x - R sin theta2, x]`` was passed deeper than the present sinkage by more than
+    ``tolerance_m + tolerance_rel z``.
+
+    Parameters
+    ----------
+    radius_m : float
+        Wheel radius R, m.
+    tolerance_m, tolerance_rel : float
+        How much deeper (m, and as a share of the present sinkage) the old rut must be: above
+        the sinkage noise and the slow drift of a steady run.
+
+    Give it the frame's own entry angle where vision measured one: a constant-rate filter runs
+    on past the reversal of a load drop for a few frames, while the rut is already shallower.
+    """
+
+    def __init__(self, radius_m: float, *, tolerance_m: float = 5e-4, tolerance_rel: float = 0.02):
+        if not (np.isfinite(radius_m) and radius_m > 0):
+            raise TerramechError(f"OwnRutGate radius_m = {radius_m!r} must be positive, m")
+        if not (np.isfinite(tolerance_m) and tolerance_m >= 0 and np.isfinite(tolerance_rel) and tolerance_rel >= 0):
+            raise TerramechError(f"OwnRutGate tolerance_m = {tolerance_m!r} and tolerance_rel = {tolerance_rel!r} "
+                                 "must be finite and >= 0")
+        self.radius_m, self.tolerance_m, self.tolerance_rel = float(radius_m), float(tolerance_m), float(tolerance_rel)
+        # (x of the lowest point, sinkage there); bounded for a carriage that stands still
+        self._passed: deque[tuple[float, float]] = deque(maxlen=1024)
+
+    def update(self, x_m: float, theta1_rad: float, theta2_rad: float) -> bool:
+        """Record a frame and say whether its rear contact is on an older, deeper rut.
+
+        Parameters
+        ----------
+        x_m : float
+            Position of the wheel centre along the track (carriage odometry), m.
+        theta1_rad, theta2_rad : float
+            Entry and departure angles, rad (theta2 NaN: theta1 bounds the departure region).
+
+        Returns
+        -------
+        bool
+            True when the frame should not be used as a fresh-soil measurement. Frames without
+            a finite position or entry angle are neither recorded nor flagged.
+        """
+        if not (np.isfinite(x_m) and np.isfinite(theta1_rad) and 0.0 < theta1_rad < np.pi / 2):
+            return False
+        R = self.radius_m
+        z = R * (1.0 - np.cos(theta1_rad))
+        th2 = theta2_rad if np.isfinite(theta2_rad) and 0.0 <= theta2_rad <= theta1_rad else theta1_rad
+        reach = x_m - R * np.sin(th2)
+        while self._passed and self._passed[0][0] < reach:
+            self._passed.popleft()
+        limit = z * (1.0 + self.tolerance_rel) + self.tolerance_m
+        deeper = any(zp > limit for _, zp in self._passed)
+        self._passed.append((float(x_m), float(z)))
+        return deeper
 
 
 @dataclass(frozen=True)

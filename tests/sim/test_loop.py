@@ -46,10 +46,8 @@ def test_loop_estimates_are_within_the_estimation_tolerances(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: k_eq +9.7 % and n +0.021 on the dry sand, neither inside its 2-sigma "
-                                       "interval (HIT-LSS1 +2.1 %, DLR -1.0 %, covered): frames where the wheel rises "
-                                       "out of its own deeper rut after a load drop")
 def test_loop_k_eq_within_tolerance_and_intervals_cover(default_run):
+    # check 3 for k_eq, and the intervals honest: each 2-sigma interval covers the truth
     for p in default_run.summary["patches"]:
         params = p["parameters"]
         assert params["k_eq"]["within_tolerance"], (p["name"], params["k_eq"])

@@ -73,7 +73,7 @@ def test_excitation_defaults(tmp_path, data):
     path = tmp_path / "plain.yaml"
     path.write_text(yaml.safe_dump(data))
     sc = load_scenario(path)
-    assert sc.excitation == "until_resolved" and sc.load_step_fraction == 0.3
+    assert sc.excitation == "until_resolved" and sc.load_step_fraction == 0.5
 
 
 @pytest.mark.parametrize("change", [{"azimuth_deg": 80.0}, {"distance_m": 0.08}, {"elevation_deg": -60.0},
