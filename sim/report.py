@@ -57,7 +57,12 @@ def _figures(frames: dict, estimates: dict, truth_by_patch: dict) -> list[tuple[
               ("theta2_rad", 180 / math.pi, "departure angle (deg)"))
     for ax, (key, f, label) in zip(axes, series):
         ax.plot(t, np.asarray(frames["true_" + key]) * f, color="k", lw=1.2, label="truth")
-        ax.plot(t, np.asarray(frames["meas_" + key]) * f, ".", ms=3, color="tab:red", label="measured (vision)")
+        meas = np.asarray(frames["meas_" + key], dtype=float) * f
+        ax.plot(t, meas, ".", ms=3, color="tab:red", label="measured (vision)")
+        if "own_rut" in frames:
+            rut = np.asarray(frames["own_rut"], dtype=bool)
+            ax.plot(t[rut], meas[rut], "o", ms=4, mfc="none", mec="tab:orange", mew=0.8,
+                    label="on its own deeper rut (not used for the soil)")
         if "filt_" + key in frames:
             m = np.asarray(frames["filt_" + key]) * f
             s = np.asarray(frames["filt_" + key.replace("_m", "_std_m").replace("_rad", "_std_rad")]) * f
