@@ -17,7 +17,8 @@ from .errors import PlannerError, RoverConfigError
 
 _EXPORTS = {
     "RoverConfig": "rover", "load_rover": "rover", "list_rovers": "rover", "rover_config_dir": "rover",
-    "PassabilityModel": "passability", "SoilBelief": "passability", "Verdict": "passability",
+    "PassabilityModel": "passability", "SoilBelief": "passability", "belief_at_width": "passability",
+    "Verdict": "passability",
     "Thresholds": "passability", "WidthTransfer": "passability", "Assessment": "passability",
     "WheelPrediction": "passability", "assess": "passability", "verdict_codes": "passability",
     "PassabilityMap": "map", "FusionConfig": "map", "MapQuery": "map", "PathCheck": "map",

@@ -34,8 +34,11 @@ e = 1 - n, Reece cohesive e = -n. Over the 25 library soils at b_p = 53.3 mm, b_
 exponent is -0.39 to +0.20 (mean -0.12, std 0.12), hence the default N(-0.12, 0.15^2). In
 estimation coordinates this is linear: ln k_eq(b_r) = ln k_eq(b_p) + e ln(b_r / b_p), an eighth
 uncertain dimension whose weight ln(b_r / b_p) vanishes for equal widths (the term is then
-dropped exactly). Only a probe run at a second width would shrink it; the estimate's own k_eq
-cannot.
+dropped exactly). The estimate's own k_eq cannot shrink it; a probe run at a second width can:
+:func:`belief_at_width` fuses estimates at two widths and carries k_eq to the rover's width by
+the width law through both (Bekker or Reece), the way Bekker's two plate sizes separate kc and
+kphi. From probes of 53 and 106 mm to the 160 mm rover the carried k_eq's 1-sigma is about 4.4 %
+against 17 % by the exponent prior.
 
 P(go)
 -----
@@ -73,6 +76,8 @@ __all__ = [
     "Thresholds",
     "WidthTransfer",
     "SoilBelief",
+    "belief_at_width",
+    "WIDTH_LAWS",
     "WheelPrediction",
     "Assessment",
     "PassabilityModel",
@@ -244,6 +249,113 @@ class SoilBelief:
         std = np.asarray(std, dtype=float)
         corr = np.eye(_DIM) if corr is None else np.asarray(corr, dtype=float)
         return cls(mean=mean, cov=corr * np.outer(std, std), width_m=width_m, n1=n1, source=source)
+
+
+#: Width laws :func:`belief_at_width` can carry k_eq with: basis functions of k_eq(b), given n.
+WIDTH_LAWS = ("bekker", "reece")
+
+
+def _width_basis(law: str, width_m: float, n: float) -> np.ndarray:
+    # Bekker: k_eq = kc / b + kphi; Reece: k_eq = (k1 + k2 b) / b^n = k1 b^-n + k2 b^(1 - n)
+    if law == "bekker":
+        return np.array([1.0 / width_m, 1.0])
+    return np.array([width_m ** -n, width_m ** (1.0 - n)])
+
+
+def _k_at_width(y: np.ndarray, widths: tuple[float, float], width_m: float, law: str) -> float:
+    """k_eq at ``width_m`` from y = (ln k_eq(b1), ln k_eq(b2), n, ...): the law through both points."""
+    A = np.array([_width_basis(law, w, y[2]) for w in widths])
+    coef = np.linalg.solve(A, np.exp(y[:2]))
+    return float(_width_basis(law, width_m, y[2]) @ coef)
+
+
+def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekker",
+                    consistency_prob: float = 0.999) -> SoilBelief:
+    """One belief at ``width_m`` from two probe estimates of one soil at two widths.
+
+    A single probe width identifies k_eq at that width only (module docstring); two widths
+    identify the width law itself, as Bekker's two plate sizes do. The two estimates are fused
+    in information form on the joint state (ln k_eq(b1), ln k_eq(b2), n, c, phi, ln K, c1, c2),
+    treating them as independent measurements of it (each shares n, c, phi, K, c1, c2). The law
+    through the two k_eq then gives k_eq at ``width_m``; its covariance is carried by the law's
+    Jacobian (central differences). The result is a :class:`SoilBelief` at ``width_m``: given
+    the rover's wheel width, :class:`PassabilityModel` needs no width exponent for it.
+
+    Parameters
+    ----------
+    first, second : SoilBelief or terramech SoilEstimate
+        Estimates of one soil at two probe widths (differing by at least 10 %).
+    width_m : float
+        Width to carry k_eq to (the rover's wheel width), m.
+    law : {"bekker", "reece"}
+        Width law through the two points: Bekker k_eq = kc / b + kphi (exact for Bekker soils),
+        or Reece k_eq = (k1 + k2 b) / b^n with the fused n (exact for Reece soils). Beyond the
+        probes' span the law extrapolates; the farther, the larger the carried k_eq's variance.
+    consistency_prob : float
+        Chi-square quantile above which the two estimates' shared parameters disagree too much
+        to be one soil (an error, not a fusion).
+
+    Returns
+    -------
+    SoilBelief
+
+    Raises
+    ------
+    PlannerError
+        Widths too close, beliefs with different ``n1``, shared parameters that disagree, an
+        unknown law, or a law that gives no positive k_eq at ``width_m``.
+    """
+    from scipy.stats import chi2
+
+    a = SoilBelief.from_estimate(first, name="first")
+    b = SoilBelief.from_estimate(second, name="second")
+    if law not in WIDTH_LAWS:
+        raise PlannerError(f"law = {law!r} must be one of {', '.join(WIDTH_LAWS)}")
+    w = width_m
+    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not (0.0 < float(w) <= 10.0):
+        raise PlannerError(f"width_m = {w!r} must be a wheel width in (0, 10] m")
+    if abs(math.log(b.width_m / a.width_m)) < math.log(1.1):
+        raise PlannerError(f"first.width_m = {a.width_m:g} m and second.width_m = {b.width_m:g} m must differ "
+                           "by at least 10 % to separate the width law")
+    if a.n1 != b.n1:
+        raise PlannerError(f"first.n1 = {a.n1:g} and second.n1 = {b.n1:g} differ: not one soil template")
+    # consistency of the shared parameters (n, c, phi, ln K, c1, c2)
+    d = a.mean[1:] - b.mean[1:]
+    q = float(d @ np.linalg.solve(a.cov[1:, 1:] + b.cov[1:, 1:], d))
+    if q > chi2.ppf(consistency_prob, _DIM - 1):
+        raise PlannerError(f"first and second disagree on n, c, phi, K, c1, c2 (chi-square {q:.1f} with "
+                           f"{_DIM - 1} dof, above its {consistency_prob:g} quantile): not one soil")
+    # information fusion on the joint state y (8): a sees (y0, y2..), b sees (y1, y2..)
+    H_a = np.zeros((_DIM, _DIM + 1))
+    H_b = np.zeros((_DIM, _DIM + 1))
+    H_a[0, 0] = H_b[0, 1] = 1.0
+    H_a[1:, 2:] = H_b[1:, 2:] = np.eye(_DIM - 1)
+    Ia, Ib = np.linalg.inv(a.cov), np.linalg.inv(b.cov)
+    J = H_a.T @ Ia @ H_a + H_b.T @ Ib @ H_b
+    P = np.linalg.inv(J)
+    y = P @ (H_a.T @ Ia @ a.mean + H_b.T @ Ib @ b.mean)
+    widths = (a.width_m, b.width_m)
+    k_t = _k_at_width(y, widths, float(w), law)
+    if not (math.isfinite(k_t) and k_t > 0.0):
+        raise PlannerError(f"the {law} law through k_eq = {math.exp(y[0]):.4g} at {a.width_m:g} m and "
+                           f"{math.exp(y[1]):.4g} at {b.width_m:g} m gives k_eq = {k_t:.4g} at width_m = {w:g} m")
+    g = np.zeros(_DIM + 1)
+    for i in range(_DIM + 1):
+        h = 1e-6 * max(1.0, abs(y[i]))
+        up, dn = y.copy(), y.copy()
+        up[i] += h
+        dn[i] -= h
+        g[i] = (math.log(_k_at_width(up, widths, float(w), law)) - math.log(_k_at_width(dn, widths, float(w), law))) / (2 * h)
+    G = np.zeros((_DIM, _DIM + 1))
+    G[0] = g
+    G[1:, 2:] = np.eye(_DIM - 1)
+    mean = np.concatenate([[math.log(k_t)], y[2:]])
+    ident = None
+    if a.identifiable is not None and b.identifiable is not None:
+        ident = (a.identifiable[0] and b.identifiable[0],
+                 *(x or z for x, z in zip(a.identifiable[1:], b.identifiable[1:])))
+    return SoilBelief(mean=mean, cov=G @ P @ G.T, width_m=float(w), n1=a.n1, identifiable=ident,
+                      source=f"{law} width law through {a.width_m * 1e3:.1f} and {b.width_m * 1e3:.1f} mm probes")
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,30 +7,39 @@ import pytest
 
 import terramech as tm
 from planner import PlannerError
-from planner.passability import PassabilityModel, SoilBelief, Verdict, WidthTransfer, verdict_codes, _soil_from_coords, _performance
+from planner.passability import (PassabilityModel, SoilBelief, Verdict, WidthTransfer, belief_at_width, verdict_codes,
+                                 _soil_from_coords, _performance)
 
 from planner_helpers import PROBE_WIDTH_M, honest_cov, true_coords
 
 SLOPES = np.radians(np.arange(0.0, 21.0, 1.0))
 
 
-def _agreement(model, probe_width_m, *, c_frac, draws=4, seed=0):
-    """Verdict from estimates (drawn around the truth) against the truth, over soils x slopes."""
+def _score(model, beliefs_of, *, draws=4, seed=0):
+    """Verdicts from ``beliefs_of(soil, rng, draws)`` against the truth, over soils x slopes:
+    (share that agree, cases decided the wrong way, total) among cases with |true margin| > 0.1."""
     rng = np.random.default_rng(seed)
     agree = total = wrong_way = 0
     for name in tm.list_soils():
         soil = tm.load_soil(name)
         truth = model.predict(soil, SLOPES)  # the library soil itself (its own width law)
         true_code = np.where(truth.go, Verdict.GO, Verdict.NO_GO)
-        cov = honest_cov(float(soil.c), c_frac=c_frac)
-        means = rng.multivariate_normal(true_coords(soil, probe_width_m), cov, size=draws, method="cholesky")
-        beliefs = [SoilBelief(mean=m, cov=cov, width_m=probe_width_m, n1=float(soil.n1)) for m in means]
-        codes = verdict_codes(model.p_go_table(beliefs, SLOPES))
+        codes = verdict_codes(model.p_go_table(beliefs_of(soil, rng, draws), SLOPES))
         decided = np.abs(truth.margin) > 0.1
         agree += int((codes == true_code)[:, decided].sum())
         total += int(decided.sum()) * draws
         wrong_way += int(((codes != true_code) & (codes != Verdict.UNKNOWN))[:, decided].sum())
     return agree / total, wrong_way, total
+
+
+def _agreement(model, probe_width_m, *, c_frac, draws=4, seed=0):
+    """Estimates drawn around the truth at ``probe_width_m`` (estimator-like covariance)."""
+    def beliefs_of(soil, rng, n):
+        cov = honest_cov(float(soil.c), c_frac=c_frac)
+        means = rng.multivariate_normal(true_coords(soil, probe_width_m), cov, size=n, method="cholesky")
+        return [SoilBelief(mean=m, cov=cov, width_m=probe_width_m, n1=float(soil.n1)) for m in means]
+
+    return _score(model, beliefs_of, draws=draws, seed=seed)
 
 
 def test_verdict_agreement_equal_widths(model, rover):
@@ -47,6 +56,91 @@ def test_verdict_agreement_probe_width(model):
     share, wrong_way, _ = _agreement(model, PROBE_WIDTH_M, c_frac=0.15)
     assert wrong_way == 0
     assert share >= 0.95, share
+
+
+def _two_width_agreement(model, second_width_m, *, draws=4, seed=0):
+    """Independent estimates at the probe width and at a second width, fused by
+    :func:`belief_at_width` into one belief at the rover width. The default Bekker law for every
+    soil: the user does not know a soil's law (three library soils are Reece's)."""
+    stds = []
+
+    def beliefs_of(soil, rng, n):
+        cov = honest_cov(float(soil.c), c_frac=0.08)
+        out = []
+        for _ in range(n):
+            pair = [SoilBelief(mean=rng.multivariate_normal(true_coords(soil, w), cov, method="cholesky"), cov=cov,
+                               width_m=w, n1=float(soil.n1)) for w in (PROBE_WIDTH_M, second_width_m)]
+            out.append(belief_at_width(*pair, model.rover.wheel_width_m))
+            stds.append(math.sqrt(out[-1].cov[0, 0]))
+        return out
+
+    share, wrong_way, _ = _score(model, beliefs_of, draws=draws, seed=seed)
+    return share, wrong_way, float(np.median(stds))
+
+
+def test_verdict_agreement_two_probe_widths(model):
+    """Probes of 53 and 106 mm carried to the 160 mm rover by the width law through both: the
+    target holds across widths (one probe width alone gives 96-97 %, the test above)."""
+    share, wrong_way, std = _two_width_agreement(model, 2 * PROBE_WIDTH_M)
+    print(f"two widths: agreement {share:.4f}, median 1-sigma of ln k_eq at the rover width {std:.3f}")
+    assert wrong_way == 0
+    assert share >= 0.99, share
+
+
+@pytest.mark.parametrize("name", ["dlr_mars_simulant", "wong2008_lete_sand", "wong_reece1967_compact_sand",
+                                  "azimi2013_sand"])
+def test_belief_at_width_is_exact_on_the_soils_own_law(name):
+    soil = tm.load_soil(name)
+    std = np.array([0.05, 0.02, 30.0, 0.01, 0.03, 0.01, 0.01])
+    pair = [SoilBelief(mean=true_coords(soil, w), cov=np.diag(std**2), width_m=w) for w in (0.05, 0.1)]
+    for target in (0.03, 0.075, 0.16, 0.3):
+        fused = belief_at_width(*pair, target, law=soil.form)
+        assert fused.width_m == target
+        assert fused.mean[0] == pytest.approx(math.log(float(soil.pressure_modulus(target))), abs=1e-9)
+        np.testing.assert_allclose(fused.mean[1:], true_coords(soil)[1:], atol=1e-12)
+        # two equal measurements of the shared parameters halve their variance
+        np.testing.assert_allclose(np.diag(fused.cov)[1:], std[1:] ** 2 / 2, rtol=1e-9)
+
+
+def test_belief_at_width_covariance_matches_monte_carlo():
+    """The delta-method covariance of the carried ln k_eq against 4000 draws of the two estimates."""
+    soil = tm.load_soil("wong2008_north_gower_clayey_loam")
+    cov = honest_cov(float(soil.c))
+    pair = [SoilBelief(mean=true_coords(soil, w), cov=cov, width_m=w) for w in (PROBE_WIDTH_M, 2 * PROBE_WIDTH_M)]
+    fused = belief_at_width(*pair, 0.16)
+    rng = np.random.default_rng(11)
+    draws = []
+    for _ in range(4000):
+        noisy = [SoilBelief(mean=rng.multivariate_normal(b.mean, b.cov, method="cholesky"), cov=b.cov, width_m=b.width_m)
+                 for b in pair]
+        draws.append(belief_at_width(*noisy, 0.16, consistency_prob=1.0 - 1e-12).mean)
+    draws = np.array(draws)
+    assert draws[:, 0].mean() == pytest.approx(fused.mean[0], abs=0.01)
+    np.testing.assert_allclose(draws.std(axis=0), np.sqrt(np.diag(fused.cov)), rtol=0.08)
+
+
+def test_belief_at_width_bad_input():
+    soil = tm.load_soil("dlr_mars_simulant")
+    cov = honest_cov(float(soil.c))
+    a = SoilBelief(mean=true_coords(soil, 0.05), cov=cov, width_m=0.05)
+    b = SoilBelief(mean=true_coords(soil, 0.1), cov=cov, width_m=0.1)
+    with pytest.raises(PlannerError, match="differ by at least 10 %"):
+        belief_at_width(a, SoilBelief(mean=true_coords(soil, 0.052), cov=cov, width_m=0.052), 0.16)
+    with pytest.raises(PlannerError, match="law"):
+        belief_at_width(a, b, 0.16, law="wong")
+    with pytest.raises(PlannerError, match="width_m"):
+        belief_at_width(a, b, -1.0)
+    with pytest.raises(PlannerError, match="n1"):
+        belief_at_width(a, SoilBelief(mean=b.mean, cov=cov, width_m=0.1, n1=0.2), 0.16)
+    other = tm.load_soil("wong2008_heavy_clay_wes")
+    with pytest.raises(PlannerError, match="not one soil"):
+        belief_at_width(a, SoilBelief(mean=true_coords(other, 0.1), cov=cov, width_m=0.1), 0.16)
+    # k_eq falling fast with width: the Bekker line reaches zero before 1 m
+    steep = SoilBelief(mean=np.concatenate([[b.mean[0] - 1.0], b.mean[1:]]), cov=cov, width_m=0.1)
+    with pytest.raises(PlannerError, match="gives k_eq"):
+        belief_at_width(a, steep, 1.0)
+    with pytest.raises(PlannerError, match="second has no attribute"):
+        belief_at_width(a, object(), 0.16)
 
 
 def test_calibration_reliability(model, rover):
