@@ -270,7 +270,7 @@ def _k_at_width(y: np.ndarray, widths: tuple[float, float], width_m: float, law:
 
 
 def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekker",
-                    consistency_prob: float = 0.999) -> SoilBelief:
+                    shared_prior: Any = None, consistency_prob: float = 0.999) -> SoilBelief:
     """One belief at ``width_m`` from two probe estimates of one soil at two widths.
 
     A single probe width identifies k_eq at that width only (module docstring); two widths
@@ -291,6 +291,11 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
         Width law through the two points: Bekker k_eq = kc / b + kphi (exact for Bekker soils),
         or Reece k_eq = (k1 + k2 b) / b^n with the fused n (exact for Reece soils). Beyond the
         probes' span the law extrapolates; the farther, the larger the carried k_eq's variance.
+    shared_prior : terramech SoilPrior, optional
+        The prior both estimators started from (``mean`` and ``std`` in estimation
+        coordinates). Each estimate's covariance already holds its information, so without
+        this argument the prior's information on n, c, phi, K, c1 and c2 is counted twice
+        (parameters the data left open come out with half the prior's variance); with it, once.
     consistency_prob : float
         Chi-square quantile above which the two estimates' shared parameters disagree too much
         to be one soil (an error, not a fusion).
@@ -332,8 +337,21 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     H_a[1:, 2:] = H_b[1:, 2:] = np.eye(_DIM - 1)
     Ia, Ib = np.linalg.inv(a.cov), np.linalg.inv(b.cov)
     J = H_a.T @ Ia @ H_a + H_b.T @ Ib @ H_b
+    h = H_a.T @ Ia @ a.mean + H_b.T @ Ib @ b.mean
+    if shared_prior is not None:
+        m0 = np.asarray(getattr(shared_prior, "mean", None), dtype=float).reshape(-1)
+        s0 = np.asarray(getattr(shared_prior, "std", None), dtype=float).reshape(-1)
+        if m0.shape != (_DIM,) or s0.shape != (_DIM,) or not (np.all(np.isfinite(m0)) and np.all(s0 > 0)):
+            raise PlannerError(f"shared_prior must have mean and std of {_DIM} finite numbers (std > 0) in "
+                               "estimation coordinates, as a terramech SoilPrior")
+        I0 = np.diag(1.0 / s0[1:] ** 2)
+        J[2:, 2:] -= I0
+        h[2:] -= I0 @ m0[1:]
+        if np.linalg.eigvalsh(0.5 * (J + J.T))[0] <= 0.0:
+            raise PlannerError("first and second hold less information on n, c, phi, K, c1, c2 than "
+                               "shared_prior: they were not estimated from it")
     P = np.linalg.inv(J)
-    y = P @ (H_a.T @ Ia @ a.mean + H_b.T @ Ib @ b.mean)
+    y = P @ h
     widths = (a.width_m, b.width_m)
     k_t = _k_at_width(y, widths, float(w), law)
     if not (math.isfinite(k_t) and k_t > 0.0):

@@ -15,11 +15,12 @@ b 53.3 mm) and the reference rover (R 125 mm, b 160 mm, 170 N) this is 45.3 N.
 
 Safety (in this order, each step keeps the command inside [force_min_n, force_max_n])
 -------------------------------------------------------------------------------------
-1. Sinkage guard: above ``guard_start_frac`` of the probe's sinkage limit z0 the target falls
-   linearly to ``force_min_n`` at the limit, and never exceeds ``F (z0 / z)^(n + 1/2)``, the
-   present load scaled by Bekker's W ~ z^(n + 1/2) to the load that gives z0 (n from the
-   estimate, else 1): the guard settles the sinkage at z0 on any soil instead of cycling. A NaN
-   sinkage (vision failed) allows no increase.
+1. Sinkage guard: above ``guard_start_frac`` of the probe's sinkage limit (z0) the target falls
+   linearly to ``force_min_n`` at the limit; and at any sinkage z the target never exceeds
+   ``F (z0 / z)^(n + 1/2)``, the load F the sinkage was measured under scaled by Bekker's
+   W ~ z^(n + 1/2) to the load that gives z0 (n from the estimate, else 1), so the guard settles
+   the sinkage at z0 on any soil instead of cycling. A NaN sinkage (vision failed) allows no
+   increase.
 2. Clip to [force_min_n, force_max_n]; force_min_n > 0 keeps the wheel in contact (never a
    lift-off command).
 3. Rate limits: rise at most ``rate_up_n_per_s``, fall at most ``rate_down_n_per_s``. Because
@@ -236,8 +237,11 @@ class ForceSetpoint:
 
     # ----------------------------------------------------------------- update
     def update(self, t_s: float, *, probe_sinkage_m: float, estimate: Any = None,
-               assessment: Assessment | None = None) -> SetpointCommand:
+               assessment: Assessment | None = None, load_n: float = math.nan) -> SetpointCommand:
         """Next setpoint at time ``t_s`` from the measured probe sinkage and the latest estimate.
+
+        ``load_n`` is the load the sinkage was measured under (the limb's force sensor), N; NaN
+        takes the last command, which the force controller tracks.
 
         Never raises on stream values: a NaN sinkage holds the force (no increase) and a time
         that is NaN or goes backwards is treated as no time passing.
@@ -278,21 +282,34 @@ class ForceSetpoint:
             share = min(max((z_lim - z) / max(z_lim - z0, 1e-12), 0.0), 1.0)
             guarded = cfg.force_min_n + (target - cfg.force_min_n) * share
             if z > 1e-3 * z0:  # (below that the cap is far above the band anyway)
-                # never above the load that gives z0 by Bekker's W ~ z^(n + 1/2), from the
-                # present load and sinkage: a Newton step on the power law, on either side of z0.
-                # The taper alone has a loop gain (its dF/dz times the soil's dz/dW) above 1 on
-                # soft soil and cycled there (DLR simulant: 38-50 N every 0.8 s).
-                guarded = min(guarded, self._force * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5))
+                # never above the load that gives z0 by Bekker's W ~ z^(n + 1/2), from the load
+                # this sinkage was measured under: a Newton step on the power law, on either
+                # side of z0. The taper alone has a loop gain (its dF/dz times the soil's dz/dW)
+                # above 1 on soft soil and cycled there (DLR simulant: 38-50 N every 0.8 s).
+                f_now = _finite_or(load_n, self._force)
+                guarded = min(guarded, f_now * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5))
             if guarded < target:
                 target = guarded
-                mode = "sinkage_guard"
-                reason = f"probe sinkage {z * 1e3:.1f} mm near its limit {z_lim * 1e3:.1f} mm: load reduced"
+                # a cap the rate limit would not reach this step leaves the command as it is:
+                # the guard is what sets the load only once it holds or cuts it, or past z0
+                if z > z0 or guarded < self._force + cfg.rate_up_n_per_s * dt:
+                    mode = "sinkage_guard"
+                    reason = (f"probe sinkage {z * 1e3:.1f} mm against the guard's {z0 * 1e3:.1f} mm "
+                              f"(limit {z_lim * 1e3:.1f} mm): load held to {guarded:.1f} N")
         target = min(max(target, cfg.force_min_n), cfg.force_max_n)
         step = min(max(target - self._force, -cfg.rate_down_n_per_s * dt), cfg.rate_up_n_per_s * dt)
         force = min(max(self._force + step, cfg.force_min_n), cfg.force_max_n)
         self._force = force
         return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
                                reason=reason)
+
+
+def _finite_or(value: Any, default: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) and v > 0.0 else default
 
 
 def _sinkage_exponent(estimate: Any) -> float:

@@ -281,7 +281,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             probe_sinkage = float(wheel.radius_m) * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
             cmd = setpoint.update(truth.time_s, probe_sinkage_m=probe_sinkage,
                                   estimate=last_est if last_est is not None and last_est.samples_used >= 20 else None,
-                                  assessment=assessment)
+                                  assessment=assessment, load_n=sample.load_n)
             force_cmd = cmd.force_n
             t5 = time.perf_counter()
             split["physics_s"] += t1 - t0

@@ -660,7 +660,8 @@ def _chord(a, b, cx, cy, r, width):
 def wheel_face_texture(size_px: int = 512) -> np.ndarray:
     """BGR texture of the wheel's outer face: the synthetic generator's look (spoked sticker,
     dark outline ring, thin concentric rings, rim band, hub, bolts, logo) without grousers, the
-    disc filling the square; outside the disc the dark tread grey (used for tread and inner face)."""
+    disc filling the square; a band of 4 texels outside the disc repeats the rim colour, beyond
+    it the dark tread grey (the corner texel is the tread's and the inner face's colour)."""
     import cv2
     from wheelsink import synth
 

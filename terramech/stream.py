@@ -77,7 +77,8 @@ class OwnRutGate:
     sinkage below the undisturbed soil, ``R (1 - cos theta1)``, at each position the wheel's
     lowest point passed, and flags a frame while a position inside the present departure region
     ``[x - R sin theta2, x]`` was passed deeper than the present sinkage by more than
-    ``tolerance_m + tolerance_rel z``.
+    ``tolerance_m + tolerance_rel z``. Positions are along the direction of travel (x growing
+    as the carriage moves forward).
 
     Parameters
     ----------
@@ -109,7 +110,8 @@ class OwnRutGate:
         x_m : float
             Position of the wheel centre along the track (carriage odometry), m.
         theta1_rad, theta2_rad : float
-            Entry and departure angles, rad (theta2 NaN: theta1 bounds the departure region).
+            Entry and departure angles, rad (a theta2 that is NaN, negative or above theta1 is
+            replaced by theta1, which bounds the departure region).
 
         Returns
         -------
@@ -123,10 +125,11 @@ class OwnRutGate:
         z = R * (1.0 - np.cos(theta1_rad))
         th2 = theta2_rad if np.isfinite(theta2_rad) and 0.0 <= theta2_rad <= theta1_rad else theta1_rad
         reach = x_m - R * np.sin(th2)
-        while self._passed and self._passed[0][0] < reach:
+        # forget only what no contact can reach again (a contact is at most R long behind)
+        while self._passed and self._passed[0][0] < x_m - R:
             self._passed.popleft()
         limit = z * (1.0 + self.tolerance_rel) + self.tolerance_m
-        deeper = any(zp > limit for _, zp in self._passed)
+        deeper = any(zp > limit for xp, zp in self._passed if reach <= xp <= x_m)
         self._passed.append((float(x_m), float(z)))
         return deeper
 

@@ -119,6 +119,41 @@ def test_belief_at_width_covariance_matches_monte_carlo():
     np.testing.assert_allclose(draws.std(axis=0), np.sqrt(np.diag(fused.cov)), rtol=0.08)
 
 
+def test_belief_at_width_counts_a_shared_prior_once():
+    """Two estimates that each hold a prior N(m0, S0) and their own data: the fusion with
+    ``shared_prior`` equals the posterior of both data sets and the prior taken once."""
+    rng = np.random.default_rng(3)
+    m0 = true_coords(tm.load_soil("dlr_mars_simulant")) + 0.01
+    s0 = np.array([1.0, 0.3, 400.0, 0.1, 0.5, 0.1, 0.1])
+    prior = SimpleNamespace(mean=m0, std=s0)
+
+    def data_info():
+        L = rng.normal(size=(7, 7)) / s0[None, :]
+        return L.T @ L  # data information, full rank
+    Da, Db = data_info(), data_info()
+    ya, yb = m0 + rng.normal(scale=0.1 * s0), m0 + rng.normal(scale=0.1 * s0)  # "data" means
+    P0 = np.diag(1.0 / s0**2)
+    beliefs = []
+    for D, y, w in ((Da, ya, PROBE_WIDTH_M), (Db, yb, 2 * PROBE_WIDTH_M)):
+        cov = np.linalg.inv(D + P0)
+        beliefs.append(SoilBelief(mean=cov @ (D @ y + P0 @ m0), cov=cov, width_m=w))
+    fused = belief_at_width(*beliefs, 0.16, shared_prior=prior, consistency_prob=1.0 - 1e-12)
+    # the joint posterior on (ln k1, ln k2, shared): each ln k prior once, the shared prior once
+    H_a = np.zeros((7, 8)); H_a[0, 0] = 1; H_a[1:, 2:] = np.eye(6)
+    H_b = np.zeros((7, 8)); H_b[0, 1] = 1; H_b[1:, 2:] = np.eye(6)
+    J0 = np.zeros((8, 8)); J0[0, 0] = J0[1, 1] = 1 / s0[0] ** 2; J0[2:, 2:] = np.diag(1 / s0[1:] ** 2)
+    mu0 = np.concatenate([[m0[0], m0[0]], m0[1:]])
+    J = H_a.T @ Da @ H_a + H_b.T @ Db @ H_b + J0
+    y = np.linalg.solve(J, H_a.T @ Da @ ya + H_b.T @ Db @ yb + J0 @ mu0)
+    np.testing.assert_allclose(fused.mean[1:], y[2:], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(fused.cov[1:, 1:], np.linalg.inv(J)[2:, 2:], rtol=1e-8, atol=1e-14)
+    # without it the prior counts twice: the shared variance comes out smaller
+    twice = belief_at_width(*beliefs, 0.16, consistency_prob=1.0 - 1e-12)
+    assert np.all(np.diag(twice.cov)[1:] < np.diag(fused.cov)[1:])
+    with pytest.raises(PlannerError, match="shared_prior"):
+        belief_at_width(*beliefs, 0.16, shared_prior=SimpleNamespace(mean=m0, std=s0[:3]))
+
+
 def test_belief_at_width_bad_input():
     soil = tm.load_soil("dlr_mars_simulant")
     cov = honest_cov(float(soil.c))

@@ -153,7 +153,8 @@ def test_sinkage_guard_reduces_load():
 def test_sinkage_guard_settles_on_a_soft_soil(m_true):
     """A soil that answers the load at once, z = z0 (F / F0)^(1 / (n + 1/2)), soft enough that
     the up-step would pass the guard's start z0: the guard holds the sinkage at z0 (the load
-    at F0) instead of cycling, whatever the soil's exponent against the guard's default (1)."""
+    at F0) instead of cycling, whatever the soil's exponent against the guard's default (1).
+    (The linear taper alone, the guard before, ran a 38-50 N cycle on the DLR simulant.)"""
     cfg = SetpointConfig(excitation="until_resolved", probe_sinkage_limit_m=0.044)
     z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
     f0 = 40.0  # the load that gives z0; the up-step asks for 45 x 1.3 = 58.5 N
@@ -170,20 +171,6 @@ def test_sinkage_guard_settles_on_a_soft_soil(m_true):
     assert tail.max() - tail.min() < 0.01 * f0, forces  # settled, no cycle
     assert tail[-1] == pytest.approx(f0, rel=0.02)
     assert z == pytest.approx(z0, rel=0.02)
-    # the taper alone (no power-law cap) cycles on the softest of these soils
-    z_lim = cfg.probe_sinkage_limit_m
-
-    def taper(f, zz):
-        share = min(max((z_lim - zz) / (z_lim - z0), 0.0), 1.0)
-        return cfg.force_min_n + (58.5 - cfg.force_min_n) * share if zz > z0 else 58.5
-
-    f, seq = 45.0, []
-    for k in range(25):
-        zz = z0 * (f / f0) ** (1.0 / m_true)
-        f = min(max(taper(f, zz), f - 6.0), f + 2.0)  # the same rate limits per 0.1 s
-        seq.append(f)
-    if m_true == 1.0:
-        assert max(seq[-10:]) - min(seq[-10:]) > 0.05 * f0, seq
 
 
 def test_setpoint_config_errors():

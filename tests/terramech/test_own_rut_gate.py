@@ -42,10 +42,25 @@ def test_a_load_drop_is_flagged_for_one_departure_length():
 def test_missing_values_are_neither_recorded_nor_flagged():
     gate = OwnRutGate(R)
     for k in range(5):
-        gate.update(k * DX, _theta1(0.025), math.radians(20.0))
-    assert not gate.update(math.nan, _theta1(0.01), math.radians(20.0))
-    assert not gate.update(6 * DX, math.nan, math.radians(20.0))
-    assert gate.update(7 * DX, _theta1(0.018), math.nan)  # theta2 unknown: theta1 bounds the region
+        gate.update(k * DX, _theta1(0.018), math.radians(20.0))
+    assert not gate.update(math.nan, _theta1(0.03), math.radians(20.0))
+    assert not gate.update(5 * DX, math.nan, math.radians(20.0))
+    assert not gate.update(5 * DX, math.radians(95.0), math.radians(20.0))  # beyond the model's range
+    # none of those was kept: a frame at the old 18 mm right after is not "below a deeper rut"
+    assert not gate.update(6 * DX, _theta1(0.018), math.radians(20.0))
+    # ... and theta2 unknown: theta1 bounds the departure region
+    assert gate.update(7 * DX, _theta1(0.012), math.nan)
+
+
+def test_only_the_present_departure_region_counts():
+    """A deep pass farther back than R sin theta2 does not flag; once theta2 grows to reach it, it does."""
+    gate = OwnRutGate(R)
+    gate.update(0.0, _theta1(0.03), math.radians(20.0))
+    x = 0.04  # 40 mm on: beyond R sin 20 deg = 27 mm, inside R sin 35 deg = 46 mm
+    assert not gate.update(x, _theta1(0.02), math.radians(20.0))
+    assert gate.update(x + 1e-4, _theta1(0.02), math.radians(35.0))
+    # positions ahead of the wheel (a carriage that backs up) are not its departure region
+    assert not gate.update(-0.01, _theta1(0.025), math.radians(20.0))
 
 
 def test_bad_arguments():
