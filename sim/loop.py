@@ -118,14 +118,6 @@ class SoilChangeDetector:
         return False
 
 
-def _measured_theta1(sample, record) -> float:
-    """The frame's own entry angle when vision measured it, else the filter's, rad."""
-    th1 = sample.theta1_rad
-    if sample.status == "ok" and math.isfinite(th1) and 0.0 < th1 < math.pi / 2:
-        return float(th1)
-    return float(record.theta1_rad)
-
-
 def _true_parameters(soil, width_m: float) -> dict:
     from terramech.equations import pressure_modulus, sinkage_exponent
 
@@ -234,11 +226,11 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 drawbar_pull_n=truth.drawbar_pull_n + _FORCE_NOISE * abs(truth.drawbar_pull_n) * rng.standard_normal(),
                 torque_nm=truth.torque_nm * (1.0 + _FORCE_NOISE * rng.standard_normal()),
                 sinkage_std_m=m.sinkage_std_m, theta1_std_rad=m.entry_angle_std_rad,
-                theta2_std_rad=m.departure_angle_std_rad, status=m.status)
+                theta2_std_rad=m.departure_angle_std_rad, status=m.status, x_m=truth.x_m)
             record = stream.push(sample)
             # a frame whose rear contact is on the deeper rut of a heavier pass measures that rut,
             # not the soil under the present load: the filter tracks it, the estimator skips it
-            own_rut = rut_gate.update(truth.x_m, _measured_theta1(sample, record), record.theta2_rad)
+            own_rut = rut_gate.push(record)
             if not own_rut and change.update(last_est, record):
                 # the load the estimate predicts at the measured geometry has stopped matching the
                 # load cell: the soil changed under the probe; estimate it afresh. The old soil's
@@ -274,10 +266,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 assessment, p_go = None, math.nan
             # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
             # the entry angle gives the sinkage below the undisturbed soil ahead. The guard acts
-            # on this frame's own angle where it has one: the filter's constant-rate prediction
-            # ran on upwards for several frames after each load drop (z 36 mm read for a true 20)
-            # and made the guard cut the load again, a 20-45 N cycle on the DLR simulant
-            th1 = _measured_theta1(sample, record)
+            # on this frame's own angle where it has one: on the filter's, which ran on upwards
+            # after each load drop, it cut the load again (a 20-45 N cycle on the DLR simulant)
+            th1 = record.frame_theta1_rad
             probe_sinkage = float(wheel.radius_m) * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
             cmd = setpoint.update(truth.time_s, probe_sinkage_m=probe_sinkage,
                                   estimate=last_est if last_est is not None and last_est.samples_used >= 20 else None,

@@ -153,6 +153,8 @@ class FilteredSample:
         The measured geometry as given (NaN on a dropped frame).
     raw_sinkage_std_m, raw_theta1_std_rad, raw_theta2_std_rad : float
         The 1-sigma used for the raw measurement (defaults filled in), m and rad.
+    x_m : float
+        The sample's position along the track, m (NaN where it has none).
 
     Notes
     -----
@@ -183,6 +185,29 @@ class FilteredSample:
     raw_sinkage_std_m: float
     raw_theta1_std_rad: float
     raw_theta2_std_rad: float
+    x_m: float = NAN
+
+    @property
+    def frame_theta1_rad(self) -> float:
+        """The frame's own entry angle where vision measured one, else the filter's, rad.
+
+        What a guard on the present sinkage should read: after a load reversal the filter's
+        constant-rate prediction runs on for a few frames (the soil bin's DLR patch: 36 mm of
+        sinkage read for a true 20 mm), the measurement does not.
+        """
+        th1 = self.raw_theta1_rad
+        if self.status == "ok" and math.isfinite(th1) and 0.0 < th1 < math.pi / 2:
+            return float(th1)
+        return float(self.theta1_rad)
+
+
+def _position(sample) -> float:
+    """The sample's ``x_m`` as a finite float, else NaN (a position is optional)."""
+    v = getattr(sample, "x_m", NAN)
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        return NAN
+    v = float(v)
+    return v if math.isfinite(v) else NAN
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -593,11 +618,12 @@ class FilteredStream:
         if fields is None:
             return self._emit(self._blank("bad_type", NAN, ""))
         t, z, th1, th2, load, slip, dp, torque, z_std, th1_std, th2_std, status = fields
+        x_m = _position(sample)
         raw = (z, th1, th2, z_std, th1_std, th2_std)
         if not math.isfinite(t):
-            return self._emit(self._blank("nan_input", t, status, raw))
+            return self._emit(self._blank("nan_input", t, status, raw, x_m=x_m))
         if not t > self._last_time:
-            return self._emit(self._blank("time_not_increasing", t, status, raw))
+            return self._emit(self._blank("time_not_increasing", t, status, raw, x_m=x_m))
         self._last_time = t
         if kf.initialised:
             kf.predict(t)
@@ -647,22 +673,22 @@ class FilteredStream:
                     reason, nis = kf.correct(zv, R)
                     updated = not reason
         if not kf.initialised:
-            return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out))
+            return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out, x_m))
         x, P = kf.x, kf.P
         var = P.diagonal().tolist()
         xs = x.tolist()
         out = FilteredSample(
             t, xs[0], xs[1], xs[2], math.sqrt(var[0]), math.sqrt(var[1]), math.sqrt(var[2]),
             load_out, slip_out, dp_out, torque_out, status,
-            _read_only(x), _read_only(P), updated, reason, nis, *raw)
+            _read_only(x), _read_only(P), updated, reason, nis, *raw, x_m)
         return self._emit(out)
 
     @staticmethod
     def _blank(reason: str, t: float, status: str, raw=(NAN,) * 6, load=NAN, slip=NAN, dp=NAN,
-               torque=NAN) -> FilteredSample:
+               torque=NAN, x_m=NAN) -> FilteredSample:
         """A record without an estimate (no usable time, or before the first usable frame)."""
         return FilteredSample(t, NAN, NAN, NAN, NAN, NAN, NAN, load, slip, dp, torque, status,
-                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw)
+                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw, x_m)
 
     def _emit(self, out: FilteredSample) -> FilteredSample:
         self.counts[out.reason or "updated"] += 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable
 
 import numpy as np
@@ -15,6 +15,7 @@ import numpy as np
 from .estimate import MeasurementNoise, SoilEstimate, SoilPrior, WindowEstimator
 from .filter import FilteredStream
 from .params import Wheel
+from .stream import OwnRutGate
 
 __all__ = ["OfflineResult", "estimate_stream", "plot_convergence", "format_estimate"]
 
@@ -72,13 +73,17 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
     """
     stream = FilteredStream(keep=False)
     estimator = WindowEstimator(wheel, prior, window=window, solve_every=solve_every, noise=noise)
+    rut_gate = OwnRutGate(float(wheel.radius_m))
     history, times = [], []
     last = None
     n = 0
     for sample in samples:
         record = stream.push(sample)
         # the raw sample: the estimator has its own robust loss and gate, while the filter's gate
-        # also drops the frames of fast load changes, the informative ones
+        # also drops the frames of fast load changes, the informative ones. Where the log has the
+        # carriage position, frames on the probe's own deeper rut measure that rut: left out.
+        if rut_gate.push(record):
+            sample = replace(sample, status="own_rut")
         est = estimator.push(sample)
         n += 1
         if est is not last:

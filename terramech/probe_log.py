@@ -10,6 +10,9 @@ Force / slip CSV columns (one row per frame; mm and degrees nowhere here):
 ``slip``           wheel slip s = 1 - v / (omega R), driving branch [0, 1) (required)
 ``drawbar_pull_n`` drawbar pull DP, N (optional; empty = not measured)
 ``torque_nm``      wheel torque T, N m (optional)
+``x_m``            wheel-centre position along the track (carriage odometry), m (optional;
+                   with it :func:`terramech.estimate_stream` leaves out the frames whose rear
+                   contact rides on the probe's own deeper rut, :class:`terramech.OwnRutGate`)
 =================  ==========================================================================
 
 One file may also carry both parts (the measurement columns and the force columns in the same
@@ -28,7 +31,7 @@ from .stream import ProbeSample
 __all__ = ["ProbeLogError", "read_probe_log", "FORCE_COLUMNS", "write_probe_log"]
 
 FORCE_COLUMNS = ("load_n", "slip")
-_OPTIONAL_FORCE_COLUMNS = ("drawbar_pull_n", "torque_nm")
+_OPTIONAL_FORCE_COLUMNS = ("drawbar_pull_n", "torque_nm", "x_m")
 _GEOMETRY_COLUMNS = ("sinkage_mm", "entry_angle_deg", "departure_angle_deg")
 NAN = float("nan")
 
@@ -106,7 +109,7 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
     for col in FORCE_COLUMNS:
         if col not in fcols:
             raise ProbeLogError(f"{fpath}: missing column {col!r} (force / slip log: load_n, slip, "
-                                "optional drawbar_pull_n, torque_nm, keyed by frame or time_s)")
+                                "optional drawbar_pull_n, torque_nm, x_m, keyed by frame or time_s)")
     join = next((c for c in ("frame", "time_s") if c in mcols and c in fcols), None)
     if join is None:
         raise ProbeLogError(f"{fpath}: no join key: both files need a 'frame' or a 'time_s' column")
@@ -138,7 +141,7 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
             sinkage_std_m=_num(row, "sinkage_std_mm", 1e-3),
             theta1_std_rad=_num(row, "entry_angle_std_deg", math.pi / 180),
             theta2_std_rad=_num(row, "departure_angle_std_deg", math.pi / 180),
-            status=status))
+            status=status, x_m=_num(frow, "x_m")))
     samples.sort(key=lambda s: s.time_s if math.isfinite(s.time_s) else math.inf)
     return samples
 
@@ -161,4 +164,4 @@ def write_probe_log(path, samples) -> None:
             w.writerow([i, fmt(s.time_s), s.status, fmt(s.sinkage_m, 1e3), fmt(s.theta1_rad, deg),
                         fmt(s.theta2_rad, deg), fmt(s.sinkage_std_m, 1e3), fmt(s.theta1_std_rad, deg),
                         fmt(s.theta2_std_rad, deg), fmt(s.load_n), fmt(s.slip), fmt(s.drawbar_pull_n),
-                        fmt(s.torque_nm)])
+                        fmt(s.torque_nm), fmt(getattr(s, "x_m", NAN))])

@@ -50,6 +50,9 @@ class ProbeSample:
         DP (N) and wheel torque T (N m), NaN where not measured.
     status : str
         Vision status of the frame (``wheelsink`` statuses: ``ok``, ``not_in_contact``, ...).
+    x_m : float
+        Position of the wheel centre along the track (carriage odometry), m; NaN where not
+        logged. With it, consumers can leave out frames on the probe's own rut (:class:`OwnRutGate`).
     """
 
     time_s: float
@@ -64,6 +67,7 @@ class ProbeSample:
     theta1_std_rad: float = NAN
     theta2_std_rad: float = NAN
     status: str = "ok"
+    x_m: float = NAN
 
 
 class OwnRutGate:
@@ -132,6 +136,12 @@ class OwnRutGate:
         deeper = any(zp > limit for xp, zp in self._passed if reach <= xp <= x_m)
         self._passed.append((float(x_m), float(z)))
         return deeper
+
+    def push(self, record) -> bool:
+        """:meth:`update` from the filter's record of a sample (:class:`terramech.filter.FilteredSample`:
+        its position, the frame's own entry angle where vision measured one, the filtered
+        departure angle). False when the sample had no position."""
+        return self.update(record.x_m, record.frame_theta1_rad, record.theta2_rad)
 
 
 @dataclass(frozen=True)
