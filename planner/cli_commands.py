@@ -1,8 +1,13 @@
-"""``wheelsink passability MAP --at x,y [--slope-deg S]``: for the lead to register in wheelsink/cli.py.
+"""Planner commands of the ``wheelsink`` CLI.
 
-    from planner.cli_commands import add_passability_parser, run_passability
+``wheelsink passability MAP --at x,y [--slope-deg S]``: the verdict of a saved map at a point.
+``wheelsink assess ESTIMATE.json [SECOND.json] [--rover NAME] [--slope-deg S]``: the verdict
+for a rover from the estimate(s) ``wheelsink estimate --out`` wrote; two estimates at two
+probe widths are fused and carried to the rover's wheel width (:func:`planner.belief_at_width`).
+
+    from planner.cli_commands import add_passability_parser, add_assess_parser
     add_passability_parser(sub)          # sub = parser.add_subparsers(...)
-    # dispatch: args.command == "passability" -> run_passability(args)
+    add_assess_parser(sub)               # each sets args.func
 """
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ import json
 import math
 import sys
 
-__all__ = ["add_passability_parser", "run_passability"]
+__all__ = ["add_passability_parser", "run_passability", "add_assess_parser", "run_assess", "belief_from_json"]
 
 
 def add_passability_parser(subparsers) -> argparse.ArgumentParser:
@@ -67,5 +72,98 @@ def run_passability(args) -> int:
         print(f"{verdict}  P(go) = {'unknown' if not math.isfinite(p) else f'{p:.3f}'}  at ({parts[0]:g}, {parts[1]:g}) "
               f"{m.frame_id}, slope {slope_deg:g} deg")
         for r in reasons:
+            print(f"  - {r}")
+    return 0 if verdict == "GO" else 1
+
+
+def add_assess_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``assess`` subcommand to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "assess", help="go / no-go for a rover from soil estimate(s)",
+        description="Verdict, P(go), the binding limit and the reasons for a rover's wheel from the "
+                    "estimate.json of `wheelsink estimate --out`. With a second estimate from a probe of "
+                    "another width, the two are fused and k_eq is carried to the rover's width by the "
+                    "width law through both (otherwise by the width-exponent prior).")
+    p.add_argument("estimate", metavar="ESTIMATE", help="estimate.json written by wheelsink estimate --out")
+    p.add_argument("second", metavar="SECOND", nargs="?", help="estimate.json of a probe run at another width")
+    p.add_argument("--rover", default="reference_rover", help="rover config name or YAML path (default reference_rover)")
+    p.add_argument("--slope-deg", type=float, default=0.0, help="terrain slope along the travel direction, deg")
+    p.add_argument("--law", default="bekker", help="width law through two estimates: bekker (default) or reece")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=run_assess)
+    return p
+
+
+def belief_from_json(path):
+    """(SoilBelief, prior or None) from an ``estimate.json`` of ``wheelsink estimate --out``.
+
+    Raises
+    ------
+    PlannerError
+        The file cannot be read, is not JSON, or lacks the ``estimation`` block (the full
+        Gaussian; older files have only per-parameter intervals), naming the file and key.
+    """
+    from types import SimpleNamespace
+
+    from .errors import PlannerError
+    from .passability import SoilBelief
+
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except OSError as exc:
+        raise PlannerError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except ValueError as exc:
+        raise PlannerError(f"{path}: not JSON ({exc})") from None
+    est = data.get("estimation") if isinstance(data, dict) else None
+    if not isinstance(est, dict) or "values" not in est or "covariance" not in est:
+        raise PlannerError(f"{path}: no 'estimation' block with 'values' and 'covariance' (an estimate.json "
+                           "of wheelsink estimate --out is expected; rerun it to get the full covariance)")
+    if not isinstance(data.get("width_m"), (int, float)):
+        raise PlannerError(f"{path}: 'width_m' (the probe width, m) is missing or not a number")
+    estimate = SimpleNamespace(est_values=est["values"], est_covariance=est["covariance"], width_m=data["width_m"],
+                               solver_status=data.get("solver_status", ""),
+                               identifiable=[bool(v) for v in (data.get("identifiable") or {}).values()] or None)
+    belief = SoilBelief.from_estimate(estimate, name=str(path))
+    prior = None
+    if est.get("prior_mean") is not None and est.get("prior_std") is not None:
+        prior = SimpleNamespace(mean=est["prior_mean"], std=est["prior_std"])
+    return belief, prior
+
+
+def run_assess(args) -> int:
+    """Print the verdict; exit 0 for GO, 1 for NO_GO / UNKNOWN, 2 for bad input."""
+    import numpy as np
+
+    from .errors import PlannerError
+    from .passability import PassabilityModel, Verdict, belief_at_width
+    from .rover import load_rover
+
+    slope_deg = float(args.slope_deg)
+    if not math.isfinite(slope_deg):
+        print(f"error: --slope-deg = {args.slope_deg!r} must be finite", file=sys.stderr)
+        return 2
+    try:
+        rover = load_rover(args.rover)
+        belief, prior = belief_from_json(args.estimate)
+        carried = "one probe width: k_eq carried by the width-exponent prior"
+        if args.second:
+            second, prior2 = belief_from_json(args.second)
+            shared = prior if (prior is not None and prior2 is not None
+                               and np.allclose(prior.mean, prior2.mean) and np.allclose(prior.std, prior2.std)) else None
+            belief = belief_at_width(belief, second, rover.wheel_width_m, law=args.law, shared_prior=shared)
+            carried = (f"two probe widths ({args.law} law" + (", common prior counted once" if shared else "") + ")")
+        a = PassabilityModel(rover).assess(belief, math.radians(slope_deg))
+    except PlannerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    verdict = Verdict(a.verdict).name
+    out = {"rover": rover.name, "slope_deg": slope_deg, "verdict": verdict, "p_go": float(a.p_go),
+           "width_carry": carried, "reasons": list(a.reasons)}
+    if getattr(args, "json", False):
+        print(json.dumps(out))
+    else:
+        print(f"{verdict}  P(go) = {float(a.p_go):.3f}  for {rover.name} at slope {slope_deg:g} deg ({carried})")
+        for r in a.reasons:
             print(f"  - {r}")
     return 0 if verdict == "GO" else 1

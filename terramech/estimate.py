@@ -570,6 +570,9 @@ class SoilEstimate:
         Probe width the k_eq refers to.
     iterations : int
         IPOPT iterations of the last solve (summed over re-gating passes).
+    prior_mean : ndarray, shape (7,), or None
+        Prior mean in estimation coordinates (with ``prior_std`` the estimator's prior: what a
+        fusion of two estimates must count once, :func:`planner.belief_at_width`).
     """
 
     names: tuple
@@ -588,10 +591,13 @@ class SoilEstimate:
     weak_directions: tuple = ()
     width_m: float = math.nan
     iterations: int = 0
+    prior_mean: Any = None
 
     def __post_init__(self) -> None:
         for key in ("values", "covariance", "identifiable", "prior_std", "est_values", "est_covariance",
-                    "std_ratio"):
+                    "std_ratio", "prior_mean"):
+            if getattr(self, key) is None:
+                continue
             value = np.array(getattr(self, key))
             value.flags.writeable = False
             object.__setattr__(self, key, value)
@@ -661,6 +667,14 @@ class SoilEstimate:
             "success": bool(self.success),
             "width_m": float(self.width_m),
             "k_eq_note": "k_eq = kc / b + kphi at the probe width width_m; kc and kphi are not separable",
+            # what `wheelsink assess` and planner.SoilBelief need: the full Gaussian
+            "estimation": {
+                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2"],
+                "values": [float(v) for v in self.est_values],
+                "covariance": [[float(v) for v in row] for row in self.est_covariance],
+                "prior_mean": None if self.prior_mean is None else [float(v) for v in self.prior_mean],
+                "prior_std": [float(v) for v in self.prior_std],
+            },
         }
 
     def to_soil(self, template: Soil | None = None) -> Soil:
@@ -1086,7 +1100,7 @@ class WindowEstimator:
             identifiable=identified, prior_std=scale.copy(), residual_rms=rms,
             samples_used=used, rejected=dict(rejected), solver_status=status, success=success,
             est_values=theta, est_covariance=cov_theta, std_ratio=ratio, weak_directions=weak,
-            width_m=self.width_m, iterations=iterations)
+            width_m=self.width_m, iterations=iterations, prior_mean=self.prior.mean.copy())
 
     def _prior_estimate(self, status: str) -> SoilEstimate:
         """The current prior term (prior, plus the arrival cost) under ``status``."""

@@ -217,7 +217,7 @@ class UKFSoilEstimator:
             samples_used=self.updates, rejected=dict(self.rejected),
             solver_status="ukf" if self.updates else "ukf_no_update", success=ok and self.updates > 0,
             est_values=theta, est_covariance=cov_theta, std_ratio=ratio, weak_directions=directions,
-            width_m=self.width_m, iterations=0)
+            width_m=self.width_m, iterations=0, prior_mean=self.prior.mean.copy())
 
 
 def _random_walk(x, dt):

@@ -40,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
                                    "`wheelsink measure` joined with the limb's force / slip CSV) and "
                                    "estimate the identifiable soil parameters with their intervals. "
                                    "Force CSV columns: frame or time_s, load_n, slip, optional "
-                                   "drawbar_pull_n, torque_nm (SI units).")
+                                   "drawbar_pull_n, torque_nm, x_m (carriage position; SI units).")
     e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
     e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
     e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
@@ -52,9 +52,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--out", metavar="DIR", help="write estimate.json, history.csv and convergence.png here")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    from planner.cli_commands import add_passability_parser
+    from planner.cli_commands import add_assess_parser, add_passability_parser
 
     add_passability_parser(sub)
+    add_assess_parser(sub)
 
     b = sub.add_parser("bench", help="benchmarks (printed tables)",
                        description="vision: speed (cold / tracking, one core) and accuracy of every "
@@ -308,7 +309,7 @@ def main(argv=None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted; sweep: 1 when a
     run failed)."""
     args = _parser().parse_args(argv)
-    if args.command == "passability":
+    if args.command in ("passability", "assess"):
         return args.func(args)
     handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "simulate": _simulate,
                "bench": _bench, "sweep": _sweep, "demo": _demo}[args.command]

@@ -278,3 +278,47 @@ def test_estimate_command_bad_input_exits_2(tmp_path, capsys):
     assert "no_such_soil" in capsys.readouterr().err
     assert main(["estimate", str(good), "--window", "0"]) == 2
     assert "--window" in capsys.readouterr().err
+
+
+def test_assess_command_from_one_and_two_probe_widths(tmp_path, capsys):
+    """estimate.json of two probes (53.3 and 106.6 mm) -> the reference rover's verdict, against the
+    verdict from the true parameters; one estimate alone carries k_eq by the exponent prior."""
+    import json
+
+    from planner import PassabilityModel, load_rover
+    from terramech import load_soil, load_wheel
+    from terramech.probe_log import write_probe_log
+    from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+    soil = load_soil("wong2008_lete_sand")
+    wide = tmp_path / "wide_wheel.yaml"
+    wide.write_text("description: a second probe, twice as wide\ncitation: test\nradius_mm: 80\nwidth_mm: 106.6\nwidth_source: test\n")
+    outs = []
+    for name, wheel in (("narrow", "probe_wheel"), ("wide", str(wide))):
+        samples, _ = simulate_stream(soil, load_wheel(wheel), load_n=load_schedule(150, 60.0),
+                                     slip=slip_schedule(150), seed=3)
+        write_probe_log(tmp_path / f"{name}.csv", samples)
+        out = tmp_path / name
+        assert main(["estimate", str(tmp_path / f"{name}.csv"), "--wheel", wheel, "--out", str(out), "--no-progress",
+                     "--solve-every", "25"]) == 0
+        outs.append(out / "estimate.json")
+    capsys.readouterr()
+    truth = PassabilityModel(load_rover("reference_rover")).predict(soil, 0.0)
+    assert abs(float(truth.margin)) > 0.1  # a case the verdict must get right
+    code = main(["assess", str(outs[0]), str(outs[1]), "--json"])
+    two = json.loads(capsys.readouterr().out)
+    assert two["width_carry"].startswith("two probe widths") and "common prior counted once" in two["width_carry"]
+    assert two["verdict"] == ("GO" if bool(truth.go) else "NO_GO")
+    assert code == (0 if two["verdict"] == "GO" else 1)
+    main(["assess", str(outs[0]), "--json"])
+    one = json.loads(capsys.readouterr().out)
+    assert one["width_carry"].startswith("one probe width") and one["verdict"] in ("GO", "NO_GO", "UNKNOWN")
+    # bad input: one line naming the file or argument, exit 2
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"width_m": 0.05, "values": {}}))
+    for argv, needle in ((["assess", str(old)], "old.json"), (["assess", str(tmp_path / "none.json")], "none.json"),
+                         (["assess", str(outs[0]), "--rover", "no_such_rover"], "no_such_rover"),
+                         (["assess", str(outs[0]), str(outs[0])], "differ by at least 10 %")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and needle in err, err
