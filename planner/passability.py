@@ -146,6 +146,13 @@ class WidthTransfer:
             raise PlannerError(f"WidthTransfer.exponent_std = {self.exponent_std!r} must be positive and finite")
 
 
+def _wheel_width(name: str, value: Any, what: str) -> float:
+    """``value`` as a width in (0, 10] m, else a PlannerError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0.0 < float(value) <= 10.0:
+        raise PlannerError(f"{name} = {value!r} must be {what} in (0, 10] m")
+    return float(value)
+
+
 def _check_covariance(name: str, cov: np.ndarray, dim: int) -> np.ndarray:
     cov = np.array(cov, dtype=float)
     if cov.shape != (dim, dim):
@@ -198,9 +205,7 @@ class SoilBelief:
         if not np.all(np.isfinite(mean)):
             raise PlannerError(f"SoilBelief.mean = {mean.tolist()} has NaN or infinite entries")
         cov = _check_covariance("SoilBelief.cov", self.cov, _DIM)
-        w = self.width_m
-        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not (0.0 < float(w) <= 10.0):
-            raise PlannerError(f"SoilBelief.width_m = {w!r} must be a probe width in (0, 10] m")
+        w = _wheel_width("SoilBelief.width_m", self.width_m, "a probe width")
         if not math.isfinite(float(self.n1)):
             raise PlannerError(f"SoilBelief.n1 = {self.n1!r} must be finite")
         for v in (mean, cov):
@@ -316,9 +321,7 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     b = SoilBelief.from_estimate(second, name="second")
     if law not in WIDTH_LAWS:
         raise PlannerError(f"law = {law!r} must be one of {', '.join(WIDTH_LAWS)}")
-    w = width_m
-    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not (0.0 < float(w) <= 10.0):
-        raise PlannerError(f"width_m = {w!r} must be a wheel width in (0, 10] m")
+    w = _wheel_width("width_m", width_m, "a wheel width")
     if abs(math.log(b.width_m / a.width_m)) < math.log(1.1):
         raise PlannerError(f"first.width_m = {a.width_m:g} m and second.width_m = {b.width_m:g} m must differ "
                            "by at least 10 % to separate the width law")
@@ -353,7 +356,7 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     P = np.linalg.inv(J)
     y = P @ h
     widths = (a.width_m, b.width_m)
-    k_t = _k_at_width(y, widths, float(w), law)
+    k_t = _k_at_width(y, widths, w, law)
     if not (math.isfinite(k_t) and k_t > 0.0):
         raise PlannerError(f"the {law} law through k_eq = {math.exp(y[0]):.4g} at {a.width_m:g} m and "
                            f"{math.exp(y[1]):.4g} at {b.width_m:g} m gives k_eq = {k_t:.4g} at width_m = {w:g} m")
@@ -363,7 +366,7 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
         up, dn = y.copy(), y.copy()
         up[i] += h
         dn[i] -= h
-        g[i] = (math.log(_k_at_width(up, widths, float(w), law)) - math.log(_k_at_width(dn, widths, float(w), law))) / (2 * h)
+        g[i] = (math.log(_k_at_width(up, widths, w, law)) - math.log(_k_at_width(dn, widths, w, law))) / (2 * h)
     G = np.zeros((_DIM, _DIM + 1))
     G[0] = g
     G[1:, 2:] = np.eye(_DIM - 1)
@@ -372,7 +375,7 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     if a.identifiable is not None and b.identifiable is not None:
         ident = (a.identifiable[0] and b.identifiable[0],
                  *(x or z for x, z in zip(a.identifiable[1:], b.identifiable[1:])))
-    return SoilBelief(mean=mean, cov=G @ P @ G.T, width_m=float(w), n1=a.n1, identifiable=ident,
+    return SoilBelief(mean=mean, cov=G @ P @ G.T, width_m=w, n1=a.n1, identifiable=ident,
                       source=f"{law} width law through {a.width_m * 1e3:.1f} and {b.width_m * 1e3:.1f} mm probes")
 
 

@@ -309,7 +309,7 @@ def main(argv=None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad arguments or config, 130 interrupted; sweep: 1 when a
     run failed)."""
     args = _parser().parse_args(argv)
-    if args.command in ("passability", "assess"):
+    if hasattr(args, "func"):  # the planner's commands bring their own handler
         return args.func(args)
     handler = {"measure": _measure, "calibrate": _calibrate, "estimate": _estimate, "simulate": _simulate,
                "bench": _bench, "sweep": _sweep, "demo": _demo}[args.command]
