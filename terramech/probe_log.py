@@ -15,10 +15,25 @@ Force / slip CSV columns (one row per frame; mm and degrees nowhere here):
                    contact rides on the probe's own deeper rut, :class:`terramech.OwnRutGate`)
 =================  ==========================================================================
 
+1-sigma columns (all optional; empty or absent = the consumer's default noise). The
+measurements CSV carries the vision ones, the force / slip log the limb ones:
+
+===========================  ================================================================
+``sinkage_std_mm``           1-sigma of the sinkage, mm (vision quality figure)
+``entry_angle_std_deg``      1-sigma of the entry angle theta1, deg (vision)
+``departure_angle_std_deg``  1-sigma of the departure angle theta2, deg (vision)
+``load_std_n``               1-sigma of the normal load W, N (force sensor)
+``drawbar_pull_std_n``       1-sigma of the drawbar pull DP, N
+``torque_std_nm``            1-sigma of the wheel torque T, N m
+``slip_std``                 1-sigma of the slip reading, dimensionless
+===========================  ================================================================
+
 One file may also carry both parts (the measurement columns and the force columns in the same
 rows). Sample times: ``time_s`` where present, else ``frame / rate_hz``. A row whose values
 cannot be parsed becomes a sample with NaN in those fields (the filter rejects and counts it);
-a missing column or an unreadable file is a :class:`ProbeLogError` naming the file and column.
+a missing column or an unreadable file is a :class:`ProbeLogError` naming the file and column,
+and so is a force / slip log none of whose rows joins a measurement row (no shared frame or
+time value: a log of another run, or frames counted from another origin), naming both files.
 """
 from __future__ import annotations
 
@@ -28,10 +43,12 @@ from pathlib import Path
 
 from .stream import ProbeSample
 
-__all__ = ["ProbeLogError", "read_probe_log", "FORCE_COLUMNS", "write_probe_log"]
+__all__ = ["ProbeLogError", "read_probe_log", "FORCE_COLUMNS", "LIMB_STD_COLUMNS", "write_probe_log"]
 
 FORCE_COLUMNS = ("load_n", "slip")
 _OPTIONAL_FORCE_COLUMNS = ("drawbar_pull_n", "torque_nm", "x_m")
+#: Optional 1-sigma columns of the limb channels (force / slip log), in ProbeSample's units.
+LIMB_STD_COLUMNS = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 _GEOMETRY_COLUMNS = ("sinkage_mm", "entry_angle_deg", "departure_angle_deg")
 NAN = float("nan")
 
@@ -92,7 +109,8 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
     Raises
     ------
     ProbeLogError
-        Unreadable file, missing column, no join key, or a non-positive ``rate_hz``.
+        Unreadable file, missing column, no join key, a force / slip log whose rows join no
+        measurement row, or a non-positive ``rate_hz``.
     """
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
         raise ProbeLogError(f"rate_hz = {rate_hz!r}: expected a positive frame rate in Hz")
@@ -109,7 +127,7 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
     for col in FORCE_COLUMNS:
         if col not in fcols:
             raise ProbeLogError(f"{fpath}: missing column {col!r} (force / slip log: load_n, slip, "
-                                "optional drawbar_pull_n, torque_nm, x_m, keyed by frame or time_s)")
+                                "optional drawbar_pull_n, torque_nm, x_m and 1-sigma columns, keyed by frame or time_s)")
     join = next((c for c in ("frame", "time_s") if c in mcols and c in fcols), None)
     if join is None:
         raise ProbeLogError(f"{fpath}: no join key: both files need a 'frame' or a 'time_s' column")
@@ -121,6 +139,10 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
             k = _key(row, join)
             if k is not None:
                 forces[k] = row
+        keys = {_key(row, join) for row in mrows} - {None}
+        if keys and not keys & forces.keys():
+            raise ProbeLogError(f"{fpath}: no row joins {mpath}: none of its {join!r} values matches "
+                                f"the measurements' ({len(forces)} force rows, {len(keys)} measured frames)")
     samples = []
     for i, row in enumerate(mrows):
         frow = row if forces is None else forces.get(_key(row, join), {})
@@ -141,15 +163,20 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
             sinkage_std_m=_num(row, "sinkage_std_mm", 1e-3),
             theta1_std_rad=_num(row, "entry_angle_std_deg", math.pi / 180),
             theta2_std_rad=_num(row, "departure_angle_std_deg", math.pi / 180),
-            status=status, x_m=_num(frow, "x_m")))
+            status=status, x_m=_num(frow, "x_m"),
+            **{col: _num(frow, col) for col in LIMB_STD_COLUMNS}))
     samples.sort(key=lambda s: s.time_s if math.isfinite(s.time_s) else math.inf)
     return samples
 
 
 def write_probe_log(path, samples) -> None:
-    """Write ``samples`` as one CSV with both parts (``read_probe_log(path)`` reads it back)."""
+    """Write ``samples`` as one CSV with both parts (``read_probe_log(path)`` reads it back).
+
+    Every column of the module's tables is written, the 1-sigma ones included (empty where NaN);
+    records without the limb 1-sigma fields (older ProbeSample-like objects) write them empty.
+    """
     cols = ["frame", "time_s", "status", *_GEOMETRY_COLUMNS, "sinkage_std_mm", "entry_angle_std_deg",
-            "departure_angle_std_deg", *FORCE_COLUMNS, *_OPTIONAL_FORCE_COLUMNS]
+            "departure_angle_std_deg", *FORCE_COLUMNS, *_OPTIONAL_FORCE_COLUMNS, *LIMB_STD_COLUMNS]
 
     def fmt(v, scale=1.0):
         return "" if not math.isfinite(v) else repr(v * scale)
@@ -164,4 +191,5 @@ def write_probe_log(path, samples) -> None:
             w.writerow([i, fmt(s.time_s), s.status, fmt(s.sinkage_m, 1e3), fmt(s.theta1_rad, deg),
                         fmt(s.theta2_rad, deg), fmt(s.sinkage_std_m, 1e3), fmt(s.theta1_std_rad, deg),
                         fmt(s.theta2_std_rad, deg), fmt(s.load_n), fmt(s.slip), fmt(s.drawbar_pull_n),
-                        fmt(s.torque_nm), fmt(getattr(s, "x_m", NAN))])
+                        fmt(s.torque_nm), fmt(getattr(s, "x_m", NAN)),
+                        *(fmt(getattr(s, col, NAN)) for col in LIMB_STD_COLUMNS)])

@@ -24,7 +24,7 @@ from .params import Soil, Wheel
 from .solve import solve_load
 
 __all__ = ["ProbeSample", "OwnRutGate", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule",
-           "load_schedule"]
+           "load_schedule", "FORCE_NOISE_MODELS"]
 
 NAN = float("nan")
 
@@ -53,6 +53,16 @@ class ProbeSample:
     x_m : float
         Position of the wheel centre along the track (carriage odometry), m; NaN where not
         logged. With it, consumers can leave out frames on the probe's own rut (:class:`OwnRutGate`).
+    load_std_n, drawbar_pull_std_n : float
+        1-sigma of the limb's W and DP readings, N (from the force sensor's calibration or a
+        logger that knows its noise); NaN = use the consumer's default, like the vision ones.
+    torque_std_nm : float
+        1-sigma of the torque reading, N m; NaN = consumer's default.
+    slip_std : float
+        1-sigma of the slip reading (dimensionless); NaN = consumer's default.
+
+    The limb 1-sigma fields come last so that positional construction written before they
+    existed keeps its meaning.
     """
 
     time_s: float
@@ -68,6 +78,10 @@ class ProbeSample:
     theta2_std_rad: float = NAN
     status: str = "ok"
     x_m: float = NAN
+    load_std_n: float = NAN
+    drawbar_pull_std_n: float = NAN
+    torque_std_nm: float = NAN
+    slip_std: float = NAN
 
 
 class OwnRutGate:
@@ -144,6 +158,10 @@ class OwnRutGate:
         return self.update(record.x_m, record.frame_theta1_rad, record.theta2_rad)
 
 
+#: Force noise models of :class:`StreamNoise` (``force_model``).
+FORCE_NOISE_MODELS = ("proportional", "load")
+
+
 @dataclass(frozen=True)
 class StreamNoise:
     """Noise of a simulated stream (1-sigma), outliers and drop-outs.
@@ -151,11 +169,12 @@ class StreamNoise:
     Attributes
     ----------
     sinkage_m, angle_rad : float
-        Vision noise on z and on both angles (issue 4: 0.3 mm, 0.5 deg).
+        Vision noise on z and on both angles (issue 4: 0.3 mm, 0.5 deg). Written into the
+        samples' vision 1-sigma fields, as the vision stage does.
     force_frac : float
-        Relative noise on W, DP and T (2 %).
+        Nominal relative force noise (2 %); see ``force_model``.
     slip : float
-        Absolute noise on the slip reading.
+        Nominal absolute noise on the slip reading.
     outlier_frac : float
         Fraction of frames whose geometry is replaced by a gross error (a wrong boundary).
     outlier_sinkage_m : float
@@ -164,6 +183,22 @@ class StreamNoise:
         Number of runs of dropped frames (status ``no_boundary``, NaN geometry).
     dropout_length : int
         Frames per drop-out run.
+    force_model : str
+        ``"proportional"``: each force has its own relative noise, sigma_W = f W,
+        sigma_DP = f |DP|, sigma_T = f |T| (a sensor whose error scales with its reading).
+        ``"load"``: the noise is set by the load range of the limb's sensor, sigma_W = f W,
+        sigma_DP = f W and sigma_T = f W R (R the wheel radius: the torque a force error of
+        f W at the rim makes), so DP and T near zero are as noisy as at full pull. Here
+        f = ``force_frac * scale`` and W is the true load of the sample.
+    scale : float
+        Multiplies the nominal limb noise (``force_frac`` and ``slip``); 1 = nominal. The
+        vision 1-sigmas are set by their own fields (the vision stage reports them per frame).
+    force_outlier_frac : float
+        Fraction of samples whose limb readings carry a gross error (a load-cell spike): W, DP
+        and T each get an independent +-(8 to 16) sigma error on top of the Gaussian noise.
+    write_limb_std : bool
+        Write the true per-sample limb 1-sigmas into ``load_std_n``, ``drawbar_pull_std_n``,
+        ``torque_std_nm`` and ``slip_std`` (a log that carries them); otherwise they stay NaN.
     """
 
     sinkage_m: float = 0.3e-3
@@ -174,14 +209,64 @@ class StreamNoise:
     outlier_sinkage_m: float = 8e-3
     dropout_runs: int = 0
     dropout_length: int = 20
+    force_model: str = "proportional"
+    scale: float = 1.0
+    force_outlier_frac: float = 0.0
+    write_limb_std: bool = False
+
+    def __post_init__(self) -> None:
+        if self.force_model not in FORCE_NOISE_MODELS:
+            raise TerramechError(f"StreamNoise.force_model = {self.force_model!r} is not one of "
+                                 f"{list(FORCE_NOISE_MODELS)}")
+        for key in ("sinkage_m", "angle_rad", "force_frac", "slip", "outlier_sinkage_m"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise TerramechError(f"StreamNoise.{key} = {value!r} must be finite and >= 0")
+        if not (np.isfinite(self.scale) and self.scale > 0.0):
+            raise TerramechError(f"StreamNoise.scale = {self.scale!r} must be positive and finite")
+        for key in ("outlier_frac", "force_outlier_frac"):
+            value = getattr(self, key)
+            if not 0.0 <= value <= 1.0:
+                raise TerramechError(f"StreamNoise.{key} = {value!r} must be in [0, 1]")
+        for key in ("dropout_runs", "dropout_length"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise TerramechError(f"StreamNoise.{key} = {value!r} must be an integer >= 0")
+
+    def limb_sigmas(self, load_n, drawbar_pull_n, torque_nm, radius_m: float) -> tuple[np.ndarray, ...]:
+        """True 1-sigma of the W, DP, T and slip readings per sample under this noise model.
+
+        Parameters
+        ----------
+        load_n, drawbar_pull_n, torque_nm : array_like
+            True W (N), DP (N) and T (N m) per sample.
+        radius_m : float
+            Wheel radius R, m (the torque scale of the ``"load"`` model).
+
+        Returns
+        -------
+        sigma_W (N), sigma_DP (N), sigma_T (N m), sigma_s (-), arrays of the samples' shape.
+        """
+        load = np.asarray(load_n, float)
+        frac = self.force_frac * self.scale
+        if self.force_model == "proportional":
+            sigma_dp = frac * np.abs(np.asarray(drawbar_pull_n, float))
+            sigma_t = frac * np.abs(np.asarray(torque_nm, float))
+        else:
+            sigma_dp = frac * load
+            sigma_t = frac * load * float(radius_m)
+        return frac * load, sigma_dp, sigma_t, np.full(load.shape, self.slip * self.scale)
 
 
 @dataclass(frozen=True)
 class StreamTruth:
     """Noise-free values behind a simulated stream; arrays of one value per sample.
 
-    ``outlier`` and ``dropped`` mark the frames that were corrupted; ``pressure_modulus`` is the
-    true k_eq = kc / b + kphi at the probe width (the only modulus one wheel identifies).
+    ``outlier`` and ``dropped`` mark the frames that were corrupted (``outlier``: the geometry),
+    ``force_outlier`` the samples with a gross limb error; ``pressure_modulus`` is the true
+    k_eq = kc / b + kphi at the probe width (the only modulus one wheel identifies). The
+    ``*_std*`` arrays are the true 1-sigmas of the limb readings (:meth:`StreamNoise.limb_sigmas`),
+    written into the samples only with ``StreamNoise.write_limb_std``.
     """
 
     time_s: np.ndarray
@@ -197,6 +282,11 @@ class StreamTruth:
     soil: Soil
     wheel: Wheel
     pressure_modulus: float = field(default=NAN)
+    force_outlier: np.ndarray | None = None
+    load_std_n: np.ndarray | None = None
+    drawbar_pull_std_n: np.ndarray | None = None
+    torque_std_nm: np.ndarray | None = None
+    slip_std: np.ndarray | None = None
 
 
 def slip_schedule(n_samples: int, *, low: float = 0.05, high: float = 0.5, period: int = 40) -> np.ndarray:
@@ -221,12 +311,17 @@ def simulate_stream(
     rebound_ratio: float = 0.2,
     noise: StreamNoise | None = None,
     with_drawbar_pull: bool = True,
+    with_torque: bool | None = None,
+    with_theta2: bool = True,
     seed: int = 0,
 ) -> tuple[list[ProbeSample], StreamTruth]:
     """A probe stream generated by the terramech model, with noise, outliers and drop-outs.
 
     The true entry angle carries each sample's load at its slip (:func:`terramech.solve_load`,
-    theta2 following the rebound ratio); DP and T follow from the same solution.
+    theta2 following the rebound ratio); DP and T follow from the same solution. The limb noise
+    follows ``noise.force_model`` (:class:`StreamNoise`). The random draws are made in a fixed
+    order and the optional ones (force outliers) after all others, so one seed gives one stream,
+    and the default noise gives the same stream as before those options existed.
 
     Parameters
     ----------
@@ -244,7 +339,12 @@ def simulate_stream(
     noise : StreamNoise, optional
         Default: the issue's vision-like noise with 5 % outliers and no drop-outs.
     with_drawbar_pull : bool
-        If False, DP and T are NaN (a limb without the wheel sensing subsystem).
+        If False, DP is NaN (a limb without the wheel sensing subsystem).
+    with_torque : bool, optional
+        If False, T is NaN; default: as ``with_drawbar_pull``.
+    with_theta2 : bool
+        If False, theta2 and its 1-sigma are NaN (a rig without departure angles: a force-only
+        rig or a sinkage sensor).
     seed : int
         Seed of the noise.
 
@@ -291,24 +391,52 @@ def simulate_stream(
         starts = rng.choice(max(n - noise.dropout_length, 1), noise.dropout_runs, replace=False)
         for start in starts:
             dropped[start:start + noise.dropout_length] = True
-    load_meas = load * (1.0 + rng.normal(0.0, noise.force_frac, n))
-    dp_meas = solution.drawbar_pull_n + rng.normal(0.0, noise.force_frac, n) * np.abs(solution.drawbar_pull_n)
-    t_meas = solution.torque_nm * (1.0 + rng.normal(0.0, noise.force_frac, n))
-    slip_meas = np.clip(slip_true + rng.normal(0.0, noise.slip, n), 0.0, 0.999)
+    dp_true, t_true = solution.drawbar_pull_n, solution.torque_nm
+    sig_w, sig_dp, sig_t, sig_s = noise.limb_sigmas(load, dp_true, t_true, radius)
+    frac = noise.force_frac * noise.scale
+    # Unit draws in the order W, DP, T, slip (the order of the original generator).
+    e_w, e_dp, e_t = (rng.normal(0.0, 1.0, n) for _ in range(3))
+    if noise.force_model == "proportional":
+        # written as before (reading times 1 + relative error) so nominal streams stay bit-identical
+        load_meas = load * (1.0 + frac * e_w)
+        dp_meas = dp_true + frac * e_dp * np.abs(dp_true)
+        t_meas = t_true * (1.0 + frac * e_t)
+    else:
+        load_meas, dp_meas, t_meas = load + sig_w * e_w, dp_true + sig_dp * e_dp, t_true + sig_t * e_t
+    slip_meas = np.clip(slip_true + rng.normal(0.0, noise.slip * noise.scale, n), 0.0, 0.999)
+    force_outlier = np.zeros(n, dtype=bool)
+    if noise.force_outlier_frac > 0.0:
+        force_outlier = rng.random(n) < noise.force_outlier_frac
+        k = int(force_outlier.sum())
+        for meas, sig in ((load_meas, sig_w), (dp_meas, sig_dp), (t_meas, sig_t)):
+            gross = rng.choice([-1.0, 1.0], k) * (8.0 + 8.0 * rng.random(k))
+            meas[force_outlier] += gross * sig[force_outlier]
+        # a spike never makes the load cell read no contact (that is a different failure)
+        load_meas[force_outlier] = np.maximum(load_meas[force_outlier], 0.05 * load[force_outlier])
+    with_torque = with_drawbar_pull if with_torque is None else bool(with_torque)
+    std = noise.write_limb_std
 
     samples = []
+    theta2_std = noise.angle_rad if with_theta2 else NAN
     for i in range(n):
-        geometry = (NAN, NAN, NAN) if dropped[i] else (float(z[i]), float(theta1[i]), float(theta2[i]))
+        geometry = (NAN, NAN, NAN) if dropped[i] else (float(z[i]), float(theta1[i]),
+                                                        float(theta2[i]) if with_theta2 else NAN)
         samples.append(ProbeSample(
             time_s=float(time[i]), sinkage_m=geometry[0], theta1_rad=geometry[1], theta2_rad=geometry[2],
             load_n=float(load_meas[i]), slip=float(slip_meas[i]),
             drawbar_pull_n=float(dp_meas[i]) if with_drawbar_pull else NAN,
-            torque_nm=float(t_meas[i]) if with_drawbar_pull else NAN,
-            sinkage_std_m=noise.sinkage_m, theta1_std_rad=noise.angle_rad, theta2_std_rad=noise.angle_rad,
-            status="no_boundary" if dropped[i] else "ok"))
+            torque_nm=float(t_meas[i]) if with_torque else NAN,
+            sinkage_std_m=noise.sinkage_m, theta1_std_rad=noise.angle_rad, theta2_std_rad=theta2_std,
+            status="no_boundary" if dropped[i] else "ok",
+            load_std_n=float(sig_w[i]) if std else NAN,
+            drawbar_pull_std_n=float(sig_dp[i]) if std and with_drawbar_pull else NAN,
+            torque_std_nm=float(sig_t[i]) if std and with_torque else NAN,
+            slip_std=float(sig_s[i]) if std else NAN))
     k_eq = float(pressure_modulus(soil, wheel.width_m, sinkage_exponent(soil, 0.0)))
     truth = StreamTruth(time_s=time, sinkage_m=solution.sinkage_m, theta1_rad=solution.theta1_rad,
                         theta2_rad=solution.theta2_rad, load_n=load, slip=slip_true,
                         drawbar_pull_n=solution.drawbar_pull_n, torque_nm=solution.torque_nm,
-                        outlier=outlier, dropped=dropped, soil=soil, wheel=wheel, pressure_modulus=k_eq)
+                        outlier=outlier, dropped=dropped, soil=soil, wheel=wheel, pressure_modulus=k_eq,
+                        force_outlier=force_outlier, load_std_n=sig_w, drawbar_pull_std_n=sig_dp,
+                        torque_std_nm=sig_t, slip_std=sig_s)
     return samples, truth
