@@ -1,0 +1,311 @@
+"""Class priors on the soil parameters: sand, loam, clay, lunar / Mars simulant and a broad default.
+
+Each class prior is a Gaussian in the estimator's coordinates (:data:`terramech.estimate.PARAMETER_NAMES`:
+ln k_eq at the probe width, n, c in Pa, phi in rad, ln K, c1, c2 and, where the estimator has it,
+the slip-sinkage n1), read from ``configs/priors/<class>.yaml``. The files give the members (the
+library sets the class is built from), the sources, and the rule that turned the members into a
+centre and a spread: per parameter the middle of the members' range, with a 1-sigma of half the
+range over 1.9 (every member within 1.9 sigma) and never below a floor taken from a published
+uncertainty study (soils.md: phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2).
+
+Width. One wheel identifies k_eq = kc / b + kphi at its own width b (Bekker 1969; Wong 2008,
+eq. 2.32), which moves with b as far as kc / b matters. The prior's ln k_eq centre is therefore a
+function of the width, ln(kc / b + kphi) with a class kc and kphi, and its spread is fitted so
+that every member stays within 1.9 sigma at b/2, b and 2 b of the probe wheel's width
+(``configs/wheels/probe_wheel.yaml``): the same prior file serves wheels of half to twice the
+probe's width.
+
+Snow. The library's one snow set (Wong 2008, U.S. snow: n = 1.6, compaction-dominated) gets no
+class of its own: one set gives no spread, and snow is outside the rover's terrain. It maps to the
+broad default, which covers it.
+
+:func:`select_prior` runs the window estimator under each candidate class prior and keeps the one
+with the highest evidence p(y | class) (the Laplace approximation the estimator reports as
+``SoilEstimate.log_evidence``).
+
+References
+----------
+Bekker, M. G. (1969), Introduction to Terrain-Vehicle Systems, University of Michigan Press.
+Wong, J. Y. (2008), Theory of Ground Vehicles, 4th ed., Wiley, Table 2.3.
+MacKay, D. J. C. (2003), Information Theory, Inference, and Learning Algorithms, CUP, ch. 28
+(evidence, Laplace's method, Occam factor).
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .equations import pressure_modulus, sinkage_exponent
+from .errors import SoilConfigError, TerramechError
+from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
+from .params import Soil, Wheel
+
+__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_members", "soil_class", "soil_coordinates",
+           "select_prior", "PriorScore"]
+
+#: Class names, the broad default last.
+PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")
+#: Class of a soil not listed as a member: its library ``category`` (snow -> the broad default).
+_CATEGORY_CLASS = {"sand": "sand", "loam": "loam", "clay": "clay", "snow": "default"}
+#: Words of a soil's name or description that mark lunar / Mars regolith or a simulant of it.
+_SIMULANT_WORDS = ("simulant", "lunar", "mars", "regolith")
+
+_PARAMETER_KEYS = {"k_eq": ("kc", "kphi", "ln_std"), "K": ("mean", "ln_std")}
+_FILE_KEYS = {"description", "citation", "derivation", "members", "units", "k_eq", "n", "c", "phi", "K", "c1",
+              "c2", "n1"}
+_UNIT_KEYS = ("kc", "kphi", "c", "phi", "K")
+
+
+def prior_config_dir() -> Path:
+    """Directory of the class prior tables (``configs/priors`` next to the package)."""
+    return soil_config_dir().parent / "priors"
+
+
+def _fail(path: Path, key: str, what: str):
+    raise SoilConfigError(f"{path}: key '{key}': {what}")
+
+
+def _positive(path: Path, key: str, value, *, zero_ok: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value < 0.0 or (value == 0.0 and not zero_ok):
+        _fail(path, key, f"expected a {'non-negative' if zero_ok else 'positive'} number, got {value!r}")
+    return float(value)
+
+
+@lru_cache(maxsize=None)
+def _table(name: str) -> dict:
+    """The checked prior file of class ``name``, in SI (k_eq as kc, kphi and a ln-sigma)."""
+    if name not in PRIOR_CLASSES:
+        raise TerramechError(f"unknown prior class {name!r}; known classes: {', '.join(PRIOR_CLASSES)}")
+    path = prior_config_dir() / f"{name}.yaml"
+    if not path.is_file():
+        raise SoilConfigError(f"{path}: prior file of class {name!r} not found")
+    data = read_yaml_mapping(path, _FILE_KEYS)
+    for key in ("description", "citation", "derivation"):
+        if not isinstance(data.get(key), str) or not data[key].strip():
+            _fail(path, key, "expected a non-empty string (every prior says where it comes from)")
+    members = data.get("members")
+    if members != "all" and not (isinstance(members, list) and members and all(isinstance(m, str) for m in members)):
+        _fail(path, "members", f"expected a list of library soil names or 'all', got {members!r}")
+    units = data.get("units")
+    if not isinstance(units, dict):
+        _fail(path, "units", f"expected a mapping of key to unit, got {units!r}")
+    factor = {}
+    for key in _UNIT_KEYS:
+        if units.get(key) not in UNIT_FACTORS[key]:
+            _fail(path, f"units.{key}", f"expected one of {list(UNIT_FACTORS[key])}, got {units.get(key)!r}")
+        factor[key] = UNIT_FACTORS[key][units[key]]
+    entries = {}
+    for key in ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1"):
+        block = data.get(key)
+        expected = _PARAMETER_KEYS.get(key, ("mean", "std"))
+        if not isinstance(block, dict) or set(block) != set(expected):
+            _fail(path, key, f"expected a mapping with exactly {', '.join(expected)}, got {block!r}")
+        entries[key] = {k: _positive(path, f"{key}.{k}", block[k], zero_ok=k in ("mean", "kc"))
+                        for k in expected}
+    entries["k_eq"]["kc"] *= factor["kc"]
+    entries["k_eq"]["kphi"] *= factor["kphi"]
+    for key in ("c", "K"):
+        for k in entries[key]:
+            if k != "ln_std":
+                entries[key][k] *= factor[key]
+    entries["K"]["mean"] = _positive(path, "K.mean", entries["K"]["mean"])
+    entries["phi"] = {k: math.radians(v * factor["phi"]) for k, v in entries["phi"].items()}
+    return {"path": path, "members": tuple(members) if members != "all" else "all", "citation": data["citation"],
+            "entries": entries}
+
+
+def class_members(name: str) -> tuple[str, ...]:
+    """Library soils a class prior was built from (``"default"``: every library soil)."""
+    members = _table(name)["members"]
+    return tuple(list_soils()) if members == "all" else members
+
+
+def _coordinates(name: str, width_m: float) -> tuple[dict, dict]:
+    """Centre and 1-sigma of class ``name`` per parameter name, estimation coordinates."""
+    e = _table(name)["entries"]
+    mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"])}
+    std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"]}
+    for key in ("n", "c", "phi", "c1", "c2", "n1"):
+        mean[key], std[key] = e[key]["mean"], e[key]["std"]
+    return mean, std
+
+
+def _check_width(width_m) -> float:
+    if isinstance(width_m, bool) or not isinstance(width_m, (int, float, np.floating)) \
+            or not (math.isfinite(width_m) and width_m > 0.0):
+        raise TerramechError(f"width_m = {width_m!r} must be a positive wheel width, m")
+    return float(width_m)
+
+
+def class_prior(name: str, width_m: float):
+    """The Gaussian prior of soil class ``name`` for a wheel of width ``width_m``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`PRIOR_CLASSES`.
+    width_m : float
+        Width b of the probe wheel, m: the ln k_eq centre is ln(kc / b + kphi) of the class's
+        kc and kphi (module docstring); the other parameters do not depend on it.
+
+    Returns
+    -------
+    terramech.estimate.SoilPrior
+        Mean and std in estimation coordinates, in the order of
+        :data:`terramech.estimate.PARAMETER_NAMES` as it is at run time.
+
+    Raises
+    ------
+    TerramechError
+        Unknown class, a non-positive width, or an estimator parameter the class file has no
+        entry for.
+    SoilConfigError
+        A prior file that is missing or malformed (one line naming the file and key).
+    """
+    from .estimate import PARAMETER_NAMES, SoilPrior
+
+    width = _check_width(width_m)
+    mean, std = _coordinates(name, width)
+    missing = [p for p in PARAMETER_NAMES if p not in mean]
+    if missing:
+        raise TerramechError(f"{_table(name)['path']}: no prior entry for estimated parameter(s) {missing}")
+    return SoilPrior(mean=np.array([mean[p] for p in PARAMETER_NAMES]),
+                     std=np.array([std[p] for p in PARAMETER_NAMES]),
+                     name=f"class prior {name} (b = {width:g} m)")
+
+
+def soil_class(soil_name: str) -> str:
+    """The prior class of a library soil (or of a soil file path).
+
+    A soil listed in a class file's ``members`` has that class. Any other soil is classed from
+    its file: ``simulant`` when its name or description names lunar / Mars regolith or a
+    simulant, else its ``category`` (sand, loam, clay; snow and a missing category give
+    ``default``).
+
+    Raises
+    ------
+    SoilConfigError
+        A name that is not in the library and not a readable soil file.
+    """
+    name = Path(str(soil_name)).stem
+    for cls in PRIOR_CLASSES:
+        members = _table(cls)["members"]
+        if members != "all" and name in members:
+            return cls
+    text = str(soil_name)
+    path = Path(text) if text.endswith((".yaml", ".yml")) or "/" in text else soil_config_dir() / f"{text}.yaml"
+    if not path.is_file():
+        raise SoilConfigError(f"unknown soil {text!r}; known soils: {', '.join(list_soils())}")
+    data = read_yaml_mapping(path)
+    words = f"{path.stem} {data.get('description', '')}".lower()
+    if any(w in words for w in _SIMULANT_WORDS):
+        return "simulant"
+    return _CATEGORY_CLASS.get(data.get("category"), "default")
+
+
+def soil_coordinates(soil: Soil, width_m: float) -> dict[str, float]:
+    """A scalar soil's parameters in estimation coordinates, by parameter name.
+
+    ``k_eq`` is ln(k_eq) with k_eq = kc / b + kphi (Reece: its Bekker equivalent) at ``width_m``
+    and the slip-free exponent; ``n`` is n0, ``phi`` in rad, ``K`` is ln K; ``n1`` the
+    slip-sinkage coefficient.
+    """
+    if not isinstance(soil, Soil) or soil.shape != ():
+        raise TypeError("soil must be a scalar terramech.Soil")
+    width = _check_width(width_m)
+    k_eq = float(pressure_modulus(soil, width, sinkage_exponent(soil, 0.0)))
+    return {"k_eq": math.log(k_eq), "n": float(soil.n0), "c": float(soil.c), "phi": float(soil.phi_rad),
+            "K": math.log(float(soil.K)), "c1": float(soil.c1), "c2": float(soil.c2), "n1": float(soil.n1)}
+
+
+class PriorScore(tuple):
+    """One row of :func:`select_prior`'s table: ``(class, log_evidence)``, unpacking as a pair.
+
+    ``fallback`` is True when the score is not the estimator's evidence but the residual-cost
+    proxy -0.5 samples_used residual_rms^2 (an estimator without ``log_evidence``).
+    """
+
+    def __new__(cls, prior_class: str, log_evidence: float, fallback: bool):
+        row = super().__new__(cls, (prior_class, float(log_evidence)))
+        row.fallback = bool(fallback)
+        return row
+
+    @property
+    def prior_class(self) -> str:
+        return self[0]
+
+    @property
+    def log_evidence(self) -> float:
+        return self[1]
+
+    def __repr__(self) -> str:
+        return f"PriorScore({self[0]!r}, {self[1]:.6g}{', fallback' if self.fallback else ''})"
+
+
+def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: int = 100):
+    """Choose the class prior the data support best (evidence), by running the estimator under each.
+
+    Each candidate's :func:`class_prior` at the wheel's width drives a fresh
+    :class:`terramech.WindowEstimator` over all ``samples``; the candidate with the highest
+    ``SoilEstimate.log_evidence`` (Laplace approximation of log p(y | prior), MacKay 2003 ch. 28:
+    the fit minus an Occam factor for the prior volume the data had to rule out) wins. An
+    estimator without ``log_evidence`` gives no evidence; then every candidate is scored by the
+    residual-cost proxy -0.5 samples_used residual_rms^2, which sees the fit only (no Occam factor:
+    broad priors are not penalised), and the rows say ``fallback``.
+
+    Parameters
+    ----------
+    samples : iterable of ProbeSample (or filter records)
+        The stream; read once into a list.
+    wheel : Wheel
+        Probe wheel (its width sets the k_eq centres).
+    noise : terramech.estimate.MeasurementNoise, optional
+        Residual weighting of every run.
+    candidates : iterable of str, optional
+        Classes to compare; default :data:`PRIOR_CLASSES`.
+    window : int
+        Estimator window, samples.
+
+    Returns
+    -------
+    prior : SoilPrior
+        The winning class prior; the broad default when no candidate gave an estimate.
+    table : list of PriorScore
+        ``(class, log_evidence)`` per candidate in the order given, NaN where the estimate
+        failed; ``row.fallback`` marks proxy scores.
+    """
+    from . import estimate as _estimate
+
+    names = PRIOR_CLASSES if candidates is None else tuple(candidates)
+    if isinstance(candidates, str) or not names:
+        raise TerramechError(f"candidates = {candidates!r}: expected a non-empty list of {list(PRIOR_CLASSES)}")
+    unknown = [c for c in names if c not in PRIOR_CLASSES]
+    if unknown:
+        raise TerramechError(f"candidates: unknown prior class(es) {unknown}; known: {', '.join(PRIOR_CLASSES)}")
+    if not isinstance(wheel, Wheel) or wheel.shape != ():
+        raise TypeError("wheel must be a scalar terramech.Wheel")
+    samples = list(samples)
+    runs = []
+    for name in names:
+        prior = class_prior(name, float(wheel.width_m))
+        est = _estimate.WindowEstimator(wheel, prior, window=window, noise=noise).update(samples)
+        runs.append((name, prior, est))
+    fallback = any(not hasattr(est, "log_evidence") for _, _, est in runs)
+    table = []
+    for name, _, est in runs:
+        if not est.success:
+            score = math.nan
+        elif fallback:
+            score = -0.5 * est.samples_used * est.residual_rms**2
+        else:
+            score = float(est.log_evidence)
+        table.append(PriorScore(name, score if math.isfinite(score) else math.nan, fallback))
+    scores = np.array([row.log_evidence for row in table])
+    if not np.isfinite(scores).any():
+        return class_prior("default", float(wheel.width_m)), table
+    best = int(np.nanargmax(scores))
+    return runs[best][1], table
