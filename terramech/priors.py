@@ -43,7 +43,7 @@ from .errors import SoilConfigError, TerramechError
 from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
 from .params import Soil, Wheel
 
-__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_members", "soil_class", "soil_coordinates",
+__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_coordinates", "class_members", "soil_class", "soil_coordinates",
            "select_prior", "PriorScore"]
 
 #: Class names, the broad default last.
@@ -124,8 +124,13 @@ def class_members(name: str) -> tuple[str, ...]:
     return tuple(list_soils()) if members == "all" else members
 
 
-def _coordinates(name: str, width_m: float) -> tuple[dict, dict]:
-    """Centre and 1-sigma of class ``name`` per parameter name, estimation coordinates."""
+def class_coordinates(name: str, width_m: float) -> tuple[dict, dict]:
+    """Centre and 1-sigma of class ``name`` at wheel width ``width_m`` (m), per parameter name.
+
+    Every parameter of the table, n1 included whether or not the estimator has it; estimation
+    coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+    """
+    width_m = _check_width(width_m)
     e = _table(name)["entries"]
     mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"])}
     std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"]}
@@ -169,7 +174,7 @@ def class_prior(name: str, width_m: float):
     from .estimate import PARAMETER_NAMES, SoilPrior
 
     width = _check_width(width_m)
-    mean, std = _coordinates(name, width)
+    mean, std = class_coordinates(name, width)
     missing = [p for p in PARAMETER_NAMES if p not in mean]
     if missing:
         raise TerramechError(f"{_table(name)['path']}: no prior entry for estimated parameter(s) {missing}")

@@ -1,0 +1,204 @@
+"""Class priors (terramech.priors): coverage of the library soils, informativeness, the class map,
+and the evidence-based choice of a prior.
+
+Truth: the library's published parameter sets (configs/soils, converted by terramech.load_soil)
+and generated streams whose soil is known.
+"""
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+import terramech as tm
+from terramech import estimate as est_mod
+from terramech import priors
+from terramech.priors import (PRIOR_CLASSES, class_coordinates, class_members, class_prior, select_prior,
+                              soil_class, soil_coordinates)
+from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+ALL_PARAMETERS = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
+HAS_EVIDENCE = "log_evidence" in est_mod.SoilEstimate.__dataclass_fields__
+
+
+@pytest.fixture(scope="module")
+def widths():
+    b = tm.load_wheel("probe_wheel").width_m
+    return (0.5 * b, b, 2.0 * b)
+
+
+def _z(soil, cls, width):
+    """Distance of a soil from a class centre in prior sigmas, per parameter (all eight)."""
+    mean, std = class_coordinates(cls, width)
+    x = soil_coordinates(soil, width)
+    return {p: (x[p] - mean[p]) / std[p] for p in ALL_PARAMETERS}
+
+
+@pytest.mark.parametrize("name", tm.list_soils())
+def test_every_library_soil_is_within_two_sigma_of_its_class_and_of_the_default(name, widths):
+    soil = tm.load_soil(name)
+    for cls in {soil_class(name), "default"}:
+        for width in widths:
+            z = _z(soil, cls, width)
+            worst = max(z, key=lambda p: abs(z[p]))
+            assert abs(z[worst]) <= 2.0, f"{name} vs {cls} at b = {width:g} m: {worst} {z[worst]:+.2f} sigma"
+
+
+def test_the_estimator_prior_is_the_table_in_parameter_name_order(widths):
+    for cls in PRIOR_CLASSES:
+        for width in widths:
+            prior = class_prior(cls, width)
+            mean, std = class_coordinates(cls, width)
+            np.testing.assert_array_equal(prior.std, [std[p] for p in est_mod.PARAMETER_NAMES])
+            np.testing.assert_allclose(prior.mean, [mean[p] for p in est_mod.PARAMETER_NAMES], rtol=1e-15)
+            assert cls in prior.name
+
+
+def test_an_estimated_parameter_without_a_table_entry_is_named(monkeypatch, probe_wheel):
+    monkeypatch.setattr(est_mod, "PARAMETER_NAMES", (*est_mod.PARAMETER_NAMES, "theta2_ratio"))
+    with pytest.raises(tm.TerramechError, match="theta2_ratio"):
+        class_prior("sand", probe_wheel.width_m)
+
+
+def test_the_k_eq_centre_follows_kc_over_b(widths):
+    # exp(centre) = kc / b + kphi: linear in 1 / b, with the slope kc of the class
+    for cls in PRIOR_CLASSES:
+        k = [math.exp(class_coordinates(cls, w)[0]["k_eq"]) for w in widths]
+        kc = (k[0] - k[2]) / (1 / widths[0] - 1 / widths[2])
+        kphi = k[1] - kc / widths[1]
+        assert kc >= 0 and kphi > 0
+        np.testing.assert_allclose(kc / widths[0] + kphi, k[0], rtol=1e-9)
+    clay = [class_coordinates("clay", w)[0]["k_eq"] for w in widths]
+    assert clay[0] > clay[1] > clay[2]  # a cohesive class's k_eq falls with width
+
+
+def test_class_priors_are_informative(widths):
+    b = widths[1]
+    _, broad = class_coordinates("default", b)
+    soils = {name: tm.load_soil(name) for name in tm.list_soils()}
+    for cls in PRIOR_CLASSES[:-1]:
+        _, std = class_coordinates(cls, b)
+        assert all(std[p] <= broad[p] for p in ALL_PARAMETERS), cls
+        assert any(std[p] < 0.7 * broad[p] for p in ("k_eq", "n", "c", "phi")), cls
+        # a class prior rules out (beyond 2 sigma) at least a third of the other classes' soils
+        others = [n for n in soils if soil_class(n) != cls]
+        out = [n for n in others if max(abs(v) for v in _z(soils[n], cls, b).values()) > 2.0]
+        assert len(out) >= len(others) / 3, (cls, len(out), len(others))
+
+
+def test_every_library_soil_has_one_class_and_the_members_follow_the_category_rule(tmp_path):
+    listed = [m for cls in PRIOR_CLASSES[:-1] for m in class_members(cls)]
+    assert len(listed) == len(set(listed)), "a soil is a member of two classes"
+    assert set(class_members("default")) == set(tm.list_soils())
+    for name in tm.list_soils():
+        cls = soil_class(name)
+        assert cls in PRIOR_CLASSES
+        assert (name in listed) == (cls != "default")
+        # the same file under a name no class lists is classed by its category / description
+        copy = tmp_path / f"unlisted_{name}.yaml"
+        shutil.copy(tm.soil_config_dir() / f"{name}.yaml", copy)
+        assert soil_class(copy) == cls, name
+    assert soil_class("wong2008_snow_us") == "default"
+    assert soil_class("mars_simulant_zhou2023") == "simulant"
+    with pytest.raises(tm.SoilConfigError, match="unknown soil 'peat'"):
+        soil_class("peat")
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: class_prior("gravel", 0.05), "unknown prior class 'gravel'"),
+    (lambda: class_prior("sand", 0.0), "width_m = 0.0"),
+    (lambda: class_prior("sand", float("nan")), "width_m = nan"),
+])
+def test_bad_arguments_are_one_line_errors(call, match):
+    with pytest.raises(tm.TerramechError, match=match):
+        call()
+
+
+def test_a_malformed_prior_file_names_the_file_and_key(tmp_path, monkeypatch):
+    text = (priors.prior_config_dir() / "sand.yaml").read_text().replace("n: {mean: 0.81, std: 0.18}",
+                                                                          "n: {mean: 0.81, std: -0.18}")
+    (tmp_path / "sand.yaml").write_text(text)
+    monkeypatch.setattr(priors, "prior_config_dir", lambda: tmp_path)
+    priors._table.cache_clear()
+    try:
+        with pytest.raises(tm.SoilConfigError, match=r"sand\.yaml: key 'n\.std'"):
+            class_prior("sand", 0.05)
+    finally:
+        priors._table.cache_clear()
+
+
+# --------------------------------------------------------------------------- select_prior
+
+class _FakeEstimate:
+    def __init__(self, prior, evidence, success=True):
+        self.success, self.samples_used = success, 50
+        self.residual_rms = {"sand": 1.0, "clay": 1.2, "loam": 0.9}[prior.name.split()[2]]
+        if evidence is not None:
+            self.log_evidence = evidence[prior.name.split()[2]]
+
+
+def _fake_estimator(evidence, success=True):
+    class Fake:
+        def __init__(self, wheel, prior, **kw):
+            self.prior = prior
+
+        def update(self, samples):
+            return _FakeEstimate(self.prior, evidence, success)
+    return Fake
+
+
+def test_select_prior_takes_the_highest_evidence(monkeypatch, probe_wheel):
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": -10.0, "clay": -3.0, "loam": -7.0}))
+    prior, table = select_prior([], probe_wheel, candidates=("sand", "clay", "loam"))
+    assert "clay" in prior.name
+    assert [tuple(r) for r in table] == [("sand", -10.0), ("clay", -3.0), ("loam", -7.0)]
+    assert not any(r.fallback for r in table)
+
+
+def test_select_prior_without_evidence_uses_the_marked_residual_proxy(monkeypatch, probe_wheel):
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator(None))
+    prior, table = select_prior([], probe_wheel, candidates=("sand", "clay", "loam"))
+    assert "loam" in prior.name  # the smallest residual: -0.5 * 50 * 0.9^2
+    assert all(r.fallback for r in table)
+    np.testing.assert_allclose([r.log_evidence for r in table], [-25.0, -36.0, -20.25])
+
+
+def test_select_prior_falls_back_to_the_default_when_no_estimate_succeeds(monkeypatch, probe_wheel):
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": 0.0, "clay": 0.0}, success=False))
+    prior, table = select_prior([], probe_wheel, candidates=("sand", "clay"))
+    assert "default" in prior.name and all(math.isnan(r.log_evidence) for r in table)
+    with pytest.raises(tm.TerramechError, match="unknown prior class"):
+        select_prior([], probe_wheel, candidates=("sand", "peat"))
+
+
+def _stream(name, wheel, seed):
+    soil = tm.load_soil(name)
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(150, 40.0), slip=slip_schedule(150),
+                                     seed=seed)
+    return soil, samples, truth
+
+
+def test_select_prior_runs_the_real_estimator(probe_wheel):
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 1)
+    prior, table = select_prior(samples, probe_wheel, candidates=("sand", "clay"))
+    assert [r.prior_class for r in table] == ["sand", "clay"]
+    assert all(math.isfinite(r.log_evidence) for r in table)
+    assert all(r.fallback is (not HAS_EVIDENCE) for r in table)
+    best = max(table, key=lambda r: r.log_evidence)
+    assert best.prior_class in prior.name
+
+
+@pytest.mark.skipif(not HAS_EVIDENCE, reason="SoilEstimate has no log_evidence yet (the estimator change of "
+                                             "issue 13 adds it); the residual proxy cannot rank priors")
+@pytest.mark.parametrize("name, seed", [("wong2008_dry_sand_lll", 1), ("shibly2005_clayey_soil", 2)])
+def test_the_evidence_picks_the_soils_class_or_a_prior_that_covers_it(name, seed, probe_wheel):
+    soil, samples, truth = _stream(name, probe_wheel, seed)
+    prior, table = select_prior(samples, probe_wheel)
+    assert not any(r.fallback for r in table)
+    if soil_class(name) in prior.name:
+        return
+    est = est_mod.WindowEstimator(probe_wheel, prior).update(samples)
+    true = {"k_eq": truth.pressure_modulus, "n": float(soil.n0), "c": float(soil.c), "phi": float(soil.phi_rad)}
+    for p, value in true.items():
+        lo, hi = est.interval(p)
+        assert lo <= value <= hi, f"{name}: chose {prior.name}, {p} {value:g} outside [{lo:g}, {hi:g}] ({table})"
