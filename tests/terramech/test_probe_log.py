@@ -92,3 +92,15 @@ def test_a_partial_join_is_not_an_error(tmp_path):
     assert [s.load_n for s in back[:3]] == [40.0] * 3 and all(math.isnan(s.load_n) for s in back[3:])
     assert back[0].load_std_n == 0.8 and math.isnan(back[4].load_std_n)
     assert math.isnan(back[0].torque_std_nm)  # column absent: the consumer's default
+
+
+def test_the_cli_exits_2_on_forces_that_do_not_join(tmp_path, capsys):
+    from wheelsink.cli import main
+
+    meas, forces = tmp_path / "meas.csv", tmp_path / "forces.csv"
+    _write(meas, MEAS_HEADER, [[i, "ok", 10.0, 30.0, 10.0] for i in range(5)])
+    _write(forces, ["frame", "load_n", "slip"], [[i + 100, 40.0, 0.2] for i in range(5)])
+    assert main(["estimate", str(meas), "--forces", str(forces), "--out", str(tmp_path / "est")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "forces.csv" in err and "meas.csv" in err
+    assert not (tmp_path / "est" / "estimate.json").exists()
