@@ -43,8 +43,8 @@ from .errors import SoilConfigError, TerramechError
 from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
 from .params import Soil, Wheel
 
-__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_coordinates", "class_members", "soil_class", "soil_coordinates",
-           "select_prior", "PriorScore"]
+__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_coordinates", "class_members", "soil_class",
+           "soil_coordinates", "select_prior", "PriorScore"]
 
 #: Class names, the broad default last.
 PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")

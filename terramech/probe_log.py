@@ -127,7 +127,7 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
     for col in FORCE_COLUMNS:
         if col not in fcols:
             raise ProbeLogError(f"{fpath}: missing column {col!r} (force / slip log: load_n, slip, "
-                                "optional drawbar_pull_n, torque_nm, x_m and 1-sigma columns, keyed by frame or time_s)")
+                                "optional drawbar_pull_n, torque_nm, x_m, 1-sigma columns; keyed by frame or time_s)")
     join = next((c for c in ("frame", "time_s") if c in mcols and c in fcols), None)
     if join is None:
         raise ProbeLogError(f"{fpath}: no join key: both files need a 'frame' or a 'time_s' column")
