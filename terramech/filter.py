@@ -155,6 +155,9 @@ class FilteredSample:
         The 1-sigma used for the raw measurement (defaults filled in), m and rad.
     x_m : float
         The sample's position along the track, m (NaN where it has none).
+    load_std_n, drawbar_pull_std_n, torque_std_nm, slip_std : float
+        The sample's limb 1-sigma figures as given (NaN: the consumer's default), passed on so
+        the estimator sees them through the filter's records.
 
     Notes
     -----
@@ -186,6 +189,10 @@ class FilteredSample:
     raw_theta1_std_rad: float
     raw_theta2_std_rad: float
     x_m: float = NAN
+    load_std_n: float = NAN
+    drawbar_pull_std_n: float = NAN
+    torque_std_nm: float = NAN
+    slip_std: float = NAN
 
     @property
     def frame_theta1_rad(self) -> float:
@@ -199,6 +206,10 @@ class FilteredSample:
         if self.status == "ok" and math.isfinite(th1) and 0.0 < th1 < math.pi / 2:
             return float(th1)
         return float(self.theta1_rad)
+
+
+#: the limb 1-sigma fields of a ProbeSample, passed through to the records
+_LIMB_STD = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 
 
 def _position(sample) -> float:
@@ -619,11 +630,12 @@ class FilteredStream:
             return self._emit(self._blank("bad_type", NAN, ""))
         t, z, th1, th2, load, slip, dp, torque, z_std, th1_std, th2_std, status = fields
         x_m = _position(sample)
+        limb_std = tuple(getattr(sample, k, NAN) for k in _LIMB_STD)
         raw = (z, th1, th2, z_std, th1_std, th2_std)
         if not math.isfinite(t):
-            return self._emit(self._blank("nan_input", t, status, raw, x_m=x_m))
+            return self._emit(self._blank("nan_input", t, status, raw, x_m=x_m, limb_std=limb_std))
         if not t > self._last_time:
-            return self._emit(self._blank("time_not_increasing", t, status, raw, x_m=x_m))
+            return self._emit(self._blank("time_not_increasing", t, status, raw, x_m=x_m, limb_std=limb_std))
         self._last_time = t
         if kf.initialised:
             kf.predict(t)
@@ -673,22 +685,23 @@ class FilteredStream:
                     reason, nis = kf.correct(zv, R)
                     updated = not reason
         if not kf.initialised:
-            return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out, x_m))
+            return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out, x_m,
+                                          limb_std))
         x, P = kf.x, kf.P
         var = P.diagonal().tolist()
         xs = x.tolist()
         out = FilteredSample(
             t, xs[0], xs[1], xs[2], math.sqrt(var[0]), math.sqrt(var[1]), math.sqrt(var[2]),
             load_out, slip_out, dp_out, torque_out, status,
-            _read_only(x), _read_only(P), updated, reason, nis, *raw, x_m)
+            _read_only(x), _read_only(P), updated, reason, nis, *raw, x_m, *limb_std)
         return self._emit(out)
 
     @staticmethod
     def _blank(reason: str, t: float, status: str, raw=(NAN,) * 6, load=NAN, slip=NAN, dp=NAN,
-               torque=NAN, x_m=NAN) -> FilteredSample:
+               torque=NAN, x_m=NAN, limb_std=(NAN,) * 4) -> FilteredSample:
         """A record without an estimate (no usable time, or before the first usable frame)."""
         return FilteredSample(t, NAN, NAN, NAN, NAN, NAN, NAN, load, slip, dp, torque, status,
-                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw, x_m)
+                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw, x_m, *limb_std)
 
     def _emit(self, out: FilteredSample) -> FilteredSample:
         self.counts[out.reason or "updated"] += 1
