@@ -106,7 +106,9 @@ REJECT_REASONS = {
     "geometry_out_of_range": "|z| or an angle above 1e3 (m, rad): not a measurement; predict only",
     "bad_std": "a measurement 1-sigma outside [1e-9, 1e3] (m, rad), zero and negative included; "
                "predict only",
-    "dropped_frame": "vision status not 'ok' or NaN geometry; predict only, the covariance grows",
+    "dropped_frame": "vision status not 'ok', or neither sinkage nor theta1 measured; predict only, the "
+                     "covariance grows (a NaN theta2 alone, or a NaN theta1 beside a sinkage, is a "
+                     "partial update on the measured channels)",
     "gated_outlier": "innovation outside the chi-square gate; predict only (may seed a re-initialisation)",
     "numeric_overflow": "the update would make the state non-finite (absurd magnitudes); predict only",
 }
@@ -115,6 +117,8 @@ REJECT_REASONS = {
 # singular S), far outside any real measurement.
 _MAX_GEOMETRY = 1e3
 _STD_RANGE = (1e-9, 1e3)
+#: 1-sigma given to a geometry channel the sample does not measure (m or rad): no information
+_UNMEASURED_STD = 1e3
 
 # Channels of the measurement, in state order.
 _DIM_Z = 3
@@ -667,17 +671,26 @@ class FilteredStream:
         raw = (z, th1, th2, *std)
         updated, nis = False, NAN
         if not reason:
-            if status != "ok" or math.isnan(z) or math.isnan(th1) or math.isnan(th2):
+            if status != "ok" or (math.isnan(z) and math.isnan(th1)):
                 reason = "dropped_frame"
             elif math.isinf(z) or math.isinf(th1) or math.isinf(th2):
                 reason = "nan_input"
-            elif not (abs(z) <= _MAX_GEOMETRY and abs(th1) <= _MAX_GEOMETRY and abs(th2) <= _MAX_GEOMETRY):
+            elif not all(math.isnan(v) or abs(v) <= _MAX_GEOMETRY for v in (z, th1, th2)):
                 reason = "geometry_out_of_range"
             elif not all(_STD_RANGE[0] <= s <= _STD_RANGE[1] for s in std):
                 reason = "bad_std"
             else:
+                # A channel the rig does not measure (no departure angle on a force-only rig, no
+                # angles from a sinkage sensor) enters with an uninformative variance at the
+                # predicted value: the update then uses the measured channels only (the limit of
+                # R -> inf for that row), and the track and its gate carry on.
                 zv = np.array((z, th1, th2))
-                R = np.diag((std[0] * std[0], std[1] * std[1], std[2] * std[2]))
+                var = np.array((std[0] * std[0], std[1] * std[1], std[2] * std[2]))
+                missing = np.isnan(zv)
+                if missing.any():
+                    zv[missing] = kf.x[:_DIM_Z][missing] if kf.initialised else 0.0
+                    var[missing] = _UNMEASURED_STD**2
+                R = np.diag(var)
                 if not kf.initialised:
                     kf.initialise(t, zv, R)
                     updated = True

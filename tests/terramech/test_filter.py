@@ -337,7 +337,7 @@ def _with(sample: ProbeSample, **changes) -> ProbeSample:
     ({"theta1_std_rad": 0.0}, "bad_std", None),
     ({"sinkage_std_m": -1e-3}, "bad_std", None),
     ({"status": "no_boundary"}, "dropped_frame", None),
-    ({"theta2_rad": math.nan}, "dropped_frame", None),
+    ({"sinkage_m": math.nan, "theta1_rad": math.nan}, "dropped_frame", None),  # theta2 alone: partial update
 ])
 def test_bad_sample_is_predicted_over_and_counted(changes, reason, field_nan):
     stream, samples = _warm_stream()
@@ -473,3 +473,26 @@ def test_time_update_reports_microseconds():
     result = time_update(n=200)
     assert result["n"] == 200
     assert all(result[key] > 0.0 for key in ("predict_update_us", "predict_us", "push_us"))
+
+
+def test_partial_geometry_updates_the_measured_channels_only():
+    """A rig without departure angles (theta2 NaN) still tracks z and theta1: the same filter on
+    the same stream with theta2 present gives z and theta1 estimates that agree to well under
+    their 1-sigma (theta2 is the weakest-coupled channel: the state's channels are independent
+    here, so the agreement is exact up to the uninformative variance's residual weight)."""
+    from dataclasses import replace
+
+    from terramech import FilteredStream, load_soil, load_wheel, simulate_stream
+    from terramech.stream import load_schedule, slip_schedule
+
+    samples, _ = simulate_stream(load_soil("shibly2005_dry_sand"), load_wheel("probe_wheel"),
+                                 load_n=load_schedule(120, 60.0), slip=slip_schedule(120), seed=3)
+    full = FilteredStream().run(samples)
+    partial = FilteredStream().run([replace(s, theta2_rad=float("nan")) for s in samples])
+    assert sum(r.updated for r in partial) == sum(r.updated for r in full)
+    for a, b in zip(full, partial):
+        if a.updated and b.updated and np.isfinite(a.sinkage_m):
+            assert abs(a.sinkage_m - b.sinkage_m) < 0.05 * a.sinkage_std_m
+            assert abs(a.theta1_rad - b.theta1_rad) < 0.05 * a.theta1_std_rad
+            assert math.isnan(b.raw_theta2_rad)
+    assert not any(r.reason == "dropped_frame" for r in partial if r.status == "ok" and np.isfinite(r.raw_theta1_rad))
