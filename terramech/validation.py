@@ -202,9 +202,10 @@ def read_measured(path: str | Path | None = None) -> dict[str, list[Trial]]:
         group = sets.setdefault(trial.set_name, [])
         if group:
             first = group[0]
-            for key in ("radius_m", "width_m", "grouser_count", "soil", "load_n"):
+            for key, column in (("radius_m", "wheel_radius_m"), ("width_m", "wheel_width_m"),
+                                ("grouser_count", "grouser_count"), ("soil", "soil"), ("load_n", "vertical_load_n")):
                 if getattr(first, key) != getattr(trial, key):
-                    raise MeasuredDataError(f"{path}, line {line}, column {key}: set {trial.set_name!r} has "
+                    raise MeasuredDataError(f"{path}, line {line}, column {column}: set {trial.set_name!r} has "
                                             f"{getattr(first, key)!r} in case {first.case!r} and "
                                             f"{getattr(trial, key)!r} here: one set is one wheel, soil and load")
         group.append(trial)

@@ -1,0 +1,225 @@
+"""Measured single-wheel soil-bin tests (configs/measured): the reader, and issue 13's target on them.
+
+Target (issue 13): fitted on alternate slips of each published set, the estimator gates no trial,
+and its predictive 2-sigma band at the slips left out covers the measurement, or the estimate says
+``model_mismatch``. Cases the estimator of today misses are marked xfail(strict) with the measured
+numbers: when a change makes one pass, the mark has to go (strict), and the table moves with it.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import terramech as tm
+from terramech import validation as V
+
+REPO = Path(__file__).resolve().parents[2]
+SHARED_CSV = REPO.parent / "shared" / "reference" / "measured" / "single_wheel_published.csv"
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return V.read_measured()
+
+
+# --------------------------------------------------------------------------- reader
+
+def test_reader_groups_sets_and_counts():
+    sets = V.read_measured()
+    assert {k: len(v) for k, v in sets.items()} == {
+        "ding2011 smooth": 6, "ding2011 lug10": 6, "wang_han2016 smooth": 5, "wang_han2016 lug10": 5,
+        "hurrell2025 lug20": 5}
+    for trials in sets.values():
+        slips = [t.slip for t in trials]
+        assert slips == sorted(slips)
+
+
+@pytest.mark.parametrize("set_name, case, expected", [
+    # hand-copied from single_wheel_published.csv (mm and N as there, converted to SI)
+    ("ding2011 smooth", "smooth_s30", dict(radius_m=0.15735, width_m=0.165, grouser_height_m=0.0, grouser_count=0,
+                                           load_n=80.0, slip=0.3, drawbar_pull_n=15.0, sinkage_m=0.010,
+                                           torque_nm=4.8)),
+    ("ding2011 lug10", "lug10_s00", dict(grouser_height_m=0.010, grouser_count=30, slip=0.0, drawbar_pull_n=-6.5,
+                                         sinkage_m=0.0045, torque_nm=0.0)),
+    ("wang_han2016 lug10", "kls1_lug10_s50", dict(radius_m=0.085, width_m=0.080, load_n=58.86, slip=0.5,
+                                                  drawbar_pull_n=6.4, sinkage_m=0.0135, torque_nm=2.85)),
+    ("hurrell2025 lug20", "rashid1_s10", dict(radius_m=0.100, grouser_height_m=0.020, grouser_count=14,
+                                              load_n=24.5, slip=0.1, drawbar_pull_n=8.1, sinkage_m=0.006)),
+])
+def test_reader_round_trips_the_numbers(sets, set_name, case, expected):
+    (trial,) = [t for t in sets[set_name] if t.case == case]
+    for key, value in expected.items():
+        assert getattr(trial, key) == value, key
+    if set_name.startswith("hurrell"):
+        assert math.isnan(trial.torque_nm)  # empty in the CSV: no torque given
+
+
+def test_packaged_copy_is_the_shared_file():
+    if not SHARED_CSV.exists():
+        pytest.skip(f"{SHARED_CSV} not beside the repository")
+    assert V.measured_data_path().read_bytes() == SHARED_CSV.read_bytes()
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda s: s.replace(",torque_nm", "", 1), r"missing column\(s\) torque_nm"),
+    (lambda s: s.replace("80.0,0.3,15.0", "80.0,0.3,fifteen"), r"line 5, column drawbar_pull_n: 'fifteen' is not"),
+    (lambda s: s.replace("80.0,0.6,15.0", "80.0,1.0,15.0"), r"line 7, column slip: 1.0 is outside the driving"),
+    (lambda s: s.replace("80.0,0.4,15.0", "81.0,0.4,15.0"), r"line 6, column vertical_load_n: set 'ding2011 smooth' has 80"),
+    (lambda s: s.replace("80.0,0.1,11.0,0.0055", "80.0,0.1,11.0,-0.0055"), r"line 3, column sinkage_m"),
+])
+def test_reader_bad_input_names_file_line_and_column(tmp_path, edit, match):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(edit(V.measured_data_path().read_text()))
+    with pytest.raises(V.MeasuredDataError, match=match):
+        V.read_measured(bad)
+
+
+def test_reader_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(V.MeasuredDataError, match=r"nothere\.csv: cannot read measured data"):
+        V.read_measured(tmp_path / "nothere.csv")
+
+
+# --------------------------------------------------------------------------- samples and noise
+
+def test_digitising_std_is_five_percent_of_full_scale(sets):
+    std = V.digitising_std(sets["ding2011 smooth"])
+    # full scales by hand from the CSV: W 80 N, |DP| 15 N, z 17.5 mm, T 5.3 N m
+    assert std.load_n == pytest.approx(4.0)
+    assert std.drawbar_pull_n == pytest.approx(0.75)
+    assert std.sinkage_m == pytest.approx(0.875e-3)
+    assert std.torque_nm == pytest.approx(0.265)
+    assert math.isnan(V.digitising_std(sets["hurrell2025 lug20"]).torque_nm)
+
+
+def test_one_sample_per_trial_with_theta1_from_the_sinkage(sets):
+    trials = sets["wang_han2016 smooth"]
+    samples = V.trials_to_samples(trials, trials[0].wheel)
+    assert len(samples) == len(trials)
+    for s, t in zip(samples, trials):
+        assert math.isnan(s.theta1_rad)
+        assert (s.sinkage_m, s.load_n, s.slip, s.drawbar_pull_n, s.torque_nm) == (
+            t.sinkage_m, t.load_n, t.slip, t.drawbar_pull_n, t.torque_nm)
+        assert s.sinkage_std_m == pytest.approx(0.05 * 0.008)
+    # every sample is usable by the estimator (theta1 from z = R (1 - cos theta1))
+    noise = V.estimator_noise(trials)
+    for s in samples:
+        row, reason = tm.estimate.prepare_sample(s, noise, float(trials[0].radius_m))
+        assert row is not None, reason
+
+
+def test_fallback_noise_reproduces_the_load_and_floor_sigmas(sets):
+    if "load_std_n" in tm.ProbeSample.__dataclass_fields__:
+        pytest.skip("ProbeSample carries the force 1-sigma: no fallback noise")
+    noise = V.estimator_noise(sets["ding2011 smooth"])
+    assert noise.force_frac * 80.0 == pytest.approx(4.0)
+    assert noise.force_floor_n == pytest.approx(0.75)
+    assert noise.torque_floor_nm == pytest.approx(0.265)
+
+
+def test_sinkage_beyond_the_model_radius_is_refused(sets):
+    trials = sets["ding2011 smooth"]
+    with pytest.raises(tm.TerramechError, match=r"trial 'smooth_s60': sinkage_m = 0\.0175 is outside"):
+        V.trials_to_samples(trials, tm.Wheel(radius_m=0.015, width_m=0.165))
+
+
+def test_fit_mask_must_leave_something_to_fit_and_to_predict(sets):
+    trials = sets["ding2011 smooth"]
+    with pytest.raises(tm.TerramechError, match="at least one trial to fit and one to predict"):
+        V.fit_and_predict(trials, trials[0].wheel, np.ones(len(trials), bool))
+    with pytest.raises(tm.TerramechError, match=r"fit_mask has shape \(2,\)"):
+        V.fit_and_predict(trials, trials[0].wheel, [True, False])
+
+
+# --------------------------------------------------------------------------- the harness on its own model
+
+def _model_set(seed: int) -> list:
+    """Trials generated by the model itself (library soil, smooth wheel, constant load) with the
+    digitising noise of the measured sets: what the harness must pass when the model is right."""
+    soil = tm.load_soil("wong2008_dry_sand_lll")
+    wheel = tm.Wheel(radius_m=0.15, width_m=0.12)
+    slip = np.array([0.05, 0.15, 0.25, 0.35, 0.45, 0.55])
+    sol = tm.solve_load(load_n=np.full(slip.shape, 80.0), slip=slip, soil=soil, wheel=wheel, theta2_rad=0.0)
+    rng = np.random.default_rng(seed)
+    clean = {"drawbar_pull_n": sol.drawbar_pull_n, "sinkage_m": sol.sinkage_m, "torque_nm": sol.torque_nm}
+    noisy = {k: v + rng.normal(0.0, 0.05 * np.max(np.abs(v)), v.shape) for k, v in clean.items()}
+    return [V.Trial(source="model", case=f"s{s:.2f}", set_name="model smooth", radius_m=0.15, width_m=0.12,
+                    grouser_height_m=0.0, grouser_count=0, soil=soil.name, load_n=80.0, slip=float(s),
+                    drawbar_pull_n=float(noisy["drawbar_pull_n"][i]), sinkage_m=float(noisy["sinkage_m"][i]),
+                    torque_nm=float(noisy["torque_nm"][i])) for i, s in enumerate(slip)]
+
+
+def test_on_data_from_its_own_model_nothing_is_gated_and_the_bands_cover():
+    covered = total = 0
+    for seed in (1, 2):
+        trials = _model_set(seed)
+        for split, mask in V.split_masks(len(trials)).items():
+            r = V.fit_and_predict(trials, trials[0].wheel, mask, seed=seed)
+            assert r.gated == 0, (seed, split)
+            for p in r.predictions:
+                for c in (p.drawbar_pull, p.sinkage, p.torque):
+                    covered += bool(c.covered)
+                    total += 1
+    # 2-sigma bands (95.4 %) over 36 held-out channels: at most three outside
+    assert covered >= total - 3, f"{covered} of {total} covered"
+
+
+# --------------------------------------------------------------------------- issue 13's target
+
+#: Measured with the estimator of this branch's base (theta2 = 0 +- 2 deg, force 1-sigma through
+#: the equivalent MeasurementNoise, no model_mismatch flag), generic sand prior, 1000 draws, seed 0.
+XFAIL = {
+    ("ding2011 smooth", "even"): "0 gated, 1/3 held-out covered: s=0.1 DP 11.0 N vs predicted 0.8 [-1.8, 4.3] "
+                                 "(+6.6 sigma), z 5.5 mm vs [5.9, 11.1]; s=0.6 z 17.5 mm vs [8.8, 15.0] (slip-"
+                                 "sinkage, n1 fixed at 0); residual rms 1.72, no model_mismatch flag",
+    ("ding2011 smooth", "odd"): "1 gated (of s=0.1, 0.3, 0.6), 1/3 covered: s=0 z 5.0 mm vs [7.1, 14.7], s=0.2 DP "
+                                "14.5 N vs [2.1, 11.1]; no model_mismatch flag",
+    ("ding2011 lug10", "even"): "0 gated, 1/3 covered: s=0.1 DP 14.0 N vs [1.7, 10.9]; s=0.6 z 27.0 mm vs "
+                                "[8.0, 15.7] (+7.2 sigma; lugs and slip-sinkage not modelled); no flag",
+    ("ding2011 lug10", "odd"): "2 of 3 gated, 0/3 covered: the fit rests on one trial, z predicted 25 mm "
+                               "against 4.5-14 mm measured; no flag",
+    ("wang_han2016 smooth", "even"): "2 of 3 gated, 0/2 covered: T 1.55 and 2.05 N m vs [0.42, 0.96] and "
+                                     "[0.79, 1.40] (+6 sigma); residual rms 2.60, no flag",
+    ("wang_han2016 smooth", "odd"): "2 of 2 gated: the estimate is the prior (std ratio 1), whose wide band "
+                                    "covers 3/3; no flag",
+    ("wang_han2016 lug10", "even"): "2 of 3 gated, 0/2 covered: DP 9.0 N vs [-3.4, 6.0], T 2.95 N m vs "
+                                    "[1.00, 1.83] (+7.4 sigma; grousers not modelled); no flag",
+    ("wang_han2016 lug10", "odd"): "1 of 2 gated, 0/3 covered: s=0.1 T +7.0 sigma, s=0.5 DP 6.4 N vs "
+                                   "[9.9, 17.7]; no flag",
+    ("hurrell2025 lug20", "even"): "1 of 3 gated (the 2 held-out trials are covered); no flag",
+    ("hurrell2025 lug20", "odd"): "0 gated, 1/3 covered: s=0.1 DP 8.1 N vs [2.6, 7.1], z 6.0 mm vs [7.9, 15.8]; "
+                                  "s=0.5 z 19.5 mm vs [10.1, 18.0]; no flag",
+}
+
+CASES = [(name, split) for name in ("ding2011 smooth", "ding2011 lug10", "wang_han2016 smooth",
+                                    "wang_han2016 lug10", "hurrell2025 lug20") for split in V.SPLITS]
+
+
+@pytest.fixture(scope="module")
+def results(sets):
+    out = {}
+    for name, trials in sets.items():
+        for split, mask in V.split_masks(len(trials)).items():
+            out[name, split] = V.fit_and_predict(trials, trials[0].wheel, mask)
+    return out
+
+
+@pytest.mark.parametrize("case", [
+    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=XFAIL[c])) if c in XFAIL else c for c in CASES],
+    ids=[f"{n}-fit-{s}" for n, s in CASES])
+def test_no_trial_gated_and_heldout_covered_or_mismatch_said(results, case):
+    r = results[case]
+    assert r.estimate.success, r.estimate.solver_status
+    assert r.gated == 0, f"{r.gated} of {len(r.fit_slips)} fitted trials gated"
+    assert r.covered == len(r.predictions) or r.model_mismatch is True, (
+        f"{r.covered} of {len(r.predictions)} held-out trials covered, model_mismatch {r.model_mismatch}")
+
+
+def test_validation_table_has_a_row_per_set_and_split(results):
+    rows = V.validation_table()
+    assert [(r["set"], r["split"]) for r in rows] == CASES
+    for row in rows:
+        r = results[row["set"], row["split"]]
+        assert row["gated"] == r.gated and row["covered"] == r.covered
+        assert row["dp_rms_pct_load"] == pytest.approx(r.drawbar_pull_rms_pct_load)
+        assert row["heldout"] + len(row["fit_slips"]) == len(V.read_measured()[row["set"]])
