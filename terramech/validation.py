@@ -26,6 +26,8 @@ Modelling choices, stated once:
   usual assumption for sand; the predictions use the same theta2 = 0).
 * Per-sample 1-sigma: :data:`DIGITISING_SHARE` of each channel's full scale in the set, taken as
   the largest magnitude of the channel in the set (the smallest axis that shows every point).
+* Prior: :func:`default_prior`, the lunar / Mars simulant class prior where
+  :mod:`terramech.priors` exists (every soil here is a simulant), else the generic sand prior.
 * Lugged wheels are modelled as smooth rims of the rim radius R (the grousers' extra thrust and
   their sinkage are not modelled before issue 14): a mismatch there is expected and reported.
 """
@@ -59,6 +61,7 @@ __all__ = [
     "digitising_std",
     "trials_to_samples",
     "estimator_noise",
+    "default_prior",
     "fit_and_predict",
     "split_masks",
     "validation_table",
@@ -432,6 +435,8 @@ class ValidationResult:
         ``"per-sample"`` (1-sigma on the samples) or ``"MeasurementNoise equivalent"``.
     theta2_source : str
         ``"latent"`` or ``"0 +- 2 deg"`` (see :func:`trials_to_samples`).
+    prior_name : str
+        The prior the fit started from.
     """
 
     set_name: str
@@ -442,6 +447,7 @@ class ValidationResult:
     model_mismatch: bool | None
     noise_source: str
     theta2_source: str
+    prior_name: str = ""
 
     @property
     def covered(self) -> int:
@@ -495,8 +501,24 @@ def _posterior_soils(estimate, draws: int, rng: np.random.Generator) -> Soil:
                        name="posterior draws")
 
 
+def default_prior(wheel: Wheel):
+    """The prior of the validation fits: the lunar / Mars simulant class prior at the wheel's width.
+
+    Every soil of the measured sets is a planetary simulant (HIT, KLS-1, FJS-1), so the class prior
+    of :mod:`terramech.priors` (``"simulant"``) where that module exists; otherwise
+    :meth:`SoilPrior.generic` ``("sand")`` (broad on k_eq and K, soils.md's spreads elsewhere).
+    """
+    from .estimate import SoilPrior
+
+    try:
+        from .priors import class_prior
+    except ImportError:
+        return SoilPrior.generic("sand")
+    return class_prior("simulant", float(wheel.width_m))
+
+
 def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=None, noise=None,
-                    draws: int = 1000, seed: int = 0) -> ValidationResult:
+                    share: float = DIGITISING_SHARE, draws: int = 1000, seed: int = 0) -> ValidationResult:
     """Fit the window estimator on the masked trials and predict the others.
 
     Parameters
@@ -508,9 +530,11 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
     fit_mask : array_like of bool
         True for the trials to fit; at least one True and one False.
     prior : SoilPrior, optional
-        Default :meth:`SoilPrior.generic` ``("sand")`` (broad on k_eq and K; soils.md's spreads).
+        Default :func:`default_prior` of the wheel.
     noise : MeasurementNoise, optional
         Default :func:`estimator_noise` of the set.
+    share : float
+        Digitising 1-sigma as a share of each channel's full scale (:func:`digitising_std`).
     draws : int
         Posterior draws of the predictive band.
     seed : int
@@ -522,7 +546,7 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
         Per held-out trial: DP, sinkage and torque at the estimate (solved at the measured load
         and slip, theta2 = 0), predictive 1-sigma and band; gated count and ``model_mismatch``.
     """
-    from .estimate import SoilPrior, WindowEstimator
+    from .estimate import WindowEstimator
 
     trials = _check_trials(trials)
     mask = np.asarray(fit_mask, dtype=bool)
@@ -532,12 +556,12 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
         raise TerramechError("fit_mask must select at least one trial to fit and one to predict")
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 10:
         raise TerramechError(f"draws = {draws!r} must be an integer >= 10")
-    std = digitising_std(trials)
+    std = digitising_std(trials, share)
     fit = [t for t, m in zip(trials, mask) if m]
     held = [t for t, m in zip(trials, mask) if not m]
     samples = trials_to_samples(fit, wheel, std=std)
     noise = estimator_noise(trials, std=std) if noise is None else noise
-    prior = SoilPrior.generic("sand") if prior is None else prior
+    prior = default_prior(wheel) if prior is None else prior
     estimator = WindowEstimator(wheel, prior, window=len(samples), noise=noise)
     estimate = estimator.update(samples)
 
@@ -569,17 +593,18 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
         estimate=estimate, gated=int(estimate.rejected.get("gated_outlier", 0)),
         model_mismatch=getattr(estimate, "model_mismatch", None),
         noise_source="per-sample" if _per_sample_force_std() else "MeasurementNoise equivalent",
-        theta2_source="latent" if _latent_theta2(float(wheel.radius_m)) else "0 +- 2 deg")
+        theta2_source="latent" if _latent_theta2(float(wheel.radius_m)) else "0 +- 2 deg", prior_name=prior.name)
 
 
-def validation_table(path: str | Path | None = None, *, prior=None, draws: int = 1000, seed: int = 0) -> list[dict]:
+def validation_table(path: str | Path | None = None, *, prior=None, share: float = DIGITISING_SHARE,
+                     draws: int = 1000, seed: int = 0) -> list[dict]:
     """One row per set and split (:data:`SPLITS`) of the measured tests, for a report or the CLI.
 
     Parameters
     ----------
     path : str or Path, optional
         Measured-data CSV; default :func:`measured_data_path`.
-    prior, draws, seed :
+    prior, share, draws, seed :
         As :func:`fit_and_predict`.
 
     Returns
@@ -589,13 +614,13 @@ def validation_table(path: str | Path | None = None, *, prior=None, draws: int =
         ``dp_rms_pct_load``, ``sinkage_rms_pct_radius``, ``dp_err_pct_load`` and
         ``sinkage_err_pct_radius`` (per held-out trial), ``covered`` and ``heldout`` (trials),
         ``max_abs_normalised_error`` (over the held-out channels), ``gated``, ``model_mismatch``,
-        ``residual_rms``, ``solver_status``, ``noise_source``, ``theta2_source`` and ``target_met``.
+        ``residual_rms``, ``solver_status``, ``noise_source``, ``theta2_source``, ``prior`` and ``target_met``.
     """
     rows = []
     for name, trials in read_measured(path).items():
         wheel = trials[0].wheel
         for split, mask in split_masks(len(trials)).items():
-            r = fit_and_predict(trials, wheel, mask, prior=prior, draws=draws, seed=seed)
+            r = fit_and_predict(trials, wheel, mask, prior=prior, share=share, draws=draws, seed=seed)
             normalised = [abs(c.normalised_error) for p in r.predictions
                           for c in (p.drawbar_pull, p.sinkage, p.torque) if c.covered is not None]
             rows.append({
@@ -608,6 +633,7 @@ def validation_table(path: str | Path | None = None, *, prior=None, draws: int =
                 "max_abs_normalised_error": max(normalised) if normalised else math.nan,
                 "gated": r.gated, "model_mismatch": r.model_mismatch,
                 "residual_rms": float(r.estimate.residual_rms), "solver_status": r.estimate.solver_status,
-                "noise_source": r.noise_source, "theta2_source": r.theta2_source, "target_met": r.target_met,
+                "noise_source": r.noise_source, "theta2_source": r.theta2_source, "prior": r.prior_name,
+                "target_met": r.target_met,
             })
     return rows

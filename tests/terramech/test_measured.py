@@ -6,6 +6,8 @@ and its predictive 2-sigma band at the slips left out covers the measurement, or
 numbers: when a change makes one pass, the mark has to go (strict), and the table moves with it.
 """
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,15 @@ SHARED_CSV = REPO.parent / "shared" / "reference" / "measured" / "single_wheel_p
 @pytest.fixture(scope="module")
 def sets():
     return V.read_measured()
+
+
+def test_validation_runs_without_vision_or_simulation_libraries():
+    code = ("import sys, terramech.validation as V\n"
+            "trials = V.read_measured()['hurrell2025 lug20']\n"
+            "V.trials_to_samples(trials, trials[0].wheel)\n"
+            "print(','.join(sorted(m for m in ('cv2', 'pybullet', 'matplotlib') if m in sys.modules)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
 
 
 # --------------------------------------------------------------------------- reader
@@ -154,7 +165,7 @@ def test_on_data_from_its_own_model_nothing_is_gated_and_the_bands_cover():
     for seed in (1, 2):
         trials = _model_set(seed)
         for split, mask in V.split_masks(len(trials)).items():
-            r = V.fit_and_predict(trials, trials[0].wheel, mask, seed=seed)
+            r = V.fit_and_predict(trials, trials[0].wheel, mask, prior=tm.SoilPrior.generic("sand"), seed=seed)
             assert r.gated == 0, (seed, split)
             for p in r.predictions:
                 for c in (p.drawbar_pull, p.sinkage, p.torque):
@@ -166,29 +177,35 @@ def test_on_data_from_its_own_model_nothing_is_gated_and_the_bands_cover():
 
 # --------------------------------------------------------------------------- issue 13's target
 
-#: Measured with the estimator of this branch's base (theta2 = 0 +- 2 deg, force 1-sigma through
-#: the equivalent MeasurementNoise, no model_mismatch flag), generic sand prior, 1000 draws, seed 0.
+#: Measured with the estimator of this branch's base (theta2 = 0 +- 2 deg, force 1-sigma through the
+#: equivalent MeasurementNoise, no model_mismatch flag), 1000 draws, seed 0, under the generic sand
+#: prior (this branch alone) / the simulant class prior (with terramech.priors merged): every case
+#: fails under both. The model misses these soils by several digitising sigmas (sinkage rising with
+#: slip at constant load, n1 fixed at 0; DP rising faster at low slip; lugs not modelled): with the
+#: 1-sigma at 20 % of full scale instead of 5 % nothing is gated and 5 of the 10 cases pass.
 XFAIL = {
-    ("ding2011 smooth", "even"): "0 gated, 1/3 held-out covered: s=0.1 DP 11.0 N vs predicted 0.8 [-1.8, 4.3] "
-                                 "(+6.6 sigma), z 5.5 mm vs [5.9, 11.1]; s=0.6 z 17.5 mm vs [8.8, 15.0] (slip-"
-                                 "sinkage, n1 fixed at 0); residual rms 1.72, no model_mismatch flag",
-    ("ding2011 smooth", "odd"): "1 gated (of s=0.1, 0.3, 0.6), 1/3 covered: s=0 z 5.0 mm vs [7.1, 14.7], s=0.2 DP "
-                                "14.5 N vs [2.1, 11.1]; no model_mismatch flag",
-    ("ding2011 lug10", "even"): "0 gated, 1/3 covered: s=0.1 DP 14.0 N vs [1.7, 10.9]; s=0.6 z 27.0 mm vs "
-                                "[8.0, 15.7] (+7.2 sigma; lugs and slip-sinkage not modelled); no flag",
-    ("ding2011 lug10", "odd"): "2 of 3 gated, 0/3 covered: the fit rests on one trial, z predicted 25 mm "
-                               "against 4.5-14 mm measured; no flag",
-    ("wang_han2016 smooth", "even"): "2 of 3 gated, 0/2 covered: T 1.55 and 2.05 N m vs [0.42, 0.96] and "
-                                     "[0.79, 1.40] (+6 sigma); residual rms 2.60, no flag",
-    ("wang_han2016 smooth", "odd"): "2 of 2 gated: the estimate is the prior (std ratio 1), whose wide band "
-                                    "covers 3/3; no flag",
-    ("wang_han2016 lug10", "even"): "2 of 3 gated, 0/2 covered: DP 9.0 N vs [-3.4, 6.0], T 2.95 N m vs "
-                                    "[1.00, 1.83] (+7.4 sigma; grousers not modelled); no flag",
-    ("wang_han2016 lug10", "odd"): "1 of 2 gated, 0/3 covered: s=0.1 T +7.0 sigma, s=0.5 DP 6.4 N vs "
-                                   "[9.9, 17.7]; no flag",
-    ("hurrell2025 lug20", "even"): "1 of 3 gated (the 2 held-out trials are covered); no flag",
-    ("hurrell2025 lug20", "odd"): "0 gated, 1/3 covered: s=0.1 DP 8.1 N vs [2.6, 7.1], z 6.0 mm vs [7.9, 15.8]; "
-                                  "s=0.5 z 19.5 mm vs [10.1, 18.0]; no flag",
+    ("ding2011 smooth", "even"): "0 gated, 1/3 covered (either prior): s=0.1 DP 11.0 N vs [-1.8, 4.3] / [-0.8, 6.3]; "
+                                 "s=0.6 z 17.5 mm vs [8.8, 15.0] / [8.5, 14.8]; residual rms 1.72 / 1.65; no "
+                                 "model_mismatch flag",
+    ("ding2011 smooth", "odd"): "1 of 3 gated (either prior); 1/3 covered: s=0 z 5.0 mm vs [7.1, 14.7] / [7.3, 14.5], "
+                                "s=0.2 DP 14.5 N vs [2.1, 11.1] / [3.7, 14.1]; no flag",
+    ("ding2011 lug10", "even"): "0 gated, 1/3 covered (either prior): s=0.1 DP 14.0 N vs [1.7, 10.9] / [2.6, 11.5]; "
+                                "s=0.6 z 27.0 mm vs [8.0, 15.7] / [7.4, 15.7] (+7 sigma); no flag",
+    ("ding2011 lug10", "odd"): "2 of 3 gated (either prior; the fit rests on s=0.6 alone); 0/3 covered (sand: z "
+                               "predicted 25 mm vs 4.5-14 mm) / 2/3 (simulant); no flag",
+    ("wang_han2016 smooth", "even"): "2 of 3 gated (sand) / 3 of 3 (simulant: the estimate is the prior); 0/2 "
+                                     "covered: T 1.55, 2.05 N m vs [0.42, 0.96], [0.79, 1.40] (sand), z 4.3 mm vs "
+                                     "[5.5, 84.7] (simulant); no flag",
+    ("wang_han2016 smooth", "odd"): "2 of 2 gated (either prior): the estimate is the prior (std ratio 1), whose "
+                                    "band covers 3/3 (sand) / 1/3 (simulant); no flag",
+    ("wang_han2016 lug10", "even"): "2 of 3 gated (either prior); 0/2 covered: s=0.2 DP 9.0 N vs [-3.4, 6.0] / "
+                                    "[-3.4, 6.9], T 2.95 N m at +7.4 / +6.4 sigma; no flag",
+    ("wang_han2016 lug10", "odd"): "1 of 2 gated (either prior); 0/3 covered: s=0.1 T at +7.0 / +6.2 sigma, s=0.5 "
+                                   "DP 6.4 N vs [9.9, 17.7] / [9.5, 18.2]; no flag",
+    ("hurrell2025 lug20", "even"): "1 of 3 gated (either prior); the 2 held-out trials are covered; no flag",
+    ("hurrell2025 lug20", "odd"): "0 gated, 1/3 covered (either prior): s=0.1 DP 8.1 N vs [2.6, 7.1] / [2.8, 7.7], "
+                                  "z 6.0 mm vs [7.9, 15.8] / [7.7, 15.3]; s=0.5 z 19.5 mm vs [10.1, 18.0] / "
+                                  "[9.9, 17.9]; no flag",
 }
 
 CASES = [(name, split) for name in ("ding2011 smooth", "ding2011 lug10", "wang_han2016 smooth",

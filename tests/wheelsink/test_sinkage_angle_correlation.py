@@ -4,7 +4,8 @@ The estimator can take theta1 from the camera angle, from the sinkage through z 
 or from both (``MeasurementNoise(fuse_sinkage=True)``), which weights them as independent. Both come
 from one boundary line and one rim circle: z = r - l (the line's distance from the centre) and
 theta1 = acos(l / r) + the line's tilt, so the line-offset error is in both. To first order the
-sinkage error that the angle error implies is R sin(theta1) d theta1 = dz + R sin(theta1) d tilt.
+sinkage error that the angle error implies is R sin(theta1) d theta1 = dz + R sin(theta1) d tilt
+(boundary near level).
 
 Measured here on generated frames with exact truth (wheelsink.synth, the accuracy-set generator:
 mixed identity and oblique cameras, tilt +-15 deg, noise, blur, JPEG, shadows), 150 frames at
