@@ -485,7 +485,8 @@ def _posterior_soils(estimate, draws: int, rng: np.random.Generator) -> Soil:
     """``draws`` soils (a Soil of shape (draws, 1)) from the posterior in estimation coordinates.
 
     Draws are clipped to the estimator's box (the posterior is a Gaussian approximation of a
-    bounded problem) and c1, c2 rescaled to the estimator's c1 + c2 <= 0.99.
+    bounded problem), c1, c2 rescaled to the estimator's c1 + c2 <= 0.99, and a slip-sinkage n1
+    (where the estimator has it) kept to 0 < n0 + n1 < 3.
     """
     from .estimate import _C1_PLUS_C2_MAX, _LOWER, _UPPER, LOG_SCALE
 
@@ -494,9 +495,12 @@ def _posterior_soils(estimate, draws: int, rng: np.random.Generator) -> Soil:
     x = np.clip(x, _LOWER, _UPPER)
     values = np.where(np.array(LOG_SCALE), np.exp(np.where(LOG_SCALE, x, 0.0)), x)
     p = {name: values[:, i:i + 1] for i, name in enumerate(estimate.names)}
+    n0 = p["n"]
+    # n = n0 + n1 s must stay in the model's (0, 3) over the driving branch (Soil checks s up to 1)
+    n1 = np.clip(p.get("n1", 0.0), 0.05 - n0, 2.95 - n0)
     total = p["c1"] + p["c2"]
     scale = np.where(total > _C1_PLUS_C2_MAX, _C1_PLUS_C2_MAX / np.where(total > 0, total, 1.0), 1.0)
-    return Soil.bekker(kc=0.0, kphi=p["k_eq"], n=p["n"], n1=p.get("n1", 0.0), c=p["c"],
+    return Soil.bekker(kc=0.0, kphi=p["k_eq"], n=n0, n1=n1, c=p["c"],
                        phi_deg=np.degrees(p["phi"]), K=p["K"], c1=p["c1"] * scale, c2=p["c2"] * scale,
                        name="posterior draws")
 
