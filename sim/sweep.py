@@ -1,4 +1,11 @@
-"""Studies: sweeps of closed-loop runs over scenario parameters, on a process pool or a Dask cluster.
+"""Studies: sweeps of closed-loop runs or of generated probe streams, on a process pool or a Dask cluster.
+
+Two kinds of study (the study file's ``kind``):
+
+* ``closed_loop`` (the default): each run is a closed loop of the PyBullet scene (below);
+* ``streams``: each run generates a probe stream from a library soil with a random noise model,
+  estimates it with the offline chain (``wheelsink estimate``'s) and scores it against the truth
+  (:mod:`sim.stream_study`); the axes are keys of the study's ``stream:`` mapping.
 
 A study file (``configs/studies/*.yaml``) names a base scenario, the changes every run shares
 (``overrides``, e.g. a shorter ``drive.duration_s``), the axes to sweep (a grid, or seeded
@@ -45,7 +52,7 @@ import numpy as np
 __all__ = ["StudyError", "Axis", "RunSpec", "Study", "StudyResult", "load_study", "study_from_dict",
            "default_study_path", "execute_run", "run_study", "read_results", "latest_rows", "result_columns",
            "metric_columns", "ProcessBackend", "DaskBackend", "open_backend", "IMAGE_OPTIONS", "TIMING_COLUMNS",
-           "IDENTITY_COLUMNS", "PARAMETERS"]
+           "IDENTITY_COLUMNS", "PARAMETERS", "parameters", "STUDY_KINDS"]
 
 #: post-render image options (sweep level; sim/scene.py renders with fixed lighting and no noise):
 #: name -> (default, low, high, meaning)
@@ -54,26 +61,49 @@ IMAGE_OPTIONS = {
     "gain": (1.0, 0.05, 4.0, "exposure / lighting level: the frame is multiplied by this (clipped to 0-255)"),
 }
 
-#: soil parameters reported per patch (summary keys of sim.loop: phi in degrees)
-PARAMETERS = ("k_eq", "n", "c", "phi_deg", "K", "c1", "c2")
-_TOLERANCED = ("k_eq", "n", "c", "phi_deg")
+#: parameters with a tolerance (terramech.estimate.TOLERANCES, and n1's in sim.stream_study)
+_TOLERANCED = ("k_eq", "n", "n1", "c", "phi_deg")
 
 #: always written, never filtered by ``metrics``
 IDENTITY_COLUMNS = ("run_id", "index", "status", "reason", "attempts", "seed")
 #: columns that depend on the wall clock or on where a run ran (left out when backends are compared)
 TIMING_COLUMNS = ("attempts", "backend", "worker", "wall_s", "loop_wall_s", "real_time_factor", "physics_s",
-                  "render_s", "vision_s", "estimation_s", "planner_s", "finished_at")
+                  "render_s", "vision_s", "estimation_s", "planner_s", "finished_at", "estimate_s", "bound_s")
+_STREAM_TIMING = ("estimate_s", "bound_s")
 
 _RUN_COLUMNS = ("frames", "frames_ok", "simulated_s", "segments", "mean_abs_dz_mm", "max_abs_dz_mm",
                 "mean_angle_err_deg", "max_angle_err_deg")
 _PATCH_COLUMNS = ("soil", "frames", "frames_ok", "true_sinkage_mm", "mean_abs_dz_mm", "max_abs_dz_mm",
                   "mean_angle_err_deg", "verdict_estimate", "verdict_truth", "verdict_match", "p_go", "samples_used")
-_PARAM_SUFFIXES = ("est", "true", "err", "covered")
+_PARAM_SUFFIXES = ("est", "true", "err", "covered", "identified")
+#: closed loop, per patch: the true margin and the soil-change metrics (see :func:`_seam_metrics`)
+_SEAM_COLUMNS = ("true_margin", "clear_case", "seam_delay_frames", "seam_found", "travel_in_patch_m",
+                 "travel_to_verdict_m")
+_RUN_SEAM_COLUMNS = ("seams", "seams_found", "spurious_segments")
+
 _MAX_ATTEMPTS = 2  # a run whose worker dies is tried once more
 
 
 class StudyError(ValueError):
     """A study cannot run (bad file, bad axis, unreachable scheduler); one line naming the file / key."""
+
+
+STUDY_KINDS = ("closed_loop", "streams")
+
+
+def __getattr__(name: str):
+    if name == "PARAMETERS":
+        return parameters()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def parameters() -> tuple[str, ...]:
+    """The soil parameters reported per patch or stream: the estimator's own
+    (:data:`terramech.estimate.PARAMETER_NAMES`, phi as ``phi_deg`` in degrees), whatever they are.
+    A run whose summary carries more adds its columns to the results table (:class:`_Table`)."""
+    from terramech.estimate import PARAMETER_NAMES
+
+    return tuple("phi_deg" if n == "phi" else n for n in PARAMETER_NAMES)
 
 
 def default_study_path() -> Path:
@@ -105,6 +135,7 @@ class RunSpec:
     image: dict             # post-render options
     rover: str
     source: str             # for error messages: study file and run index
+    kind: str = "closed_loop"  # or "streams": then ``scenario`` holds the stream spec
 
 
 @dataclass(frozen=True)
@@ -121,6 +152,7 @@ class Study:
     metrics: tuple[str, ...] | None
     max_patches: int
     base_scenario: str
+    kind: str = "closed_loop"
 
     @property
     def columns(self) -> list[str]:
@@ -238,40 +270,22 @@ def _canonical(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
-def run_id_of(scenario: dict, image: dict, rover: str, study_seed: int) -> str:
+def run_id_of(scenario: dict, image: dict, rover: str, study_seed: int, kind: str = "closed_loop") -> str:
     """A stable id of a run's full parameters and the study seed (16 hex digits)."""
-    payload = _canonical({"scenario": scenario, "image": image, "rover": rover, "study_seed": study_seed,
-                          "runner": {"n_overlays": 0}})
+    body = {"scenario": scenario, "image": image, "rover": rover, "study_seed": study_seed,
+            "runner": {"n_overlays": 0}}
+    if kind != "closed_loop":  # closed-loop ids stay those of earlier results tables
+        body["kind"] = kind
+    payload = _canonical(body)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | None = None) -> Study:
-    """Expand and validate a study given as a dict (as parsed from YAML); see :func:`load_study`."""
+def _closed_loop_base(data: dict, source: str, base_dir) -> tuple[dict, Path, dict]:
+    """A closed-loop study's base scenario dict, its path and the study's image defaults."""
     import yaml
 
-    from planner import PlannerError, load_rover
+    from .scenario import default_scenario_path
 
-    from .scenario import ScenarioError, default_scenario_path, scenario_from_dict
-
-    if not isinstance(data, dict):
-        raise StudyError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    known = {"name", "seed", "scenario", "rover", "overrides", "image", "sweep", "metrics"}
-    unknown = sorted(set(map(str, data)) - known)
-    if unknown:
-        _fail(source, unknown[0], f"unknown key; expected {', '.join(sorted(known))}")
-    name = data.get("name", Path(source).stem if source != "<dict>" else "study")
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
-        _fail(source, "name", f"expected a file-name-safe string, got {name!r}")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        _fail(source, "seed", f"expected a whole number >= 0, got {seed!r}")
-    rover = data.get("rover", "probe_rover")
-    try:
-        load_rover(rover)
-    except (PlannerError, OSError, ValueError) as exc:
-        _fail(source, "rover", str(exc).splitlines()[0])
-
-    # the base scenario
     scen = data.get("scenario")
     if scen is None or scen == "default":
         scen_path = default_scenario_path()
@@ -290,20 +304,6 @@ def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | No
     if not isinstance(base, dict):
         _fail(source, "scenario", f"{scen_path}: expected a mapping")
 
-    def check_path(key: str, path: str):
-        if not isinstance(path, str) or not path:
-            _fail(source, key, f"expected a dotted path, got {path!r}")
-        if path.startswith("image."):
-            opt = path[len("image."):]
-            if opt not in IMAGE_OPTIONS:
-                _fail(source, key, f"unknown image option {opt!r}; expected one of {', '.join(IMAGE_OPTIONS)}")
-            return
-        try:
-            _lookup(base, path)
-        except KeyError as exc:
-            _fail(source, key, f"unknown axis: '{path}' is not in the base scenario {scen_path} (no '{exc.args[0]}'); "
-                               "axes are dotted paths to keys the scenario file sets, or image.<option>")
-
     # image defaults
     image = {k: v[0] for k, v in IMAGE_OPTIONS.items()}
     img = data.get("image", {}) or {}
@@ -315,16 +315,86 @@ def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | No
         _, lo, hi, _ = IMAGE_OPTIONS[k]
         image[k] = float(_number(source, f"image.{k}", v, low=lo, high=hi))
 
-    # overrides shared by every run
-    overrides = data.get("overrides", {}) or {}
-    if not isinstance(overrides, dict):
-        _fail(source, "overrides", f"expected a mapping of dotted path -> value, got {overrides!r}")
-    base = copy.deepcopy(base)
-    for path, value in overrides.items():
-        check_path(f"overrides.{path}", path)
-        if str(path).startswith("image."):
-            _fail(source, f"overrides.{path}", "image options go in the 'image' section")
-        _assign(base, path, value)
+    return base, scen_path, image
+
+
+def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | None = None) -> Study:
+    """Expand and validate a study given as a dict (as parsed from YAML); see :func:`load_study`."""
+    from planner import PlannerError, load_rover
+
+    from .scenario import ScenarioError, scenario_from_dict
+    from .stream_study import StreamSpecError, stream_from_dict
+
+    if not isinstance(data, dict):
+        raise StudyError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    kind = data.get("kind", "closed_loop")
+    if kind not in STUDY_KINDS:
+        _fail(source, "kind", f"expected one of {', '.join(STUDY_KINDS)}, got {kind!r}")
+    own = {"closed_loop": {"scenario", "overrides", "image"}, "streams": {"stream"}}
+    known = {"kind", "name", "seed", "rover", "sweep", "metrics"} | own[kind]
+    unknown = sorted(set(map(str, data)) - known)
+    if unknown:
+        other = [k for k, keys in own.items() if unknown[0] in keys]
+        if other:
+            _fail(source, unknown[0], f"is a key of {other[0]} studies, not of kind {kind}")
+        _fail(source, unknown[0], f"unknown key; expected {', '.join(sorted(known))}")
+    name = data.get("name", Path(source).stem if source != "<dict>" else "study")
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
+        _fail(source, "name", f"expected a file-name-safe string, got {name!r}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        _fail(source, "seed", f"expected a whole number >= 0, got {seed!r}")
+    rover = data.get("rover", "probe_rover")
+    try:
+        load_rover(rover)
+    except (PlannerError, OSError, ValueError) as exc:
+        _fail(source, "rover", str(exc).splitlines()[0])
+
+    if kind == "streams":
+        from .stream_study import STREAM_DEFAULTS
+
+        raw = data.get("stream", {}) or {}
+        if not isinstance(raw, dict):
+            _fail(source, "stream", f"expected a mapping of stream keys ({', '.join(STREAM_DEFAULTS)}), got {raw!r}")
+        bad = sorted(set(map(str, raw)) - set(STREAM_DEFAULTS))
+        if bad:
+            _fail(source, f"stream.{bad[0]}", f"unknown stream key; expected {', '.join(STREAM_DEFAULTS)}")
+        base = {**STREAM_DEFAULTS, **raw}
+        scen_path = "stream"
+        image = {}
+    else:
+        base, scen_path, image = _closed_loop_base(data, source, base_dir)
+
+    def check_path(key: str, path: str):
+        if not isinstance(path, str) or not path:
+            _fail(source, key, f"expected a dotted path, got {path!r}")
+        if kind == "streams":
+            if path not in base:
+                _fail(source, key, f"unknown axis: '{path}' is not a stream key; expected one of "
+                                   f"{', '.join(base)}")
+            return
+        if path.startswith("image."):
+            opt = path[len("image."):]
+            if opt not in IMAGE_OPTIONS:
+                _fail(source, key, f"unknown image option {opt!r}; expected one of {', '.join(IMAGE_OPTIONS)}")
+            return
+        try:
+            _lookup(base, path)
+        except KeyError as exc:
+            _fail(source, key, f"unknown axis: '{path}' is not in the base scenario {scen_path} (no '{exc.args[0]}'); "
+                               "axes are dotted paths to keys the scenario file sets, or image.<option>")
+
+    if kind == "closed_loop":
+        # overrides shared by every run
+        overrides = data.get("overrides", {}) or {}
+        if not isinstance(overrides, dict):
+            _fail(source, "overrides", f"expected a mapping of dotted path -> value, got {overrides!r}")
+        base = copy.deepcopy(base)
+        for path, value in overrides.items():
+            check_path(f"overrides.{path}", path)
+            if str(path).startswith("image."):
+                _fail(source, f"overrides.{path}", "image options go in the 'image' section")
+            _assign(base, path, value)
 
     # the sweep
     sw = data.get("sweep")
@@ -387,27 +457,35 @@ def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | No
         key = _canonical({k: v for k, v in scenario.items() if k != "seed"})
         if key not in cache:
             try:
-                sc = scenario_from_dict(scenario, source=f"{source} run {i} ({where})")
-                cache[key] = (None, len(sc.patches))
-            except ScenarioError as exc:
-                cache[key] = (str(exc), 0)
-        err, n_patches = cache[key]
+                if kind == "streams":
+                    scenario = stream_from_dict(scenario, source=f"{source} run {i} ({where})")
+                    cache[key] = (None, 0, scenario)
+                else:
+                    sc = scenario_from_dict(scenario, source=f"{source} run {i} ({where})")
+                    cache[key] = (None, len(sc.patches), None)
+            except (ScenarioError, StreamSpecError) as exc:
+                cache[key] = (str(exc), 0, None)
+        err, n_patches, checked = cache[key]
         if err is not None:
-            raise StudyError(f"{source}: axes {where}: the scenario of run {i} is not valid: "
+            what = "stream" if kind == "streams" else "scenario"
+            raise StudyError(f"{source}: axes {where}: the {what} of run {i} is not valid: "
                              f"{err.split(': ', 1)[-1]}")
+        if checked is not None:  # the stream with its numbers normalised (ints, floats), this run's seed
+            scenario = {**checked, "seed": scenario["seed"]}
         s = scenario.get("seed", 0)
         if isinstance(s, bool) or not isinstance(s, int) or s < 0:
             _fail(source, "sweep.axes.seed", f"expected whole numbers >= 0, got {s!r} (run {i})")
         max_patches = max(max_patches, n_patches)
-        rid = run_id_of(scenario, run_image, rover, seed)
+        rid = run_id_of(scenario, run_image, rover, seed, kind)
         if rid in ids:  # the same parameters twice (a seed axis with repeats): keep them apart
-            rid = run_id_of({**scenario, "_repeat": i}, run_image, rover, seed)
+            rid = run_id_of({**scenario, "_repeat": i}, run_image, rover, seed, kind)
         ids[rid] = i
         runs.append(RunSpec(index=i, run_id=rid, seed=int(scenario.get("seed", 0)), params=dict(point),
-                            scenario=scenario, image=run_image, rover=rover, source=f"{source} run {i}"))
+                            scenario=scenario, image=run_image, rover=rover, source=f"{source} run {i}", kind=kind))
 
     study = Study(source=source, name=name, seed=seed, mode=mode, rover=rover, axes=tuple(axes), runs=tuple(runs),
-                  metrics=tuple(metrics) if metrics else None, max_patches=max_patches, base_scenario=str(scen_path))
+                  metrics=tuple(metrics) if metrics else None, max_patches=max_patches, base_scenario=str(scen_path),
+                  kind=kind)
     if metrics:
         available = metric_columns(study)
         for m in metrics:
@@ -421,14 +499,18 @@ def study_from_dict(data: Any, source: str = "<dict>", base_dir: str | Path | No
 
 def metric_columns(study: Study) -> list[str]:
     """Every metric column a run of this study can have (before the ``metrics`` filter)."""
-    cols = list(_RUN_COLUMNS)
+    if study.kind == "streams":
+        from .stream_study import stream_metric_columns
+
+        return stream_metric_columns(parameters()) + ["backend", "worker", "wall_s", "finished_at"]
+    cols = list(_RUN_COLUMNS) + list(_RUN_SEAM_COLUMNS)
     for i in range(study.max_patches):
-        cols += [f"p{i}.{c}" for c in _PATCH_COLUMNS]
-        for name in PARAMETERS:
+        cols += [f"p{i}.{c}" for c in _PATCH_COLUMNS + _SEAM_COLUMNS]
+        for name in parameters():
             cols += [f"p{i}.{name}_{s}" for s in _PARAM_SUFFIXES]
             if name in _TOLERANCED:
                 cols.append(f"p{i}.{name}_within_tol")
-    return cols + [c for c in TIMING_COLUMNS if c != "attempts"]
+    return cols + [c for c in TIMING_COLUMNS if c not in ("attempts",) + _STREAM_TIMING]
 
 
 def result_columns(study: Study) -> list[str]:
@@ -440,7 +522,8 @@ def result_columns(study: Study) -> list[str]:
             keep.update(fnmatch.filter(metrics, m))
         metrics = [c for c in metrics if c in keep or c in TIMING_COLUMNS]
     params = [f"param.{a.path}" for a in study.axes]
-    return list(IDENTITY_COLUMNS) + params + metrics + ["image", "scenario"]
+    tail = ["stream"] if study.kind == "streams" else ["image", "scenario"]
+    return list(IDENTITY_COLUMNS) + params + metrics + tail
 
 
 # -- one run (in the worker) --------------------------------------------------------------------------
@@ -496,7 +579,10 @@ def _cell(v):
     return v
 
 
-def _flatten(summary: dict, frames: dict) -> dict:
+def _flatten(summary: dict, frames: dict, scenario: dict | None = None, model=None) -> dict:
+    """A closed-loop run's flat metrics: run, vision, per patch (``p<i>.``) and the soil-change
+    metrics (:func:`_seam_metrics`, with the scenario dict's patch bounds and ``model``, a
+    :class:`planner.PassabilityModel`, for the patches' true margins)."""
     run, vision = summary["run"], summary["vision"]
     row = {"frames": run["frames"], "frames_ok": vision["frames_ok"], "simulated_s": run["simulated_s"],
            "segments": run["segments"], "mean_abs_dz_mm": vision["mean_abs_sinkage_err_mm"],
@@ -526,14 +612,86 @@ def _flatten(summary: dict, frames: dict) -> dict:
                 err = (est / true - 1.0) if name == "k_eq" else (est - true)
                 err = float(f"{err:.6g}")
             row.update({f"{pre}{name}_est": est, f"{pre}{name}_true": true, f"{pre}{name}_err": err,
-                        f"{pre}{name}_covered": e.get("covered")})
+                        f"{pre}{name}_covered": e.get("covered"), f"{pre}{name}_identified": e.get("identifiable")})
             if "within_tolerance" in e:
                 row[f"{pre}{name}_within_tol"] = e["within_tolerance"]
+    if scenario is not None and model is not None:
+        row.update(_seam_metrics(summary, frames, scenario, model))
     return {k: _cell(v) for k, v in row.items()}
 
 
+def _seam_metrics(summary: dict, frames: dict, scenario: dict, model) -> dict:
+    """Soil-change metrics of a closed-loop run, from its frames and the scenario's patches.
+
+    A frame's patch is the one under the wheel centre (``x_m`` against the patches' ``from_m`` /
+    ``to_m``, as :meth:`sim.scenario.Scenario.patch_index`). A seam is the start of a reached patch
+    whose soil differs from the one before it. Per patch ``p<i>.``:
+
+    * ``true_margin``: the rover's margin on the true soil (:meth:`planner.PassabilityModel.predict`),
+      ``clear_case``: |margin| > 10 %;
+    * ``seam_delay_frames``: first frame of the segment that covers most of the patch minus the
+      patch's first frame (negative: the segment began before the centre crossed, e.g. as the
+      front of the contact reached the new soil); None when that segment is the previous
+      patch's (the change was not found), ``seam_found``: a new segment within 10 frames of it;
+    * ``travel_to_verdict_m``: travel from the seam until the verdict from the frames' P(go)
+      (:func:`planner.passability.verdict_codes`) is the patch's true verdict and stays so to the
+      end of the patch; None when it never does (``travel_in_patch_m``: how far the probe got
+      into the patch).
+
+    Per run: ``seams`` crossed, ``seams_found`` and ``spurious_segments`` (segments beyond one
+    per soil run reached).
+    """
+    from planner.passability import Verdict, verdict_codes
+    from terramech import load_soil
+
+    patches = scenario["soil_bin"]["patches"]
+    x = np.asarray(frames["x_m"], float)
+    seg = np.asarray(frames["segment"], int)
+    p_go = np.asarray(frames["p_go"], float)
+    edges = np.array([float(p["to_m"]) for p in patches])
+    pidx = np.minimum(np.searchsorted(edges, x, side="right"), len(patches) - 1)
+    code = verdict_codes(p_go)
+    out, seams, found, runs_reached = {}, 0, 0, 0
+    majority = {}
+    for i, p in enumerate(patches):
+        sel = np.flatnonzero(pidx == i)
+        pre = f"p{i}."
+        pred = model.predict(load_soil(p["soil"]), 0.0)
+        margin = float(pred.margin)
+        out[pre + "true_margin"] = round(margin, 6)
+        out[pre + "clear_case"] = abs(margin) > 0.1
+        if not sel.size:
+            continue
+        segs, counts = np.unique(seg[sel], return_counts=True)
+        majority[i] = int(segs[np.argmax(counts)])
+        new_soil = i == 0 or p["soil"] != patches[i - 1]["soil"]
+        runs_reached += new_soil
+        if i == 0 or not new_soil or (i - 1) not in majority:
+            continue
+        seams += 1
+        f0 = int(sel[0])
+        if majority[i] == majority[i - 1]:
+            out[pre + "seam_found"] = False
+        else:
+            delay = int(np.flatnonzero(seg == majority[i])[0]) - f0
+            out[pre + "seam_delay_frames"] = delay
+            out[pre + "seam_found"] = abs(delay) <= 10
+            found += out[pre + "seam_found"]
+        out[pre + "travel_in_patch_m"] = round(float(x[sel[-1]]) - float(p["from_m"]), 5)
+        truth = Verdict.GO if bool(pred.go) else Verdict.NO_GO
+        wrong = np.flatnonzero(code[sel] != truth)
+        if not wrong.size:
+            out[pre + "travel_to_verdict_m"] = 0.0
+        elif wrong[-1] + 1 < sel.size:
+            out[pre + "travel_to_verdict_m"] = round(float(x[sel[wrong[-1] + 1]] - float(p["from_m"])), 5)
+    out.update({"seams": seams, "seams_found": found,
+                "spurious_segments": max(0, int(summary["run"]["segments"]) - max(runs_reached, 1))})
+    return out
+
+
 def execute_run(spec: RunSpec) -> dict:
-    """Run one closed loop (its own PyBullet client) and return its flat metrics.
+    """Run one closed loop (its own PyBullet client), or one stream (``spec.kind == "streams"``:
+    :func:`sim.stream_study.execute_stream_run`), and return its flat metrics.
 
     An exception inside the run is returned as ``status=failed`` with its one-line reason (the
     run is deterministic: a retry would fail the same way); a dying process is the caller's
@@ -544,26 +702,39 @@ def execute_run(spec: RunSpec) -> dict:
     t0 = time.perf_counter()
     base = {"worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        import cv2
+        if spec.kind == "streams":
+            from .stream_study import execute_stream_run
 
-        cv2.setNumThreads(1)
-        from .loop import run_loop
-        from .scenario import scenario_from_dict
-
-        sc = scenario_from_dict(spec.scenario, source=spec.source)
-        _install_render_hook()
-        _HOOK.perturb = _perturbation(spec.image, spec.seed)
-        try:
-            result = run_loop(sc, rover=spec.rover, n_overlays=0)
-        finally:
-            _HOOK.perturb = None
-        row = {"status": "ok", "reason": None, **_flatten(result.summary, result.frames)}
+            row = {"status": "ok", "reason": None, **{k: _cell(v) for k, v in
+                                                       execute_stream_run(spec.scenario, spec.rover, spec.source).items()}}
+        else:
+            row = _run_closed_loop(spec)
     except Exception as exc:  # noqa: BLE001 - recorded with its reason; the study goes on
         msg = " ".join(f"{type(exc).__name__}: {exc}".split())
         row = {"status": "failed", "reason": msg[:500]}
     row.update(base)
     row["wall_s"] = round(time.perf_counter() - t0, 3)
     return row
+
+
+def _run_closed_loop(spec: RunSpec) -> dict:
+    import cv2
+
+    cv2.setNumThreads(1)
+    from planner import PassabilityModel, load_rover
+
+    from .loop import run_loop
+    from .scenario import scenario_from_dict
+
+    sc = scenario_from_dict(spec.scenario, source=spec.source)
+    _install_render_hook()
+    _HOOK.perturb = _perturbation(spec.image, spec.seed)
+    try:
+        result = run_loop(sc, rover=spec.rover, n_overlays=0)
+    finally:
+        _HOOK.perturb = None
+    model = PassabilityModel(load_rover(spec.rover))
+    return {"status": "ok", "reason": None, **_flatten(result.summary, result.frames, spec.scenario, model)}
 
 
 # -- results table --------------------------------------------------------------------------------------
@@ -598,27 +769,47 @@ def latest_rows(rows: Iterable[dict]) -> dict[str, dict]:
 
 
 class _Table:
-    """The results CSV: appended and flushed row by row; a changed header rewrites it once."""
+    """The results CSV: appended and flushed row by row; a changed header rewrites it once.
 
-    def __init__(self, path: Path, columns: list[str]):
-        self.path = path
-        old = read_results(path)
+    A row with metric columns the header lacks (a summary that carries a parameter the estimator
+    did not have when the study was set up) widens the header, rewriting the file once, unless the
+    study's ``metrics`` filter (``keep``, globs) leaves them out.
+    """
+
+    def __init__(self, path: Path, columns: list[str], keep: tuple[str, ...] | None = None):
+        self.path, self.keep = path, keep
         old_cols = []
         if path.is_file() and path.stat().st_size:
             with open(path, newline="") as fh:
                 old_cols = next(csv.reader(fh), [])
         self.columns = list(columns) + [c for c in old_cols if c not in columns]
+        self.fh = None
         if old_cols != self.columns:
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            with open(tmp, "w", newline="") as fh:
-                w = csv.DictWriter(fh, self.columns, restval="")
-                w.writeheader()
-                w.writerows(old)
-            os.replace(tmp, path)
-        self.fh = open(path, "a", newline="")
+            self._rewrite()
+        self._open()
+
+    def _rewrite(self):
+        old = read_results(self.path)
+        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, self.columns, restval="", extrasaction="ignore")
+            w.writeheader()
+            w.writerows(old)
+        os.replace(tmp, self.path)
+
+    def _open(self):
+        self.fh = open(self.path, "a", newline="")
         self.writer = csv.DictWriter(self.fh, self.columns, restval="", extrasaction="ignore")
 
     def append(self, row: dict):
+        new = [k for k in row if k not in self.columns and not k.startswith("param.")
+               and (self.keep is None or any(fnmatch.fnmatch(k, m) for m in self.keep))]
+        if new:
+            self.fh.close()
+            tail = [c for c in ("image", "scenario", "stream") if c in self.columns]
+            self.columns = [c for c in self.columns if c not in tail] + new + tail
+            self._rewrite()
+            self._open()
         self.writer.writerow({k: _fmt(v) for k, v in row.items()})
         self.fh.flush()
         os.fsync(self.fh.fileno())
@@ -852,13 +1043,15 @@ class StudyResult:
     failed: int
     wall_s: float
     rows: list = field(default_factory=list)
+    calibration: str = ""   #: the calibration in plain text (:func:`sim.study_report.calibration_text`)
 
 
 def run_study(study: Study, out_dir, *, backend=None, progress: bool = True, run_fn: Callable = execute_run,
-              report: bool = True) -> StudyResult:
+              report: bool = True, echo: bool = True) -> StudyResult:
     """Run the study's unfinished runs on ``backend`` (an entered backend, or None: a process pool
     of 2 workers); append each run's row to ``out_dir/results.csv`` as it finishes and write
-    ``out_dir/report.html``.
+    ``out_dir/report.html``. With ``report`` and ``echo``, the calibration table is printed to
+    stdout at the end (coverage, verdicts, P(go) reliability; the closed loop's soil changes).
 
     Runs already in the table with ``status=ok`` (same run id) are skipped; failed ones are run
     again.
@@ -873,7 +1066,7 @@ def run_study(study: Study, out_dir, *, backend=None, progress: bool = True, run
     own = backend is None
     if own:
         backend = ProcessBackend(2).__enter__()
-    table = _Table(path, result_columns(study))
+    table = _Table(path, result_columns(study), study.metrics)
     failed = 0
     t0 = time.perf_counter()
     bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), unit="run", disable=not progress,
@@ -881,10 +1074,11 @@ def run_study(study: Study, out_dir, *, backend=None, progress: bool = True, run
 
     def on_done(spec: RunSpec, row: dict, attempt: int):
         nonlocal failed
+        where = {"stream": spec.scenario} if spec.kind == "streams" else {"image": spec.image,
+                                                                          "scenario": spec.scenario}
         full = {"run_id": spec.run_id, "index": spec.index, "attempts": attempt, "seed": spec.seed,
                 "backend": backend.name, **{f"param.{k}": v for k, v in spec.params.items()},
-                "image": spec.image, "scenario": spec.scenario,
-                "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"), **row}
+                **where, "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"), **row}
         failed += full.get("status") != "ok"
         table.append(full)
         bar.update(1)
@@ -900,10 +1094,14 @@ def run_study(study: Study, out_dir, *, backend=None, progress: bool = True, run
     wall = time.perf_counter() - t0
     latest = latest_rows(read_results(path))
     rows = [latest[s.run_id] for s in study.runs if s.run_id in latest]
-    html = None
+    html, text = None, ""
     if report:
-        from .study_report import write_study_report
+        from .study_report import calibration_text, write_study_report
 
         html = write_study_report(out / "report.html", study, rows)
+        text = calibration_text(rows, study.kind)
+        if echo:
+            print(text, flush=True)
     return StudyResult(results_csv=path, report_html=html, total=len(study.runs), skipped=len(study.runs) - len(todo),
-                       ran=len(todo), failed=sum(r.get("status") != "ok" for r in rows), wall_s=wall, rows=rows)
+                       ran=len(todo), failed=sum(r.get("status") != "ok" for r in rows), wall_s=wall, rows=rows,
+                       calibration=text)

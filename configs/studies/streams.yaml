@@ -1,0 +1,65 @@
+# Stream study (wheelsink sweep configs/studies/streams.yaml): does the offline estimator stay
+# honest off its home streams? 300 generated probe streams (sim/stream_study.py), each from a
+# library soil with a random noise model, estimated by terramech.offline.estimate_stream (the
+# chain `wheelsink estimate` runs, at its default arguments) and scored against the truth:
+# 2-sigma coverage, tolerances, the information bound, the verdict for the probe rover against
+# the verdict from the true soil, and P(go) reliability (report.html; a table on stdout).
+#
+# Keys besides those of configs/studies/default.yaml:
+#   kind     streams (default closed_loop)
+#   stream   the base stream; every key can be an axis (sweep.axes.<key>):
+#     soil            configs/soils/<name>.yaml
+#     wheel           configs/wheels/<name>.yaml (probe_wheel)
+#     samples         samples per stream (200, as issue 4)
+#     rate_hz         sample rate
+#     noise_model     force: 1-sigma proportional to each force (W, DP, T); load: proportional to
+#                     the load (sigma_W = sigma_DP = f W, sigma_T = f W R)
+#     noise_scale     times the nominal 1-sigma of every channel (2 % force, 0.005 slip,
+#                     0.3 mm sinkage, 0.5 deg angles)
+#     outlier_frac    share of frames with a gross geometry error (a wrong boundary)
+#     load_factor     load level, times the soil's baseline: the load that sinks the probe
+#                     wheel to 17 % of R at slip 0.2 (terramech.wheel_forces at that entry angle)
+#     load_step_fraction, load_period   load steps base x (1 +- step) every period samples
+#     slip_low, slip_high, slip_period  the slip triangle
+#     forces          drawbar pull and torque measured (false: NaN)
+#     theta2          departure angle measured (false: NaN)
+#     vision_std      reported (the samples carry their true geometry 1-sigma) or absent (NaN)
+#     rebound_ratio   rear contact height over sinkage
+#     bound           compute each stream's information bound (about 1 s a run)
+#   Every generated stream is checked before any run: the soil must carry its loads at its slips
+#   and the wheel sink 3-60 % of R.
+#
+# Soils: every library soil, snow included (wong2008_snow_us: its baseline is 0.3 N, the probe
+# wheel carries at most 12 N on it; the model carries the streams, so it stays in). Budget: on
+# one core a run takes about 8-25 s (200 solves of the window estimator; the slow ones are
+# the mismatched streams), so 300 runs take 45-60 min on 2 workers.
+name: streams
+kind: streams
+seed: 1313
+rover: probe_rover
+stream:
+  wheel: probe_wheel
+  samples: 200
+  rate_hz: 10
+  slip_low: 0.05
+  load_step_fraction: 0.3
+  vision_std: reported
+  theta2: true
+  bound: true
+sweep:
+  mode: random
+  runs: 300
+  axes:
+    soil: [azimi2013_sand, dlr_mars_simulant, hit_lss1_ding2015, lunar_nominal_ding2015, mars_simulant_zhou2023,
+           shibly2005_clayey_soil, shibly2005_dry_sand, shibly2005_sandy_loam, wong2008_clayey_soil_thailand_38,
+           wong2008_clayey_soil_thailand_55, wong2008_dry_sand_lll, wong2008_grenville_loam, wong2008_heavy_clay_wes,
+           wong2008_lean_clay_wes, wong2008_lete_sand, wong2008_north_gower_clayey_loam, wong2008_rubicon_sandy_loam,
+           wong2008_sandy_loam_lll_15, wong2008_sandy_loam_lll_22, wong2008_sandy_loam_michigan_11,
+           wong2008_sandy_loam_michigan_23, wong2008_snow_us, wong2008_upland_sandy_loam, wong_reece1967_compact_sand,
+           wong_reece1967_loose_sand]
+    noise_model: [force, load]
+    noise_scale: {loguniform: [0.5, 3.0]}
+    outlier_frac: {uniform: [0.0, 0.10]}
+    load_factor: {uniform: [0.5, 1.5]}
+    slip_high: {uniform: [0.2, 0.6]}     # slip spans 0.05-0.2 to 0.05-0.6
+    forces: [true, false]                # with and without drawbar pull and torque
