@@ -247,9 +247,11 @@ def test_process_pool_and_dask_give_the_same_numbers_and_a_report(tmp_path, caps
     assert len({r["mean_abs_dz_mm"] for r in a}) > 1
     # the report: self-contained, with its plots and the summary table
     html = (pool / "report.html").read_text()
-    assert html.count("<img src='data:image/png;base64,") == 5
+    # five plots, and the calibration's coverage and P(go) reliability figures
+    assert html.count("<img src='data:image/png;base64,") == 7
     for title in ("Sinkage error against sinkage", "Sinkage error against image noise", "Verdict confusion matrix",
-                  "Estimation error against samples used", "Run time per run", "Summary"):
+                  "Estimation error against samples used", "Run time per run", "Summary", "Calibration",
+                  "P(go) reliability diagram", "Soil changes"):
         assert title in html
     capsys.readouterr()
     # a rerun skips every finished run
