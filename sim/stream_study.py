@@ -280,10 +280,14 @@ def information_bound(truth, spec: dict) -> dict:
     The ``load`` noise model is represented by the estimator's absolute force floor at the
     stream's mean load (sigma_W = sigma_DP = f mean(W), sigma_T = f mean(W) R): the load moves
     +-30 % around that mean, so the bound is approximate there. Returns ``{name: P(|error| <=
-    tolerance)}`` for the toleranced parameters (phi as ``phi_deg``) and ``sigma_ln_k_eq``.
+    tolerance)}`` for the toleranced parameters (phi as ``phi_deg``; n1 with :data:`N1_TOLERANCE`)
+    and ``sigma_ln_k_eq``. An estimator that learns its noise scale from the residuals would find
+    none on the noise-free stream: a learned scale away from 1 raises (the run records the bound
+    as not computed).
     """
     from scipy.stats import norm
 
+    from terramech.errors import TerramechError
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import ProbeSample
 
@@ -312,12 +316,20 @@ def information_bound(truth, spec: dict) -> dict:
     result = None
     for start in range(0, len(samples), 10):
         result = est.update(samples[start:start + 10])
+    learned = getattr(result, "noise_scale", None)
+    if learned is not None:
+        scale = np.ravel(np.asarray(learned, dtype=float))
+        if scale.size and np.any(np.abs(scale - 1.0) > 0.1):
+            # an estimator that learns its noise from the residuals finds none in a noise-free
+            # stream: its covariance is then no bound for the stream's real noise
+            raise TerramechError(f"the estimator learned a noise scale {scale.round(3).tolist()} from the "
+                                 "noise-free stream; the bound needs it held at 1")
     sd = np.sqrt(np.clip(np.diag(result.est_covariance), 0.0, None))
     true = truth_values(truth)
     out = {"sigma_ln_k_eq": float(sd[result.names.index("k_eq")])}
     for name in result.names:
         tol = _tolerance(name, true[name]) if name in true else None
-        if tol is None or name == "n1":
+        if tol is None:
             continue
         half = math.log1p(tol) if name == "k_eq" else tol  # k_eq's sigma is on the log scale
         out["phi_deg" if name == "phi" else name] = float(2.0 * norm.cdf(half / sd[result.names.index(name)]) - 1.0)
@@ -336,7 +348,7 @@ def stream_metric_columns(parameters) -> list[str]:
             "verdict_match", "p_go", "true_margin", "clear_case"]
     for name in parameters:
         cols += [f"{name}_{s}" for s in ("est", "true", "err", "covered", "within_tol", "identified")]
-    cols += ["bound_sigma_ln_k_eq"] + [f"bound_p_{n}" for n in ("k_eq", "n", "c", "phi_deg")]
+    cols += ["bound_sigma_ln_k_eq"] + [f"bound_p_{n}" for n in ("k_eq", "n", "n1", "c", "phi_deg") if n in parameters]
     cols += ["bound_note", "estimate_s", "bound_s"]
     return cols
 

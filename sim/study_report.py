@@ -370,7 +370,7 @@ def calibration_records(rows: list[dict], kind: str = "closed_loop") -> list[dic
                         "true_margin": margin,
                         "clear_case": clear if clear is not None else (abs(margin) > CLEAR_MARGIN
                                                                         if math.isfinite(margin) else None),
-                        "bound": {n: _f(r.get(f"bound_p_{n}")) for n in ("k_eq", "n", "c", "phi_deg")
+                        "bound": {n: _f(r.get(f"bound_p_{n}")) for n in ("k_eq", "n", "n1", "c", "phi_deg")
                                   if kind == "streams" and math.isfinite(_f(r.get(f"bound_p_{n}")))}})
     return out
 
@@ -525,7 +525,7 @@ def _coverage_rows(table: list[dict]) -> list[list]:
         if t["n_tol"] and t["name"] in _TOLERANCE_TARGETED:
             tol_status = "ok" if t["tol_share"] >= 0.9 else "LOW"
         bound = f"{100 * t['bound_share']:.0f} % ({t['n_bound']})" if t["n_bound"] else (
-            "not computed" if t["name"] in ("k_eq", "n", "c", "phi_deg") else "")
+            "not computed" if t["name"] in ("k_eq", "n", "n1", "c", "phi_deg") else "")
         rows.append([t["name"], _pct(t["covered"], t["n"]),
                      f"{100 * lo:.0f}-{100 * hi:.0f} %" if t["n"] else "-", status, tol, tol_status, bound,
                      _pct(t["identified"], t["n_identified"]),
