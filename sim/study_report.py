@@ -618,7 +618,6 @@ def _reliability_figure(rel: dict) -> str:
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     axc.bar(centres, rel["count"], width=np.diff(e) * 0.9, color="grey")
-    axc.set_yscale("symlog")
     axc.set_xlabel("P(go) of the estimate (bin)")
     axc.set_ylabel("cases")
     fig.tight_layout()

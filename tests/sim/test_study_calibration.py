@@ -11,7 +11,7 @@ from scipy.stats import binomtest
 
 from sim.study_report import (binomial_interval, breakdown, calibration_records, calibration_text, coverage_table,
                               reliability, verdict_stats)
-from sim.sweep import StudyError, _seam_metrics, _Table, load_study, read_results, run_study
+from sim.sweep import StudyError, _seam_metrics, _Table, load_study, read_results
 from wheelsink.cli import main
 
 
