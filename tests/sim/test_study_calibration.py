@@ -260,3 +260,33 @@ def test_a_tiny_stream_study_end_to_end(tmp_path, capsys):
     # a rerun runs nothing and scores the same rows
     assert main(["sweep", str(path), "--out", str(out), "--no-progress"]) == 0
     assert "3 already finished, 0 run" in capsys.readouterr().out
+
+
+# -- the two studies of issue 13 ---------------------------------------------------------------------
+
+def test_the_issue_studies_load_and_span_what_they_must():
+    from pathlib import Path
+
+    import terramech as tm
+    from planner import PassabilityModel, load_rover
+
+    root = Path(__file__).resolve().parents[2] / "configs" / "studies"
+    streams = load_study(root / "streams.yaml")
+    assert streams.kind == "streams" and len(streams.runs) >= 300
+    specs = [r.scenario for r in streams.runs]
+    assert {s["soil"] for s in specs} == set(tm.list_soils())  # every library soil, n1 > 0 and snow included
+    assert {s["noise_model"] for s in specs} == {"force", "load"} and {s["forces"] for s in specs} == {True, False}
+    scale = np.array([s["noise_scale"] for s in specs])
+    assert scale.min() >= 0.5 and scale.max() <= 3.0 and scale.min() < 0.6 and scale.max() > 2.5
+    assert max(s["slip_high"] for s in specs) > 0.55 and min(s["slip_high"] for s in specs) < 0.25
+    assert all(0.0 <= s["outlier_frac"] <= 0.1 and 0.5 <= s["load_factor"] <= 1.5 for s in specs)
+
+    loop = load_study(root / "closed_loop.yaml")
+    assert loop.kind == "closed_loop" and len(loop.runs) >= 40 and len({r.seed for r in loop.runs}) == len(loop.runs)
+    model = PassabilityModel(load_rover(loop.rover))
+    go = {name: bool(model.predict(tm.load_soil(name)).go) for name in tm.list_soils()}
+    soils = [p["soil"] for r in loop.runs for p in r.scenario["soil_bin"]["patches"]]
+    assert sum(go[s] for s in soils) >= len(soils) / 3  # at least a third of the patches GO
+    cams = np.array([[r.scenario["camera"][k] for k in ("elevation_deg", "azimuth_deg", "distance_m", "roll_deg")]
+                     for r in loop.runs])
+    assert np.all(cams.min(axis=0) >= [15, -10, 0.25, -3]) and np.all(cams.max(axis=0) <= [35, 10, 0.40, 3])
