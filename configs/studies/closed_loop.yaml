@@ -28,8 +28,9 @@
 # Every generated scenario is validated before any run (the loads carried, sinkage <= 0.6 R at
 # the scheduled slips, the camera sees the wheel).
 #
-# Budget: a 50 s run takes about 1-2 min of one core (real-time factor about 0.5-1 on an idle
-# core), so the 40 runs take 30-60 min on 2 workers.
+# Budget (measured: 10 s simulated took 46-52 s per run, real-time factor 0.23-0.25, on a 2-core
+# machine shared with other jobs): a 50 s run takes about 4 min there, so the 40 runs take about
+# 80 min on 2 workers (less on idle cores).
 name: closed_loop
 seed: 4242
 scenario: ../scenarios/default.yaml

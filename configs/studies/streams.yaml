@@ -30,9 +30,12 @@
 #   and the wheel sink 3-60 % of R.
 #
 # Soils: every library soil, snow included (wong2008_snow_us: its baseline is 0.3 N, the probe
-# wheel carries at most 12 N on it; the model carries the streams, so it stays in). Budget: on
-# one core a run takes about 8-25 s (200 solves of the window estimator; the slow ones are
-# the mismatched streams), so 300 runs take 45-60 min on 2 workers.
+# wheel carries at most 12 N on it; the model carries the streams, so it stays in).
+# Budget (measured on the first 30 runs, 2 workers on a 2-core machine shared with other jobs,
+# load about 4.5): per run median 62 s, mean 77 s, max 241 s, nearly all of it the estimate (200
+# window solves; the slow ones are the streams the model does not fit); the information bound
+# adds about 1.7 s. So 300 runs take 2-3 h on 2 loaded cores, about a third of that idle, and
+# much less once the offline estimate gets faster (issue 13, item 9).
 name: streams
 kind: streams
 seed: 1313
