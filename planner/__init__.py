@@ -4,10 +4,11 @@ Public surface (SI units inside; slopes in rad, ``*_deg`` only at the CLI)::
 
     from planner import (RoverConfig, load_rover, PassabilityModel, SoilBelief, Verdict,
                          Thresholds, PassabilityMap, ForceSetpoint, ForceMPC, baseline_load)
+    from planner import OnboardChain, LimbSample   # the rover's per-frame chain (no PyBullet)
 
 Submodules load on first access so ``import planner`` stays light (no casadi, no terramech
 until used): ``planner.rover``, ``planner.passability``, ``planner.map``, ``planner.setpoint``,
-``planner.cli_commands``, ``planner.bench``.
+``planner.cli_commands``, ``planner.bench``, ``planner.onboard``.
 """
 from __future__ import annotations
 
@@ -27,8 +28,9 @@ _EXPORTS = {
     "ControllerLimits": "setpoint", "simulate_force_tracking": "setpoint",
     "time_queries": "bench", "time_controller_step": "bench",
     "add_passability_parser": "cli_commands", "run_passability": "cli_commands",
+    "OnboardChain": "onboard", "LimbSample": "onboard", "ChainStep": "onboard",
 }
-_SUBMODULES = ("rover", "passability", "map", "setpoint", "cli_commands", "bench", "errors")
+_SUBMODULES = ("rover", "passability", "map", "setpoint", "cli_commands", "bench", "errors", "onboard")
 
 __all__ = ["PlannerError", "RoverConfigError", *_EXPORTS]
 

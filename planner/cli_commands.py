@@ -1,8 +1,9 @@
 """Planner commands of the ``wheelsink`` CLI.
 
 ``wheelsink passability MAP --at x,y [--slope-deg S]``: the verdict of a saved map at a point.
-``wheelsink assess ESTIMATE.json [SECOND.json] [--rover NAME] [--slope-deg S]``: the verdict
-for a rover from the estimate(s) ``wheelsink estimate --out`` wrote; two estimates at two
+``wheelsink assess ESTIMATE.json [SECOND.json] [--rover NAME] [--slope-deg S] [--segment K]``: the
+verdict for a rover from the estimate(s) ``wheelsink estimate --out`` wrote (by default the last
+soil segment's, the file's top level; ``--segment K`` picks segment K); two estimates at two
 probe widths are fused and carried to the rover's wheel width (:func:`planner.belief_at_width`).
 
     from planner.cli_commands import add_passability_parser, add_assess_parser
@@ -89,19 +90,31 @@ def add_assess_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--rover", default="reference_rover", help="rover config name or YAML path (default reference_rover)")
     p.add_argument("--slope-deg", type=float, default=0.0, help="terrain slope along the travel direction, deg")
     p.add_argument("--law", default="bekker", help="width law through two estimates: bekker (default) or reece")
+    p.add_argument("--segment", type=int, metavar="K",
+                   help="soil segment K (0, 1, ...) of the estimate file(s) instead of the last one")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run_assess)
     return p
 
 
-def belief_from_json(path):
+def belief_from_json(path, segment: int | None = None):
     """(SoilBelief, prior or None) from an ``estimate.json`` of ``wheelsink estimate --out``.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    segment : int, optional
+        Index into the file's ``segments`` list (soil segments in time order); None: the top
+        level, which is the last segment's estimate. A file without ``segments`` (one estimate
+        for the whole log) has segment 0 only.
 
     Raises
     ------
     PlannerError
-        The file cannot be read, is not JSON, or lacks the ``estimation`` block (the full
-        Gaussian; older files have only per-parameter intervals), naming the file and key.
+        The file cannot be read, is not JSON, lacks the ``estimation`` block (the full
+        Gaussian; older files have only per-parameter intervals), or has no segment
+        ``segment``, naming the file and key.
     """
     from types import SimpleNamespace
 
@@ -115,6 +128,16 @@ def belief_from_json(path):
         raise PlannerError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except ValueError as exc:
         raise PlannerError(f"{path}: not JSON ({exc})") from None
+    if segment is not None and isinstance(data, dict):
+        segments = data.get("segments")
+        n = len(segments) if isinstance(segments, list) else 1
+        if isinstance(segment, bool) or not isinstance(segment, int) or not 0 <= segment < n:
+            raise PlannerError(f"{path}: --segment {segment!r} out of range: the file has {n} soil segment"
+                               f"{'s' if n != 1 else ''} (0..{n - 1})")
+        if isinstance(segments, list):
+            data = segments[segment].get("estimate") if isinstance(segments[segment], dict) else None
+            if not isinstance(data, dict):
+                raise PlannerError(f"{path}: segments[{segment}] has no 'estimate'")
     est = data.get("estimation") if isinstance(data, dict) else None
     if not isinstance(est, dict) or "values" not in est or "covariance" not in est:
         raise PlannerError(f"{path}: no 'estimation' block with 'values' and 'covariance' (an estimate.json "
@@ -145,10 +168,11 @@ def run_assess(args) -> int:
         return 2
     try:
         rover = load_rover(args.rover)
-        belief, prior = belief_from_json(args.estimate)
+        segment = getattr(args, "segment", None)
+        belief, prior = belief_from_json(args.estimate, segment)
         carried = "one probe width: k_eq carried by the width-exponent prior"
         if args.second:
-            second, prior2 = belief_from_json(args.second)
+            second, prior2 = belief_from_json(args.second, segment)
             shared = prior if (prior is not None and prior2 is not None
                                and np.allclose(prior.mean, prior2.mean) and np.allclose(prior.std, prior2.std)) else None
             belief = belief_at_width(belief, second, rover.wheel_width_m, law=args.law, shared_prior=shared)
@@ -159,11 +183,12 @@ def run_assess(args) -> int:
         return 2
     verdict = Verdict(a.verdict).name
     out = {"rover": rover.name, "slope_deg": slope_deg, "verdict": verdict, "p_go": float(a.p_go),
-           "width_carry": carried, "reasons": list(a.reasons)}
+           "segment": "last" if segment is None else segment, "width_carry": carried, "reasons": list(a.reasons)}
     if getattr(args, "json", False):
         print(json.dumps(out))
     else:
-        print(f"{verdict}  P(go) = {float(a.p_go):.3f}  for {rover.name} at slope {slope_deg:g} deg ({carried})")
+        which = "last soil segment" if segment is None else f"soil segment {segment}"
+        print(f"{verdict}  P(go) = {float(a.p_go):.3f}  for {rover.name} at slope {slope_deg:g} deg ({which}; {carried})")
         for r in a.reasons:
             print(f"  - {r}")
     return 0 if verdict == "GO" else 1

@@ -1,20 +1,21 @@
-"""The closed loop: scene -> rendered frame -> wheelsink -> Kalman filter -> soil estimate ->
-passability + force setpoint -> limb -> scene.
+"""The closed loop: scene -> rendered frame -> the onboard chain -> limb -> scene.
 
-One camera frame per step of the loop:
+One camera frame per step of the loop. The scene owns the world: it runs ``steps_per_frame``
+physics steps under the current normal-force command and the scenario's slip schedule
+(terramech forces only), renders the frame, and its limb sensors read W, DP, T and the slip
+with seeded noise (2 % and 0.005). The rover's logic is :class:`planner.onboard.OnboardChain`,
+the same object a rover runs:
 
-1. the scene runs ``steps_per_frame`` physics steps under the current normal-force command and
-   the scenario's slip schedule (terramech forces only), then renders the frame;
-2. :class:`wheelsink.Detector` measures z, theta1, theta2 (tracking mode after the first frame);
-3. the limb's sensors read W, DP, T and the slip with seeded noise (2 % and 0.005);
-4. :class:`terramech.FilteredStream` filters the geometry; :class:`terramech.WindowEstimator`
+1. :class:`wheelsink.Detector` measures z, theta1, theta2 (tracking mode after the first frame);
+2. :class:`terramech.FilteredStream` filters the geometry, :class:`terramech.OwnRutGate` flags
+   frames on the probe's own rut, :class:`terramech.segments.SoilChangeDetector` finds soil
+   changes and :class:`terramech.WindowEstimator` (restarted from its prior at each change)
    updates the soil estimate every few samples;
-5. :class:`planner.PassabilityModel` gives P(go) from the estimate; :class:`planner.ForceSetpoint`
+3. :class:`planner.PassabilityModel` gives P(go) from the estimate; :class:`planner.ForceSetpoint`
    the next normal-force command (baseline, sinkage guard, excitation steps while unresolved).
 
-A change of soil under the probe is not told to the estimator: it shows as a jump of the
-geometry the load does not explain, which the Kalman filter answers with a re-initialisation;
-the estimator then restarts from its prior. Each estimator segment is tagged with the probe's
+A change of soil under the probe is not told to the estimator: it shows as a load the estimate's
+soil does not carry at the measured geometry. Each estimator segment is tagged with the probe's
 positions, so the per-patch summary compares a patch's truth with the segment that lay in it.
 """
 from __future__ import annotations
@@ -23,13 +24,13 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["LoopResult", "run_loop", "write_outputs", "SoilChangeDetector"]
+__all__ = ["LoopResult", "run_loop", "write_outputs"]
 
 _FORCE_NOISE = 0.02
 _SLIP_NOISE = 0.005
@@ -37,7 +38,11 @@ _SLIP_NOISE = 0.005
 
 @dataclass
 class LoopResult:
-    """Logs of one closed-loop run (plain lists, one entry per frame or per solve)."""
+    """Logs of one closed-loop run (plain lists, one entry per frame or per solve).
+
+    ``segments`` holds the chain's :class:`terramech.segments.Segment` records, one per soil
+    segment the change detector found.
+    """
 
     frames: dict = field(default_factory=dict)
     estimates: dict = field(default_factory=dict)
@@ -45,77 +50,6 @@ class LoopResult:
     summary: dict = field(default_factory=dict)
     overlays: list = field(default_factory=list)
     truth_by_patch: dict = field(default_factory=dict)
-
-
-class SoilChangeDetector:
-    """Flags a change of soil under the probe from the load the current estimate predicts.
-
-    At the measured (theta1, theta2, slip) the estimate's soil must carry the measured load. Its
-    relative miss ``W_meas / W_pred - 1`` stays within a few per cent inside one soil (2 % load
-    noise, the theta1 noise propagated through dW/dtheta1, the estimate's own error) and jumps
-    by tens of per cent where the soil changes. ``run`` consecutive frames beyond
-    ``max(rel_threshold, k_sigma x the theta1-propagated spread)`` make a change. The frames
-    are tested against the estimate of the run's first frame (:attr:`reference`), not the
-    latest one, which already starts to follow the new soil.
-
-    Parameters
-    ----------
-    wheel : terramech.Wheel
-    rel_threshold : float
-        Smallest relative load miss that counts, -.
-    k_sigma : float
-        ... and at least this many sigmas of the miss from the entry angle's noise.
-    run : int
-        Consecutive frames needed.
-    min_samples : int
-        Samples the estimate must have used before it is trusted for this test.
-    """
-
-    def __init__(self, wheel, *, rel_threshold=0.15, k_sigma=4.0, run=6, min_samples=30):
-        self.wheel, self.rel_threshold, self.k_sigma = wheel, rel_threshold, k_sigma
-        self.run, self.min_samples = run, min_samples
-        self._count = 0
-        self._soil_of = (None, None)
-        self.reference = None  #: the estimate the current run of misses is tested against
-
-    def update(self, estimate, record) -> bool:
-        """True when this record completes a run of frames the estimate's soil does not explain."""
-        import terramech as tm
-
-        if self._count == 0:
-            self.reference = estimate
-        estimate = self.reference
-        if estimate is None or not estimate.success or estimate.samples_used < self.min_samples:
-            self._count = 0
-            return False
-        th1, th2 = record.raw_theta1_rad, record.raw_theta2_rad
-        s1 = record.raw_theta1_std_rad
-        W, slip = record.load_n, record.slip
-        # raw values, not the filter's verdict: its gate also rejects the frames of load ramps,
-        # and a run of six frames is this test's own guard against single outliers
-        if not (record.status == "ok" and all(map(math.isfinite, (th1, th2, s1, W, slip))) and W > 0
-                and 0.0 < th1 < math.pi / 2 and 0.0 <= th2 <= math.pi / 2 and 0.0 <= slip < 1.0):
-            return False  # nothing to test on this frame; the run is neither broken nor extended
-        if self._soil_of[0] is not estimate:
-            self._soil_of = (estimate, estimate.to_soil())
-        th = np.array([th1, max(th1 - s1, 1e-3), min(th1 + s1, math.pi / 2)])
-        try:
-            w = tm.wheel_forces(theta1_rad=th, slip=slip, soil=self._soil_of[1], wheel=self.wheel,
-                                theta2_rad=min(th2, th1)).load_n
-        except ValueError:
-            return False
-        if not np.all(np.isfinite(w)) or w[0] <= 0:
-            return False
-        miss = W / w[0] - 1.0
-        spread = 0.5 * abs(w[2] - w[1]) / w[0]
-        if abs(miss) > max(self.rel_threshold, self.k_sigma * math.hypot(spread, 0.02)):
-            self._count += 1
-        else:
-            self._count = 0
-        if self._count >= self.run:
-            self._count = 0
-            return True
-        return False
 
 
 def _true_parameters(soil, width_m: float) -> dict:
@@ -155,7 +89,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     import cv2
 
     from planner import ForceSetpoint, PassabilityModel, SetpointConfig, load_rover
-    from terramech import FilteredStream, OwnRutGate, ProbeSample, SoilPrior, WindowEstimator
+    from planner.onboard import LimbSample, OnboardChain
+    from terramech import SoilPrior
     from terramech.estimate import MeasurementNoise
     from wheelsink import Detector
     from wheelsink.overlay import draw_overlay
@@ -167,13 +102,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     rng = np.random.default_rng(sc.seed + 7919)
     wheel = sc.wheel
     det = Detector(scene.vision_config(parallel=False))
-    stream = FilteredStream(keep=False)
     noise = MeasurementNoise(fuse_sinkage=False)  # z and theta1 of a frame share one boundary line
-
-    def new_estimator():
-        return WindowEstimator(wheel, SoilPrior.generic("sand"), window=window, solve_every=solve_every, noise=noise)
-
-    estimator = new_estimator()
     rover_cfg = load_rover(rover)
     model = PassabilityModel(rover_cfg)
     # the probe's own sinkage limit: 55 % of its radius (theta1 about 63 deg), inside the
@@ -182,6 +111,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                                        SetpointConfig(probe_sinkage_limit_m=0.55 * float(wheel.radius_m),
                                                       excitation=sc.excitation, step_fraction=sc.load_step_fraction),
                                        initial_force_n=sc.normal_load_n)  # the scene starts settled under it
+    # the scene owns the world (physics, render, truth, sensor noise); the chain is the rover's
+    chain = OnboardChain(wheel, prior=SoilPrior.generic("sand"), noise=noise, window=window, solve_every=solve_every,
+                         model=model, setpoint=setpoint, detector=det, assess_every=assess_every)
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}
 
@@ -191,21 +123,15 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
             "true_torque_nm", "torque_nm", "true_slip", "slip", "own_rut", "setpoint_n", "setpoint_mode", "p_go",
-            "p_go_true", "segment")
+            "p_go_true", "segment", "new_segment")
     frames = {c: [] for c in cols}
     est_cols = ["time_s", "x_m", "patch", "segment", "samples_used", "solver_status"]
-    for name in ("k_eq", "n", "c", "phi", "K", "c1", "c2"):
-        est_cols += [name, name + "_lo", name + "_hi"]
+    names = None  # the estimate's parameter names, from the first estimate
     estimates = {c: [] for c in est_cols}
-    segments = [{"index": 0, "start_time_s": 0.0, "x_m": [], "estimate": None}]
     overlay_frames = set(np.linspace(5, sc.n_frames - 1, n_overlays).astype(int).tolist()) if n_overlays else set()
     overlays = []
     split = {"physics_s": 0.0, "render_s": 0.0, "vision_s": 0.0, "estimation_s": 0.0, "planner_s": 0.0}
     force_cmd = setpoint.force_n
-    last_est = assessment = None
-    p_go = math.nan
-    change = SoilChangeDetector(wheel)
-    rut_gate = OwnRutGate(float(wheel.radius_m))
     wall0 = time.perf_counter()
     try:
         for k in range(sc.n_frames):
@@ -216,70 +142,38 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             frame = scene.render()
             truth = scene.truth()
             t2 = time.perf_counter()
-            m = det.measure(frame)
-            t3 = time.perf_counter()
-            sample = ProbeSample(
-                time_s=truth.time_s, sinkage_m=m.sinkage_m, theta1_rad=m.entry_angle_rad,
-                theta2_rad=m.departure_angle_rad,
+            # the limb's sensors: seeded noise on the true readings (the world's side)
+            limb = LimbSample(
+                time_s=truth.time_s,
                 load_n=truth.load_n * (1.0 + _FORCE_NOISE * rng.standard_normal()),
                 slip=min(max(truth.slip + _SLIP_NOISE * rng.standard_normal(), 0.0), 0.999),
                 drawbar_pull_n=truth.drawbar_pull_n + _FORCE_NOISE * abs(truth.drawbar_pull_n) * rng.standard_normal(),
-                torque_nm=truth.torque_nm * (1.0 + _FORCE_NOISE * rng.standard_normal()),
-                sinkage_std_m=m.sinkage_std_m, theta1_std_rad=m.entry_angle_std_rad,
-                theta2_std_rad=m.departure_angle_std_rad, status=m.status, x_m=truth.x_m)
-            record = stream.push(sample)
-            # a frame whose rear contact is on the deeper rut of a heavier pass measures that rut,
-            # not the soil under the present load: the filter tracks it, the estimator skips it
-            own_rut = rut_gate.push(record)
-            if not own_rut and change.update(last_est, record):
-                # the load the estimate predicts at the measured geometry has stopped matching the
-                # load cell: the soil changed under the probe; estimate it afresh. The old soil's
-                # estimate is the one from before the first frame that did not fit.
-                segments[-1]["estimate"] = change.reference
-                segments.append({"index": len(segments), "start_time_s": truth.time_s, "x_m": [], "estimate": None})
-                estimator = new_estimator()
-                last_est = None
-            # the estimator takes the raw measurement: it has its own robust loss and gate, and
-            # the filter's gate also drops the frames of fast load changes, the informative ones
-            est = estimator.push(replace(sample, status="own_rut") if own_rut else sample)
-            segments[-1]["x_m"].append(truth.x_m)
-            t4 = time.perf_counter()
-            if est is not last_est and est.samples_used:
-                last_est = est
+                torque_nm=truth.torque_nm * (1.0 + _FORCE_NOISE * rng.standard_normal()), x_m=truth.x_m)
+            step = chain.step(limb, frame=frame)
+            m, record, est, cmd = step.measurement, step.record, step.estimate, step.command
+            if step.solved:
+                if names is None:
+                    names = tuple(est.names)
+                    for name in names:
+                        for key in (name, name + "_lo", name + "_hi"):
+                            estimates[key] = []
                 estimates["time_s"].append(truth.time_s)
                 estimates["x_m"].append(truth.x_m)
                 estimates["patch"].append(truth.patch_name)
-                estimates["segment"].append(len(segments) - 1)
+                estimates["segment"].append(step.segment)
                 estimates["samples_used"].append(est.samples_used)
                 estimates["solver_status"].append(est.solver_status)
-                for name in ("k_eq", "n", "c", "phi", "K", "c1", "c2"):
+                for name in names:
                     lo, hi = est.interval(name)
                     estimates[name].append(est.value(name))
                     estimates[name + "_lo"].append(lo)
                     estimates[name + "_hi"].append(hi)
-            # the latest assessment stands until the next one: the setpoint's excitation decision
-            # must not flip between the frames that have one and those that do not
-            if last_est is not None and last_est.samples_used >= 20 and k % assess_every == 0:
-                assessment = model.assess(last_est, 0.0)
-                p_go = float(assessment.p_go)
-            elif last_est is None:
-                assessment, p_go = None, math.nan
-            # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
-            # the entry angle gives the sinkage below the undisturbed soil ahead. The guard acts
-            # on this frame's own angle where it has one: on the filter's, which ran on upwards
-            # after each load drop, it cut the load again (a 20-45 N cycle on the DLR simulant)
-            th1 = record.frame_theta1_rad
-            probe_sinkage = float(wheel.radius_m) * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
-            cmd = setpoint.update(truth.time_s, probe_sinkage_m=probe_sinkage,
-                                  estimate=last_est if last_est is not None and last_est.samples_used >= 20 else None,
-                                  assessment=assessment, load_n=sample.load_n)
             force_cmd = cmd.force_n
-            t5 = time.perf_counter()
             split["physics_s"] += t1 - t0
             split["render_s"] += t2 - t1
-            split["vision_s"] += t3 - t2
-            split["estimation_s"] += t4 - t3
-            split["planner_s"] += t5 - t4
+            split["vision_s"] += step.vision_s
+            split["estimation_s"] += step.estimation_s
+            split["planner_s"] += step.planner_s
             vt = verdict_true[truth.patch_name]
             row = dict(time_s=truth.time_s, x_m=truth.x_m, patch=truth.patch_name, status=m.status,
                        true_sinkage_m=truth.sinkage_m, true_view_sinkage_m=truth.view_sinkage_m,
@@ -292,11 +186,11 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                        filt_sinkage_m=record.sinkage_m, filt_theta1_rad=record.theta1_rad,
                        filt_theta2_rad=record.theta2_rad, filt_sinkage_std_m=record.sinkage_std_m,
                        filt_theta1_std_rad=record.theta1_std_rad, filt_theta2_std_rad=record.theta2_std_rad,
-                       true_load_n=truth.load_n, load_n=sample.load_n, true_drawbar_pull_n=truth.drawbar_pull_n,
-                       drawbar_pull_n=sample.drawbar_pull_n, true_torque_nm=truth.torque_nm,
-                       torque_nm=sample.torque_nm, true_slip=truth.slip, slip=sample.slip, own_rut=own_rut, setpoint_n=cmd.force_n,
-                       setpoint_mode=cmd.mode, p_go=p_go, p_go_true=1.0 if bool(vt.go) else 0.0,
-                       segment=len(segments) - 1)
+                       true_load_n=truth.load_n, load_n=limb.load_n, true_drawbar_pull_n=truth.drawbar_pull_n,
+                       drawbar_pull_n=limb.drawbar_pull_n, true_torque_nm=truth.torque_nm,
+                       torque_nm=limb.torque_nm, true_slip=truth.slip, slip=limb.slip, own_rut=step.own_rut,
+                       setpoint_n=cmd.force_n, setpoint_mode=cmd.mode, p_go=step.p_go,
+                       p_go_true=1.0 if bool(vt.go) else 0.0, segment=step.segment, new_segment=step.new_segment)
             for c in cols:
                 frames[c].append(row[c])
             if k in overlay_frames:
@@ -310,7 +204,14 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     finally:
         scene.close()
         det.close()
-    segments[-1]["estimate"] = last_est
+    chain.close(solve_pending=False)
+    if names is None:  # no estimate in the whole run: the columns of the prior's parameters
+        from terramech.estimate import PARAMETER_NAMES
+
+        for name in PARAMETER_NAMES:
+            for key in (name, name + "_lo", name + "_hi"):
+                estimates[key] = []
+    segments = chain.segments
     wall = time.perf_counter() - wall0
     result = LoopResult(frames=frames, estimates=estimates, segments=segments, overlays=overlays,
                         truth_by_patch=truth_by_patch)
@@ -359,7 +260,7 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
         est = None
         if segs.size:
             seg = int(segs[np.argmax(counts)])
-            est = segments[seg]["estimate"]
+            est = segments[seg].estimate
             info["segment"] = seg
             info["segment_frames_on_patch"] = int(counts.max())
         vt = verdict_true[p.soil_name]

@@ -11,6 +11,7 @@ Streams and estimation (load on first access, so ``import terramech`` stays ligh
     from terramech import WindowEstimator, SoilPrior, SoilEstimate  # casadi/IPOPT window estimator
     from terramech import UKFSoilEstimator                         # the recursive alternative
     from terramech import read_probe_log, estimate_stream          # recorded runs, offline
+    from terramech import SegmentedEstimator, SoilChangeDetector   # estimates per soil segment
 
 ``terramech.symbolic`` (casadi expressions from the same equations) and ``terramech.bench``
 (speed against a scipy reference) are submodules loaded the same way.
@@ -60,7 +61,7 @@ __all__ = [
 ]
 
 _LAZY_SUBMODULES = ("symbolic", "bench", "reference", "stream", "filter", "estimate", "ukf", "probe_log",
-                    "offline")
+                    "offline", "segments")
 #: public name -> submodule that defines it (filterpy, scipy.stats and casadi load only on use)
 _LAZY_NAMES = {
     "ProbeSample": "stream", "OwnRutGate": "stream", "StreamNoise": "stream", "StreamTruth": "stream", "simulate_stream": "stream",
@@ -71,6 +72,8 @@ _LAZY_NAMES = {
     "UKFSoilEstimator": "ukf",
     "read_probe_log": "probe_log", "write_probe_log": "probe_log", "ProbeLogError": "probe_log",
     "estimate_stream": "offline",
+    "SegmentedEstimator": "segments", "SoilChangeDetector": "segments", "Segment": "segments",
+    "SegmentStep": "segments",
 }
 
 

@@ -35,20 +35,41 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, metavar="H.yaml", help="output YAML (camera.homography block)")
     c.add_argument("--view-size", nargs=2, type=int, metavar=("W", "H"), help="wheel-plane view size in px")
 
-    e = sub.add_parser("estimate", help="soil parameters from a recorded probe stream",
+    e = sub.add_parser("estimate", help="soil parameters from a recorded probe stream, per soil segment",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Kalman-filter a recorded probe stream (measurements CSV of "
-                                   "`wheelsink measure` joined with the limb's force / slip CSV) and "
-                                   "estimate the identifiable soil parameters with their intervals. "
-                                   "Force CSV columns: frame or time_s, load_n, slip, optional "
-                                   "drawbar_pull_n, torque_nm, x_m (carriage position; SI units).")
+                                   "`wheelsink measure` joined with the limb's force / slip CSV), split it "
+                                   "where the soil changes, and estimate the identifiable soil parameters of "
+                                   "each segment with their intervals. Force CSV columns: frame or time_s, "
+                                   "load_n, slip, optional drawbar_pull_n, torque_nm, x_m (carriage position; "
+                                   "SI units).",
+                       epilog="outputs (--out DIR): estimate.json (top level: the last segment's estimate, "
+                              "which `wheelsink assess` reads;\n  'segments': each segment's time and position "
+                              "span and estimate), history.csv (one row per solve,\n  written as it goes, with a "
+                              "'segment' column), convergence.png (seams as dotted lines).\n"
+                              "exit codes: 0 estimate written; 2 bad input (unreadable log, forces that do not "
+                              "join the\n  measurements, bad option, unwritable --out, no usable sample); "
+                              "130 interrupted (history.csv kept).")
     e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
     e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
     e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
     e.add_argument("--prior", default="sand",
                    help="prior: 'sand' or 'clay' (generic), or a soil library name / YAML to centre it on")
     e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
-    e.add_argument("--solve-every", type=int, default=5, help="solve every N accepted samples (default 5)")
+    e.add_argument("--solve-every", type=int, metavar="N",
+                   help="solve every N accepted samples (default: the window; 1 solves at every sample, "
+                        "as an online estimator does, and gives the same estimate to within 0.1 sigma)")
     e.add_argument("--rate-hz", type=float, default=10.0, help="frame rate when the logs have no time_s")
+    noise = e.add_argument_group("nominal noise (1-sigma; per-sample std columns of the log take precedence)")
+    noise.add_argument("--force-noise-frac", type=float, metavar="F",
+                       help="force and torque noise as a fraction of each reading (default 0.02)")
+    noise.add_argument("--force-floor-n", type=float, metavar="N", help="absolute force noise floor, N (default 0.05)")
+    noise.add_argument("--slip-noise", type=float, metavar="S", help="slip noise (default 0.005)")
+    noise.add_argument("--angle-noise-deg", type=float, metavar="DEG",
+                       help="entry / departure angle noise where the log has no std, deg (default 0.5)")
+    noise.add_argument("--sinkage-noise-mm", type=float, metavar="MM",
+                       help="sinkage noise where the log has no std, mm (default 0.3)")
+    e.add_argument("--no-segments", action="store_true", help="one estimate for the whole log (no soil-change split)")
     e.add_argument("--out", metavar="DIR", help="write estimate.json, history.csv and convergence.png here")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -144,55 +165,171 @@ def _calibrate(args) -> int:
     return 0
 
 
+#: ``wheelsink estimate`` noise options -> (MeasurementNoise field, factor to SI, upper bound in SI)
+_NOISE_OPTIONS = {
+    "force_noise_frac": ("force_frac", 1.0, 1.0),
+    "force_floor_n": ("force_floor_n", 1.0, float("inf")),
+    "slip_noise": ("slip_std", 1.0, 1.0),
+    "angle_noise_deg": ("angle_std_rad", 3.141592653589793 / 180.0, 3.141592653589793 / 2),
+    "sinkage_noise_mm": ("sinkage_std_m", 1e-3, float("inf")),
+}
+
+
+def _noise_from_args(args):
+    """The estimator's MeasurementNoise from the CLI options (ValueError naming the option)."""
+    import math
+
+    from terramech.estimate import MeasurementNoise
+
+    values = {}
+    for key, (field, factor, upper) in _NOISE_OPTIONS.items():
+        value = getattr(args, key, None)
+        if value is None:
+            continue
+        option = "--" + key.replace("_", "-")
+        if not (math.isfinite(value) and 0.0 < value * factor < upper):
+            bound = "" if math.isinf(upper) else f" and below {upper / factor:g}"
+            raise ValueError(f"{option} = {value!r}: expected a positive finite 1-sigma{bound}")
+        values[field] = value * factor
+    # z and theta1 of one frame come from the same circle and line: their errors are correlated,
+    # so the estimator must not average them as independent
+    return MeasurementNoise(fuse_sinkage=False, **values)
+
+
+def _prior_from_arg(name: str, wheel):
+    """The estimator's prior from ``--prior``: 'sand' / 'clay' (generic), else a soil library name
+    or YAML the prior is centred on (raises SoilConfigError / TerramechError naming it)."""
+    from terramech import load_soil
+    from terramech.estimate import SoilPrior
+
+    if name in ("sand", "clay"):
+        return SoilPrior.generic(name)
+    return SoilPrior.from_soil(load_soil(name), wheel.width_m)
+
+
+def _prepare_out(out, inputs):
+    """Create ``--out`` and prove it writable before the work; refuse outputs that are inputs.
+
+    Returns None or an error message."""
+    import os
+    from pathlib import Path
+
+    out = Path(out)
+    targets = [out / n for n in ("estimate.json", "history.csv", "convergence.png")]
+    given = {Path(p).resolve() for p in inputs if p}
+    for t in targets:
+        if t.resolve() in given:
+            return f"--out {out}: {t.name} would overwrite the input {t}; choose another folder"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".wheelsink_write_test_{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return f"--out {out}: not writable ({exc.strerror or exc})"
+    return None
+
+
+def _segment_json(segment) -> dict:
+    span = segment.x_span_m
+    return {"index": segment.index, "start_time_s": segment.start_time_s, "end_time_s": segment.end_time_s,
+            "x_span_m": None if span is None else [span[0], span[1]], "samples": segment.samples,
+            "usable": segment.usable, "estimate": segment.estimate.as_dict() if segment.estimate is not None else None}
+
+
 def _estimate(args) -> int:
     import json
     import math
     from pathlib import Path
 
-    from terramech import SoilConfigError, TerramechError, load_soil, load_wheel
-    from terramech.estimate import MeasurementNoise, SoilPrior
+    from terramech import SoilConfigError, TerramechError, load_wheel
     from terramech.offline import estimate_stream, format_estimate, plot_convergence
     from terramech.probe_log import ProbeLogError, read_probe_log
 
+    if args.window < 1 or (args.solve_every is not None and args.solve_every < 1):
+        return _err("--window and --solve-every: expected positive integers")
     try:
+        noise = _noise_from_args(args)
         samples = read_probe_log(args.log, args.forces, rate_hz=args.rate_hz)
         wheel = load_wheel(args.wheel)
-        if args.prior in ("sand", "clay"):
-            prior = SoilPrior.generic(args.prior)
-        else:
-            prior = SoilPrior.from_soil(load_soil(args.prior), wheel.width_m)
-    except (ProbeLogError, SoilConfigError, TerramechError) as exc:
+        prior = _prior_from_arg(args.prior, wheel)
+    except (ValueError, SoilConfigError, TerramechError) as exc:  # ProbeLogError is a ValueError
         return _err(str(exc))
-    if args.window < 1 or args.solve_every < 1:
-        return _err("--window and --solve-every: expected positive integers")
     if not samples:
         return _err(f"{args.log}: no rows")
+    if args.forces and not any(math.isfinite(s.load_n) or math.isfinite(s.slip) for s in samples):
+        return _err(f"{args.forces} does not join {args.log}: no force row shares a frame or time_s with the "
+                    f"{len(samples)} measurement rows")
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        problem = _prepare_out(out, (args.log, args.forces))
+        if problem:
+            return _err(problem)
     from tqdm import tqdm
 
-    # z and theta1 of one frame come from the same circle and line: their errors are correlated,
-    # so the estimator must not average them as independent
-    noise = MeasurementNoise(fuse_sinkage=False)
-    with tqdm(total=len(samples), unit="sample", disable=args.no_progress, leave=False) as bar:
-        result = estimate_stream(samples, wheel, prior=prior, window=args.window, solve_every=args.solve_every,
-                                 noise=noise, progress=bar.update)
+    history = None
+    names = None
+    rows = {"written": 0, "done": 0}
+
+    def on_solve(t, segment, est):
+        nonlocal names
+        if history is None:
+            return
+        if names is None:
+            names = est.names
+            history.write("time_s,segment," + ",".join(f"{n},{n}_lo,{n}_hi" for n in names) + "\n")
+        cells = []
+        for n in names:
+            f = math.degrees(1.0) if n == "phi" else 1.0
+            lo, hi = est.interval(n)
+            cells += [f"{est.value(n) * f:.6g}", f"{lo * f:.6g}", f"{hi * f:.6g}"]
+        history.write(f"{t:.4f},{segment}," + ",".join(cells) + "\n")
+        history.flush()  # an interrupted run keeps every row so far
+        rows["written"] += 1
+
+    try:
+        if out is not None:
+            history = open(out / "history.csv", "w")
+        with tqdm(total=len(samples), unit="sample", disable=args.no_progress, leave=False) as bar:
+            def progress(k):
+                rows["done"] += k
+                bar.update(k)
+
+            result = estimate_stream(samples, wheel, prior=prior, window=args.window, solve_every=args.solve_every,
+                                     noise=noise, detect_changes=not args.no_segments, progress=progress,
+                                     on_solve=on_solve)
+    except KeyboardInterrupt:
+        kept = (f"{out / 'history.csv'} keeps {rows['written']} rows" if history is not None
+                else "nothing written")
+        print(f"wheelsink: interrupted after {rows['done']} of {len(samples)} samples; {kept} (no estimate.json)",
+              file=sys.stderr)
+        return 130
+    except OSError as exc:
+        return _err(f"{exc.filename or args.out}: {exc.strerror or exc}")
+    finally:
+        if history is not None:
+            history.close()
+    if result.usable == 0:
+        if out is not None:
+            (out / "history.csv").unlink(missing_ok=True)
+        reasons = ", ".join(f"{k} {v}" for k, v in result.rejected.most_common())
+        return _err(f"no estimate: 0 of {result.samples} samples usable ({reasons})")
     counts = ", ".join(f"{k} {v}" for k, v in sorted(result.filter_counts.items()))
-    print(f"{args.log}: {result.samples} samples; Kalman filter: {counts}")
+    print(f"{args.log}: {result.samples} samples, {result.usable} usable; Kalman filter: {counts}")
+    if len(result.segments) > 1:
+        for seg in result.segments:
+            span = seg.x_span_m
+            where = f", x {span[0]:.3f}-{span[1]:.3f} m" if span is not None else ""
+            print(f"segment {seg.index}: t {seg.start_time_s:.2f}-{seg.end_time_s:.2f} s{where}, "
+                  f"{seg.samples} samples")
+        print(f"last segment ({result.segments[-1].index}), the one estimate.json's top level holds:")
     print(format_estimate(result.estimate))
-    if args.out:
-        out = Path(args.out)
+    if out is not None:
         try:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "estimate.json").write_text(json.dumps(result.estimate.as_dict(), indent=2))
-            with open(out / "history.csv", "w") as fh:
-                names = result.estimate.names
-                fh.write("time_s," + ",".join(f"{n},{n}_lo,{n}_hi" for n in names) + "\n")
-                for t, est in zip(result.times_s, result.history):
-                    cells = []
-                    for n in names:
-                        f = math.degrees(1.0) if n == "phi" else 1.0
-                        lo, hi = est.interval(n)
-                        cells += [f"{est.value(n) * f:.6g}", f"{lo * f:.6g}", f"{hi * f:.6g}"]
-                    fh.write(f"{t:.4f}," + ",".join(cells) + "\n")
+            data = result.estimate.as_dict()
+            data["segment"] = result.segments[-1].index if result.segments else 0
+            data["segments"] = [_segment_json(s) for s in result.segments]
+            (out / "estimate.json").write_text(json.dumps(data, indent=2))
             plot_convergence(result, out / "convergence.png")
         except OSError as exc:
             return _err(f"{exc.filename or args.out}: {exc.strerror or exc}")
