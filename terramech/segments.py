@@ -90,15 +90,25 @@ class SoilChangeDetector:
             return False  # nothing to test on this frame; the run is neither broken nor extended
         if self._soil_of[0] is not estimate:
             self._soil_of = (estimate, _soil_inputs(estimate.to_soil()))
-        th = np.array([th1, max(th1 - s1, 1e-3), min(th1 + s1, math.pi / 2)])
         form, params = self._soil_of[1]
-        w = _load_at(form, th, slip, min(th2, th1), params, float(self.wheel.radius_m), float(self.wheel.width_m))
-        # a negative load anywhere is no physical contact state (terramech.wheel_forces raises)
-        if not np.all(np.isfinite(w)) or np.any(w < 0.0) or w[0] <= 0:
+        radius, width, th2 = float(self.wheel.radius_m), float(self.wheel.width_m), min(th2, th1)
+        w0 = _load_at(form, np.array([th1]), slip, th2, params, radius, width)[0]
+        # a negative load is no physical contact state (terramech.wheel_forces raises on it)
+        if not math.isfinite(w0) or w0 <= 0:
             return False
-        miss = W / w[0] - 1.0
-        spread = 0.5 * abs(w[2] - w[1]) / w[0]
-        if abs(miss) > max(self.rel_threshold, self.k_sigma * math.hypot(spread, 0.02)):
+        miss = W / w0 - 1.0
+        # the threshold is at least rel_threshold: a smaller miss breaks the run whatever the
+        # spread, so the two angles of the spread are evaluated only beyond it (most frames
+        # are inside; the detector runs on every frame of a long log)
+        beyond = abs(miss) > self.rel_threshold
+        if beyond:
+            th = np.array([max(th1 - s1, 1e-3), min(th1 + s1, math.pi / 2)])
+            w = _load_at(form, th, slip, th2, params, radius, width)
+            if not np.all(np.isfinite(w)) or np.any(w < 0.0):
+                return False
+            spread = 0.5 * abs(w[1] - w[0]) / w0
+            beyond = abs(miss) > max(self.rel_threshold, self.k_sigma * math.hypot(spread, 0.02))
+        if beyond:
             self._count += 1
         else:
             self._count = 0
