@@ -322,3 +322,180 @@ def test_assess_command_from_one_and_two_probe_widths(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and needle in err, err
+
+
+def _write_stream(path, soil="lunar_nominal_ding2015", n=120, seed=5, **changes):
+    import dataclasses
+
+    from terramech import load_soil, load_wheel
+    from terramech.probe_log import write_probe_log
+    from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+    samples, truth = simulate_stream(load_soil(soil), load_wheel("probe_wheel"), load_n=load_schedule(n, 60.0),
+                                     slip=slip_schedule(n), seed=seed)
+    if changes:
+        samples = [dataclasses.replace(s, **changes) for s in samples]
+    write_probe_log(path, samples)
+    return samples, truth
+
+
+def test_estimate_across_a_soil_change_gives_the_second_soils_verdict(tmp_path, capsys):
+    """Firm HIT-LSS1, then soft DLR simulant in one log (issue 13: the estimate kept the first soil
+    and assess said GO, P(go) = 1.000, on the NO_GO soil)."""
+    import dataclasses
+    import json
+
+    from planner import PassabilityModel, load_rover
+    from terramech import load_soil, load_wheel
+    from terramech.probe_log import write_probe_log
+    from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+    wheel = load_wheel("probe_wheel")
+    log, truths, t0, x0 = [], [], 0.0, 0.0
+    for i, name in enumerate(("hit_lss1_ding2015", "dlr_mars_simulant")):
+        samples, truth = simulate_stream(load_soil(name), wheel, load_n=load_schedule(300, 60.0),
+                                         slip=slip_schedule(300), seed=1 + i)
+        log += [dataclasses.replace(s, time_s=t0 + s.time_s, x_m=x0 + 0.02 * k) for k, s in enumerate(samples)]
+        t0, x0 = log[-1].time_s + 0.1, x0 + 0.02 * 300
+        truths.append(truth)
+    path = tmp_path / "crossing.csv"
+    write_probe_log(path, log)
+    out = tmp_path / "est"
+    assert main(["estimate", str(path), "--out", str(out), "--no-progress"]) == 0
+    assert "segment 1: t 30." in capsys.readouterr().out
+    est = json.loads((out / "estimate.json").read_text())
+    segs = est["segments"]
+    assert [s["index"] for s in segs] == [0, 1] and est["segment"] == 1
+    assert 30.0 <= segs[1]["start_time_s"] <= 31.0 and sum(s["samples"] for s in segs) == 600
+    assert segs[0]["x_span_m"][0] == 0.0 and segs[1]["x_span_m"][1] == pytest.approx(log[-1].x_m)
+    assert segs[1]["estimate"]["values"] == est["values"]  # the top level is the last segment's
+    # near the second soil (k_eq 0.29 MN/m^(n+2)), far from the first (2.7): what this slice
+    # fixes is which soil the estimate is of; its accuracy on DLR is the noise model's (issue 13.3)
+    assert abs(math.log(est["values"]["k_eq"] / truths[1].pressure_modulus)) < math.log(1.5)
+    assert segs[0]["estimate"]["values"]["k_eq"] > 5 * est["values"]["k_eq"]
+    rows = _rows(out / "history.csv")
+    assert {r["segment"] for r in rows} == {"0", "1"}
+    assert (out / "convergence.png").stat().st_size > 10_000
+    model = PassabilityModel(load_rover("probe_rover"))
+    truth_verdicts = ["GO" if bool(model.predict(t.soil, 0.0).go) else "NO_GO" for t in truths]
+    assert truth_verdicts == ["GO", "NO_GO"]
+    for argv, expected in (([], truth_verdicts[1]), (["--segment", "1"], truth_verdicts[1]),
+                           (["--segment", "0"], truth_verdicts[0])):
+        code = main(["assess", str(out / "estimate.json"), "--rover", "probe_rover", "--json", *argv])
+        answer = json.loads(capsys.readouterr().out)
+        assert answer["verdict"] == expected and code == (0 if expected == "GO" else 1), (argv, answer)
+    assert main(["assess", str(out / "estimate.json"), "--segment", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "out of range" in err and "2 soil segments" in err
+
+
+def test_estimate_noise_options(tmp_path, capsys):
+    import json
+
+    log = tmp_path / "log.csv"
+    _write_stream(log)
+    for argv, needle in ((["--force-noise-frac", "0"], "--force-noise-frac"),
+                         (["--force-noise-frac", "nan"], "--force-noise-frac"),
+                         (["--angle-noise-deg", "95"], "--angle-noise-deg"),
+                         (["--slip-noise", "-1"], "--slip-noise"),
+                         (["--sinkage-noise-mm", "inf"], "--sinkage-noise-mm"),
+                         (["--force-floor-n", "0"], "--force-floor-n")):
+        assert main(["estimate", str(log), "--no-progress", *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and needle in err, (argv, err)
+    # the options reach the estimator: four times the force noise widens the intervals
+    widths = []
+    for frac in ("0.02", "0.08"):
+        out = tmp_path / frac
+        assert main(["estimate", str(log), "--out", str(out), "--no-progress", "--force-noise-frac", frac]) == 0
+        widths.append(json.loads((out / "estimate.json").read_text())["std"]["phi_deg"])
+    assert widths[1] > 1.5 * widths[0], widths
+
+
+def test_estimate_no_usable_sample_exits_2_without_an_estimate(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    _write_stream(log, n=30, slip=1.5)
+    out = tmp_path / "est"
+    assert main(["estimate", str(log), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no estimate: 0 of 30 samples usable (slip_out_of_range 30)" in err
+    assert not (out / "estimate.json").exists() and not (out / "history.csv").exists()
+
+
+def test_estimate_rejected_counts_are_the_estimators(tmp_path, capsys):
+    import dataclasses
+    import json
+
+    from terramech.probe_log import write_probe_log
+
+    log = tmp_path / "log.csv"
+    samples, _ = _write_stream(log, n=130)
+    # a tail the last solve never sees: the wheel lifted (slip out of range), then the load lost
+    samples = samples[:100] + [dataclasses.replace(s, slip=1.2) for s in samples[100:124]] + \
+        [dataclasses.replace(s, load_n=float("nan")) for s in samples[124:]]
+    write_probe_log(log, samples)
+    out = tmp_path / "est"
+    assert main(["estimate", str(log), "--out", str(out), "--no-progress"]) == 0
+    rejected = json.loads((out / "estimate.json").read_text())["rejected"]
+    assert rejected["slip_out_of_range"] == 24 and rejected["nonfinite_load"] == 6
+    assert "130 samples, 100 usable" in capsys.readouterr().out
+
+
+def test_estimate_forces_that_do_not_join(tmp_path, capsys):
+    meas = tmp_path / "m.csv"
+    meas.write_text("frame,status,sinkage_mm,entry_angle_deg,departure_angle_deg\n0,ok,10,30,5\n1,ok,10,30,5\n")
+    forces = tmp_path / "f.csv"
+    forces.write_text("frame,load_n,slip\n10,40,0.2\n11,40,0.2\n")
+    assert main(["estimate", str(meas), "--forces", str(forces), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "f.csv" in err and "m.csv" in err and "join" in err
+
+
+def test_estimate_unwritable_out_fails_before_the_work(tmp_path, capsys, monkeypatch):
+    import terramech.offline
+
+    log = tmp_path / "log.csv"
+    _write_stream(log, n=20)
+    monkeypatch.setattr(terramech.offline, "estimate_stream", lambda *a, **k: pytest.fail("ran before the check"))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    assert main(["estimate", str(log), "--out", str(blocker / "sub"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a_file" in err and "--out" in err
+
+
+def test_estimate_never_overwrites_its_input(tmp_path, capsys):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    log = folder / "log.csv"
+    _write_stream(log, n=40)
+    before = log.read_bytes()
+    assert main(["estimate", str(log), "--out", str(folder), "--no-progress"]) == 0
+    assert log.read_bytes() == before and (folder / "estimate.json").exists()
+    named = folder / "history.csv"
+    named.write_bytes(before)
+    assert main(["estimate", str(named), "--out", str(folder), "--no-progress"]) == 2
+    assert "would overwrite the input" in capsys.readouterr().err and named.read_bytes() == before
+
+
+def test_estimate_interrupted_keeps_the_history(tmp_path, capsys, monkeypatch):
+    from terramech import segments
+
+    log = tmp_path / "log.csv"
+    _write_stream(log, n=120)
+    push = segments.SegmentedEstimator.push
+    calls = {"n": 0}
+
+    def interrupted(self, sample):
+        calls["n"] += 1
+        if calls["n"] > 50:
+            raise KeyboardInterrupt
+        return push(self, sample)
+
+    monkeypatch.setattr(segments.SegmentedEstimator, "push", interrupted)
+    out = tmp_path / "est"
+    assert main(["estimate", str(log), "--out", str(out), "--no-progress", "--solve-every", "10"]) == 130
+    err = capsys.readouterr().err
+    rows = _rows(out / "history.csv")
+    assert err.count("\n") == 1 and "interrupted after 50 of 120 samples" in err and f"keeps {len(rows)} rows" in err
+    assert len(rows) >= 4 and float(rows[-1]["time_s"]) <= 5.0 and not (out / "estimate.json").exists()
