@@ -19,7 +19,7 @@ from .reference import reference_forces, reference_solve_load
 from .solve import solve_load
 
 __all__ = ["run", "format_table", "run_estimation_bench", "ESTIMATION_STREAMS", "information_bound",
-           "information_bound_table"]
+           "information_bound_table", "offline_speed", "offline_speed_table"]
 
 SOIL = "wong2008_dry_sand_lll"
 WHEEL = "probe_wheel"
@@ -129,6 +129,121 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _pin_one_cpu() -> str:
+    """Pin the process to one CPU where the OS allows it; a description for the table."""
+    import os
+
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        return f"pinned to CPU {cpu}"
+    except (AttributeError, OSError):
+        return "not pinned"
+
+
+def _timed(fn):
+    """(result, wall s, process CPU s) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int = 100_000, window: int = 100,
+                  reference_solve_every: int = 1, soil_name: str = "shibly2005_dry_sand", base_load_n: float = 60.0,
+                  seed: int = 0) -> dict:
+    """Offline estimation speed (``wheelsink estimate``) and its agreement with the online path.
+
+    The offline path solves once per ``window`` accepted samples (the window estimator also
+    solves before a never-solved sample leaves the window); the online path solves every
+    ``reference_solve_every`` samples (1: every sample; 5: the closed loop's cadence). Both run
+    the whole :func:`terramech.offline.estimate_stream` (Kalman filter, own-rut gate, soil-change
+    detector, estimator) on a stream of ``n_compare`` samples of issue 4's kind (load steps
+    +-30 %, slip triangle 0.05-0.5, 5 % outliers); the agreement is the largest difference of
+    the final estimates over the online posterior 1-sigma, per parameter, in estimation
+    coordinates (ln k_eq, n, c, phi, ln K, c1, c2, ...). The speed is timed on a stream of
+    ``n_timed`` samples and extrapolated linearly to ``target_rows`` when shorter (the window
+    solves make the cost per sample constant once the window is full).
+
+    Returns
+    -------
+    dict
+        rows_per_s (wall), rows_per_s_cpu (process CPU time), online_rows_per_s(_cpu),
+        sigma_diff (name -> |offline - online| / online sigma), max_sigma_diff, target_rows,
+        target_wall_s, target_cpu_s, timed_rows, extrapolated, pinned, segments (offline, on
+        the timed stream).
+    """
+    from .estimate import SoilPrior
+    from .offline import estimate_stream
+    from .segments import SegmentedEstimator
+    from .stream import load_schedule, simulate_stream, slip_schedule
+
+    pinned = _pin_one_cpu()
+    soil, wheel = load_soil(soil_name), load_wheel(WHEEL)
+    prior = SoilPrior.generic("sand")
+
+    def stream(n, s):
+        return simulate_stream(soil, wheel, load_n=load_schedule(n, base_load_n), slip=slip_schedule(n), seed=s)[0]
+
+    samples = stream(n_compare, seed)
+    # the NLP of the window size is built once per process: build it before timing either path
+    estimate_stream(samples[:window + 5], wheel, prior=prior, window=window, solve_every=window)
+
+    def online_path():
+        chain = SegmentedEstimator(wheel, prior, window=window, solve_every=reference_solve_every)
+        for sample in samples:
+            chain.push(sample)
+        chain.close(solve_pending=True)
+        return chain
+
+    online, on_wall, on_cpu = _timed(online_path)
+    offline = estimate_stream(samples, wheel, prior=prior, window=window, solve_every=window)
+    on, off = online.segments[-1].estimate, offline.estimate
+    sigma = np.sqrt(np.diag(on.est_covariance))
+    diff = np.abs(np.asarray(off.est_values) - np.asarray(on.est_values)) / sigma
+    timed = samples if n_timed <= n_compare else stream(n_timed, seed + 1)
+    timed = timed[:n_timed]
+    result, wall, cpu = _timed(lambda: estimate_stream(timed, wheel, prior=prior, window=window, solve_every=window))
+    scale = target_rows / len(timed)
+    return {"rows_per_s": len(timed) / wall, "rows_per_s_cpu": len(timed) / cpu, "speedup_cpu": (len(timed) / cpu) / (len(samples) / on_cpu),
+            "online_rows_per_s": len(samples) / on_wall, "online_rows_per_s_cpu": len(samples) / on_cpu,
+            "reference_solve_every": reference_solve_every, "window": window, "compare_rows": len(samples),
+            "sigma_diff": {n: float(d) for n, d in zip(on.names, diff)}, "max_sigma_diff": float(diff.max()),
+            "segments_compare": (len(online.segments), len(offline.segments)),
+            "timed_rows": len(timed), "target_rows": target_rows, "extrapolated": len(timed) < target_rows,
+            "target_wall_s": wall * scale, "target_cpu_s": cpu * scale, "segments": len(result.segments),
+            "pinned": pinned, "soil": soil_name}
+
+
+def offline_speed_table(**kwargs) -> str:
+    """:func:`offline_speed` as a Markdown table (wall-clock numbers; not a test)."""
+    import os
+    import platform
+
+    r = offline_speed(**kwargs)
+    how = (f"timed on {r['timed_rows']} rows, extrapolated linearly" if r["extrapolated"]
+           else f"timed on {r['timed_rows']} rows")
+    diffs = ", ".join(f"{n} {v:.3f}" for n, v in r["sigma_diff"].items())
+    rows = [
+        (f"offline (solve every {r['window']} samples): rows per second, wall / CPU",
+         f"{r['rows_per_s']:.0f} / {r['rows_per_s_cpu']:.0f}", ""),
+        (f"online (solve every {r['reference_solve_every']}): rows per second, wall / CPU",
+         f"{r['online_rows_per_s']:.0f} / {r['online_rows_per_s_cpu']:.0f}", ""),
+        (f"{r['target_rows']} rows offline, s, wall / CPU ({how})",
+         f"{r['target_wall_s']:.1f} / {r['target_cpu_s']:.1f}", "60"),
+        (f"offline - online, max over parameters, posterior sigmas ({r['compare_rows']} rows)",
+         f"{r['max_sigma_diff']:.3f}", "0.1"),
+        ("offline speed-up over the online path (CPU time)", f"{r['speedup_cpu']:.0f} x", ""),
+    ]
+    lines = [f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs ({r['pinned']}), "
+             f"Python {platform.python_version()}; {r['soil']} stream, probe wheel, window {r['window']}; "
+             "CPU time is the process's own (the wall time includes other load on the core)", "",
+             "| offline estimation | value | target |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    lines += ["", f"per parameter (sigmas): {diffs}; segments online / offline: "
+                  f"{r['segments_compare'][0]} / {r['segments_compare'][1]}"]
+    return "\n".join(lines)
+
+
 def run_estimation_bench(seed: int = 0) -> str:
     """Step times of the Kalman filter, the window estimator and the UKF, as a Markdown table.
 
@@ -142,12 +257,7 @@ def run_estimation_bench(seed: int = 0) -> str:
     from .filter import time_update
     from .ukf import time_ukf_update
 
-    try:
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        pinned = f"pinned to CPU {cpu}"
-    except (AttributeError, OSError):
-        pinned = "not pinned"
+    pinned = _pin_one_cpu()
     f = time_update(seed=seed)
     w = time_window_solve(seed=seed)
     u = time_ukf_update(seed=seed)

@@ -235,6 +235,7 @@ class _OpenSegment:
         self.start_time_s = self.end_time_s = NAN
         self.x_min_m, self.x_max_m = math.inf, -math.inf
         self.samples = 0
+        self.filled = False  # the window has been full once (SegmentedEstimator.solve_when_full)
 
     def add(self, time_s: float, x_m: float) -> None:
         if self.samples == 0:
@@ -278,6 +279,15 @@ class SegmentedEstimator:
         Run the soil-change detector (False: one segment, the whole stream).
     detector_options : dict, optional
         Keyword arguments of :class:`SoilChangeDetector`.
+    solve_when_full : bool
+        Also solve when a segment's window first fills. The estimator's arrival cost
+        linearises every retired sample at the estimate of its first retirement (first-estimate
+        Jacobians), so that estimate must come from a full window: with ``solve_every =
+        window`` the last solve before the first retirement is otherwise the one on the first
+        sample, near the prior, and the final estimate moved by up to 2 posterior sigmas
+        (shibly2005 dry sand, 400 samples). With it, solving every 100 samples matches solving
+        at every sample to 0.004 sigma. Off by default so the closed loop (``solve_every`` 5)
+        stays as it was; :func:`terramech.offline.estimate_stream` turns it on.
 
     Notes
     -----
@@ -289,10 +299,11 @@ class SegmentedEstimator:
 
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, noise: MeasurementNoise | None = None,
                  window: int = 100, solve_every: int = 5, jit: bool = False, detect_changes: bool = True,
-                 detector_options: dict | None = None):
+                 detector_options: dict | None = None, solve_when_full: bool = False):
         self.wheel = wheel
         self.prior = prior if prior is not None else SoilPrior.generic("sand")
         self.noise, self.window, self.solve_every, self.jit = noise, window, solve_every, jit
+        self.solve_when_full = bool(solve_when_full)
         self.stream = FilteredStream(keep=False)
         self.rut_gate = OwnRutGate(float(wheel.radius_m))
         self.change = SoilChangeDetector(wheel, **(detector_options or {})) if detect_changes else None
@@ -338,7 +349,12 @@ class SegmentedEstimator:
             self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
             self._last = None
             new = True
-        est = self._open.estimator.push(replace(sample, status="own_rut") if own_rut else sample)
+        estimator = self._open.estimator
+        est = estimator.push(replace(sample, status="own_rut") if own_rut else sample)
+        if self.solve_when_full and not self._open.filled and estimator.samples_in_window >= self.window:
+            self._open.filled = True
+            if estimator.pending_samples:
+                est = estimator.estimate()
         self._open.add(record.time_s, record.x_m)
         solved = est is not self._last and bool(est.samples_used)
         if solved:

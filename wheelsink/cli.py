@@ -81,7 +81,8 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks (printed tables)",
                        description="vision: speed (cold / tracking, one core) and accuracy of every "
                                    "method on generated frames; terramech: the wheel-soil model's speed; "
-                                   "estimate: Kalman filter, window estimator and UKF step times; "
+                                   "estimate: Kalman filter, window estimator and UKF step times, offline "
+                                   "estimation speed against the online path; "
                                    "planner: map queries per second and the force controller's step; "
                                    "sim: the closed loop's real-time factor and its split.")
     b.add_argument("what", choices=["vision", "terramech", "estimate", "planner", "sim"], help="what to benchmark")
@@ -349,9 +350,11 @@ def _bench(args) -> int:
         print(format_bench())
         return 0
     if args.what == "estimate":
-        from terramech.bench import information_bound_table, run_estimation_bench
+        from terramech.bench import information_bound_table, offline_speed_table, run_estimation_bench
 
         print(run_estimation_bench())
+        print("\nOffline estimation (wheelsink estimate): speed, and the estimate against the online path\n")
+        print(offline_speed_table(seed=args.seed), flush=True)
         print("\nInformation bound on issue 4's streams (200 samples; the Gauss-Newton posterior at the "
               "truth):\nno estimator does better than these on average\n")
         print(information_bound_table())
