@@ -104,3 +104,48 @@ def test_empty_stream_gives_the_prior(tmp_path):
     result = estimate_stream([], wheel, prior=prior)
     assert result.samples == 0 and not result.estimate.samples_used
     np.testing.assert_allclose(result.estimate.est_values, prior.mean)
+
+
+@pytest.mark.slow
+def test_offline_schedule_matches_solving_at_every_sample():
+    """The offline default (a solve per window of new samples, and one when the window first
+    fills) against the online path solving at every sample: within 0.1 posterior sigma."""
+    from terramech.segments import SegmentedEstimator
+
+    soil, wheel = load_soil("shibly2005_dry_sand"), load_wheel("probe_wheel")
+    samples, _ = simulate_stream(soil, wheel, load_n=load_schedule(260, 60.0), slip=slip_schedule(260), seed=8)
+    online = SegmentedEstimator(wheel, window=100, solve_every=1)
+    for s in samples:
+        online.push(s)
+    on = online.close()
+    off = estimate_stream(samples, wheel, window=100).estimate
+    assert len(online.segments) == 1
+    sigma = np.sqrt(np.diag(on.est_covariance))
+    diff = np.abs(np.asarray(off.est_values) - np.asarray(on.est_values)) / sigma
+    assert diff.max() < 0.1, dict(zip(on.names, diff))
+    # without the solve at the first full window the arrival cost is linearised near the prior
+    late = SegmentedEstimator(wheel, window=100, solve_every=100)
+    for s in samples:
+        late.push(s)
+    far = np.abs(np.asarray(late.close().est_values) - np.asarray(on.est_values)) / sigma
+    assert far.max() > 3 * diff.max()
+
+
+def test_history_and_segments_of_a_crossing_log(tmp_path):
+    import dataclasses
+
+    wheel = load_wheel("probe_wheel")
+    log, t0 = [], 0.0
+    for i, name in enumerate(("hit_lss1_ding2015", "dlr_mars_simulant")):
+        samples, _ = simulate_stream(load_soil(name), wheel, load_n=load_schedule(250, 60.0),
+                                     slip=slip_schedule(250), seed=i)
+        log += [dataclasses.replace(s, time_s=t0 + s.time_s) for s in samples]
+        t0 = log[-1].time_s + 0.1
+    result = estimate_stream(log, wheel, solve_every=20)
+    assert len(result.segments) == 2 and result.estimate is result.segments[-1].estimate
+    assert len(result.history_segments) == len(result.history) == len(result.times_s)
+    seam = result.segments[1].start_time_s
+    assert set(result.history_segments[result.times_s < seam]) == {0}
+    assert set(result.history_segments[result.times_s >= seam]) == {1}
+    plot_convergence(result, tmp_path / "c.png")
+    assert (tmp_path / "c.png").stat().st_size > 10_000
