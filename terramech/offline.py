@@ -8,9 +8,10 @@ convergence can be plotted (:func:`plot_convergence`, the seams marked).
 
 Offline speed: by default the estimator solves once per ``window`` accepted samples (it also
 solves before a never-solved sample would leave the window, so every sample is fitted once
-and folded into the arrival cost at a solved point), and once when the window first fills, so
-the arrival cost is linearised at a full-window estimate as when solving at every sample
-(:class:`~terramech.segments.SegmentedEstimator` ``solve_when_full``).
+and folded into the arrival cost at a solved point), plus the few solves of
+:class:`~terramech.segments.SegmentedEstimator` ``offline_schedule`` (the first full window,
+the change detector's trust threshold, a run of load misses), so that it gives what solving
+at every sample gives.
 :func:`terramech.bench.offline_speed` measures the speed and the difference from the online path.
 """
 from __future__ import annotations
@@ -124,7 +125,7 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
     """
     chain = SegmentedEstimator(wheel, prior, noise=noise, window=window,
                                solve_every=window if solve_every is None else solve_every, jit=jit,
-                               detect_changes=detect_changes, solve_when_full=True)
+                               detect_changes=detect_changes, offline_schedule=True)
     history, times, segs = [], [], []
     n = 0
     for sample in samples:

@@ -64,6 +64,11 @@ class SoilChangeDetector:
         self._soil_of = (None, None)
         self.reference = None  #: the estimate the current run of misses is tested against
 
+    @property
+    def run_length(self) -> int:
+        """Consecutive frames of the current run of misses (0: none)."""
+        return self._count
+
     def update(self, estimate, record) -> bool:
         """True when this record completes a run of frames the estimate's soil does not explain.
 
@@ -235,7 +240,7 @@ class _OpenSegment:
         self.start_time_s = self.end_time_s = NAN
         self.x_min_m, self.x_max_m = math.inf, -math.inf
         self.samples = 0
-        self.filled = False  # the window has been full once (SegmentedEstimator.solve_when_full)
+        self.filled = False  # the window has been full once (SegmentedEstimator.offline_schedule)
 
     def add(self, time_s: float, x_m: float) -> None:
         if self.samples == 0:
@@ -279,15 +284,27 @@ class SegmentedEstimator:
         Run the soil-change detector (False: one segment, the whole stream).
     detector_options : dict, optional
         Keyword arguments of :class:`SoilChangeDetector`.
-    solve_when_full : bool
-        Also solve when a segment's window first fills. The estimator's arrival cost
-        linearises every retired sample at the estimate of its first retirement (first-estimate
-        Jacobians), so that estimate must come from a full window: with ``solve_every =
-        window`` the last solve before the first retirement is otherwise the one on the first
-        sample, near the prior, and the final estimate moved by up to 2 posterior sigmas
-        (shibly2005 dry sand, 400 samples). With it, solving every 100 samples matches solving
-        at every sample to 0.004 sigma. Off by default so the closed loop (``solve_every`` 5)
-        stays as it was; :func:`terramech.offline.estimate_stream` turns it on.
+    offline_schedule : bool
+        Extra solves for a sparse ``solve_every`` (the offline ``solve_every = window``), so that
+        it gives what solving at every sample gives:
+
+        * when a segment's window first fills: the estimator's arrival cost linearises every
+          retired sample at the estimate of its first retirement (first-estimate Jacobians),
+          so that estimate must come from a full window; otherwise the last solve before the
+          first retirement is the one on the first sample, near the prior, and the final
+          estimate moved by up to 2 posterior sigmas (shibly2005 dry sand, 400 samples; with
+          the solve, 0.004 sigma from solving at every sample);
+        * every ``min_samples // 3`` accepted samples until the segment's estimate has used the
+          change detector's ``min_samples``: the detector trusts an estimate from then on, as
+          online, instead of from the first full window (a soil shorter than a window would
+          otherwise go unnoticed);
+        * at the second frame of a run of load misses: the rest of the run is tested against,
+          and a closed segment keeps, an estimate on the segment's samples so far (one frame
+          of the new soil included, which the robust loss bounds) instead of one up to a
+          window old.
+
+        Off by default so the closed loop (``solve_every`` 5) stays as it was;
+        :func:`terramech.offline.estimate_stream` turns it on.
 
     Notes
     -----
@@ -299,14 +316,16 @@ class SegmentedEstimator:
 
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, noise: MeasurementNoise | None = None,
                  window: int = 100, solve_every: int = 5, jit: bool = False, detect_changes: bool = True,
-                 detector_options: dict | None = None, solve_when_full: bool = False):
+                 detector_options: dict | None = None, offline_schedule: bool = False):
         self.wheel = wheel
         self.prior = prior if prior is not None else SoilPrior.generic("sand")
         self.noise, self.window, self.solve_every, self.jit = noise, window, solve_every, jit
-        self.solve_when_full = bool(solve_when_full)
+        self.offline_schedule = bool(offline_schedule)
         self.stream = FilteredStream(keep=False)
         self.rut_gate = OwnRutGate(float(wheel.radius_m))
         self.change = SoilChangeDetector(wheel, **(detector_options or {})) if detect_changes else None
+        # the offline schedule's cadence until the detector trusts a segment's estimate
+        self._early_every = max(1, self.change.min_samples // 3) if self.change is not None else 1
         self._closed: list[Segment] = []
         self._open = _OpenSegment(0, self._new_estimator())
         self._last: SoilEstimate | None = None
@@ -342,25 +361,48 @@ class SegmentedEstimator:
         # not the soil under the present load: the filter tracks it, the estimator skips it
         own_rut = self.rut_gate.push(record)
         new = False
-        if self.change is not None and not own_rut and self.change.update(self._last, record):
-            # the load the estimate predicts at the measured geometry has stopped matching the
-            # load cell: the soil changed under the probe; estimate it afresh
-            self._closed.append(self._open.freeze(self.change.reference))
-            self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
-            self._last = None
-            new = True
+        before = self._last
+        if self.change is not None and not own_rut:
+            if self.change.update(self._last, record):
+                # the load the estimate predicts at the measured geometry has stopped matching
+                # the load cell: the soil changed under the probe; estimate it afresh
+                self._closed.append(self._open.freeze(self.change.reference))
+                self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
+                self._last = before = None
+                new = True
+            elif self.offline_schedule and self.change.run_length == 2:
+                # two misses in a row (one is an outlier's doing): test the rest of the run
+                # against, and close a segment on, the segment's samples so far, not a solve
+                # up to a window old
+                fresh = self._solve_pending()
+                if fresh is not None:
+                    self.change.reference = fresh
         estimator = self._open.estimator
         est = estimator.push(replace(sample, status="own_rut") if own_rut else sample)
-        if self.solve_when_full and not self._open.filled and estimator.samples_in_window >= self.window:
-            self._open.filled = True
-            if estimator.pending_samples:
-                est = estimator.estimate()
-        self._open.add(record.time_s, record.x_m)
-        solved = est is not self._last and bool(est.samples_used)
-        if solved:
+        if est.samples_used and est is not self._last:
             self._last = est
+        if self.offline_schedule:
+            if estimator.samples_in_window >= self.window and not self._open.filled:
+                self._open.filled = True
+                self._solve_pending()
+            elif (self.change is not None and estimator.pending_samples >= self._early_every
+                  and (self._last is None or self._last.samples_used < self.change.min_samples)):
+                self._solve_pending()
+        self._open.add(record.time_s, record.x_m)
+        solved = self._last is not before
         return SegmentStep(record=record, own_rut=own_rut, segment=self._open.index, new_segment=new,
                            estimate=self._last, solved=solved)
+
+    def _solve_pending(self) -> SoilEstimate | None:
+        """Solve the current segment's window if it holds unused samples; the new estimate or None."""
+        estimator = self._open.estimator
+        if not estimator.pending_samples:
+            return None
+        est = estimator.estimate()
+        if not est.samples_used:
+            return None
+        self._last = est
+        return est
 
     def close(self, *, solve_pending: bool = True) -> SoilEstimate | None:
         """The current segment's final estimate.

@@ -147,5 +147,9 @@ def test_history_and_segments_of_a_crossing_log(tmp_path):
     seam = result.segments[1].start_time_s
     assert set(result.history_segments[result.times_s < seam]) == {0}
     assert set(result.history_segments[result.times_s >= seam]) == {1}
+    # the closed segment keeps an estimate from the run of misses, not one a window old
+    last_of_first = result.times_s[result.history_segments == 0].max()
+    assert seam - 1.0 <= last_of_first < seam
+    assert result.segments[0].estimate.samples_used >= 90
     plot_convergence(result, tmp_path / "c.png")
     assert (tmp_path / "c.png").stat().st_size > 10_000

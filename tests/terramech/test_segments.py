@@ -125,3 +125,15 @@ def test_detector_needs_a_trusted_estimate():
         step = seg.push(s)
         assert not det.update(None, step.record)
     assert len(seg.segments) == 1  # 20 samples of the first soil never reach min_samples
+
+
+def test_offline_schedule_finds_a_change_inside_the_first_window():
+    # a first soil of 70 samples, shorter than the 100-sample window: solving only once per window,
+    # the detector would have no trusted estimate before the seam
+    samples, _, seam_s = two_soil_stream(n_each=70)
+    wheel = load_wheel("probe_wheel")
+    samples += two_soil_stream(n_each=150)[0][150:]  # more of the second soil, times continued below
+    samples = [dataclasses.replace(s, time_s=0.1 * k, x_m=0.02 * k) for k, s in enumerate(samples)]
+    result = estimate_stream(samples, wheel, window=100)
+    assert len(result.segments) == 2
+    assert 7.0 <= result.segments[1].start_time_s <= 8.0
