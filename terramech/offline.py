@@ -27,7 +27,7 @@ from .estimate import PARAMETER_NAMES, UNITS, MeasurementNoise, SoilEstimate, So
 from .params import Wheel
 from .segments import Segment, SegmentedEstimator
 
-__all__ = ["OfflineResult", "estimate_stream", "plot_convergence", "format_estimate", "jit_available"]
+__all__ = ["OfflineResult", "estimate_stream", "plot_convergence", "format_estimate"]
 
 
 @dataclass
@@ -76,13 +76,6 @@ class OfflineResult:
         return out
 
 
-def jit_available() -> bool:
-    """True when a C compiler for casadi's JIT is on the PATH (``gcc`` or ``cc``)."""
-    import shutil
-
-    return shutil.which("gcc") is not None or shutil.which("cc") is not None
-
-
 def with_segment_counts(estimate: SoilEstimate, segment: Segment) -> SoilEstimate:
     """The estimate with ``rejected`` set to its segment estimator's own counts: the estimate
     of the last solve counts only the rejects before that solve."""
@@ -110,7 +103,8 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
     noise : MeasurementNoise, optional
         The estimator's residual weighting.
     jit : bool
-        Compile the estimator's model functions to C (needs a C compiler, :func:`jit_available`).
+        Compile the estimator's model functions to C (:class:`~terramech.estimate.WindowEstimator`;
+        measured no faster here: per-call overhead, not evaluation, dominates the offline path).
     detect_changes : bool
         Split the stream at detected soil changes (False: one estimator for the whole log).
     progress : callable, optional

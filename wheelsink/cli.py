@@ -245,7 +245,7 @@ def _estimate(args) -> int:
 
     from terramech import SoilConfigError, TerramechError, load_wheel
     from terramech.offline import estimate_stream, format_estimate, plot_convergence
-    from terramech.probe_log import ProbeLogError, read_probe_log
+    from terramech.probe_log import read_probe_log
 
     if args.window < 1 or (args.solve_every is not None and args.solve_every < 1):
         return _err("--window and --solve-every: expected positive integers")
