@@ -153,3 +153,19 @@ def test_history_and_segments_of_a_crossing_log(tmp_path):
     assert result.segments[0].estimate.samples_used >= 90
     plot_convergence(result, tmp_path / "c.png")
     assert (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_offline_speed_bench_runs_and_extrapolates():
+    import os
+
+    from terramech.bench import offline_speed
+
+    cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    try:
+        r = offline_speed(n_compare=150, n_timed=150, target_rows=1500, reference_solve_every=5)
+    finally:
+        if cpus is not None:
+            os.sched_setaffinity(0, cpus)  # the bench pins the process; give the suite its CPUs back
+    assert r["extrapolated"] and r["timed_rows"] == 150
+    assert r["target_cpu_s"] == pytest.approx(10 * 150 / r["rows_per_s_cpu"])
+    assert r["max_sigma_diff"] < 0.1 and set(r["sigma_diff"]) >= {"k_eq", "n", "c", "phi"}
