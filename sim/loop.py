@@ -57,7 +57,7 @@ def _true_parameters(soil, width_m: float) -> dict:
 
     return {"k_eq": float(pressure_modulus(soil, width_m, sinkage_exponent(soil, 0.0))), "n": float(soil.n0),
             "c": float(soil.c), "phi": float(soil.phi_rad), "K": float(soil.K), "c1": float(soil.c1),
-            "c2": float(soil.c2)}
+            "c2": float(soil.c2), "n1": float(soil.n1)}
 
 
 def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rover", window: int = 100,
@@ -276,7 +276,7 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
             info["estimate_reasons"] = list(a.reasons)
             params = {}
             true = truth_by_patch[p.soil_name]
-            for name in ("k_eq", "n", "c", "phi", "K", "c1", "c2"):
+            for name in (n for n in est.names if n in true):  # n1 where the estimator has it
                 f = math.degrees(1.0) if name == "phi" else 1.0
                 lo, hi = est.interval(name)
                 entry = {"truth": _round(true[name] * f), "estimate": _round(est.value(name) * f),
