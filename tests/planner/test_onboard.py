@@ -45,6 +45,10 @@ class _Detector:
         return self.measurements[frame]
 
 
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
+
 def test_importable_without_pybullet_opencv_or_wheelsink():
     code = ("import sys; from planner import OnboardChain, LimbSample; from terramech import load_wheel; "
             "c = OnboardChain(load_wheel('probe_wheel')); "
@@ -66,7 +70,8 @@ def test_chain_equals_the_stages_run_one_by_one(stream):
     for k, (s, e) in enumerate(zip(samples, expected)):
         step = chain.step(_split(s)[1], frame=k)
         assert step.measurement is measurements[k]
-        assert step.sample == s  # the join rebuilds the sample field for field
+        # the join rebuilds the sample field for field (NaN where both have NaN: not unequal)
+        assert all(_same(getattr(step.sample, f), getattr(s, f)) for f in ProbeSample.__dataclass_fields__)
         direct = joined.step(s)  # a joined log row goes in as it is
         for got in (step, direct):
             assert got.own_rut == e.own_rut and got.segment == e.segment and got.solved == e.solved
