@@ -173,8 +173,11 @@ def run_assess(args) -> int:
         carried = "one probe width: k_eq carried by the width-exponent prior"
         if args.second:
             second, prior2 = belief_from_json(args.second, segment)
+            # a class prior centres ln k_eq on its width (k_eq = kc / b + kphi): the probes' own
+            # k_eq are separate states of the fusion, so "one prior" means one on the rest
             shared = prior if (prior is not None and prior2 is not None
-                               and np.allclose(prior.mean, prior2.mean) and np.allclose(prior.std, prior2.std)) else None
+                               and np.allclose(prior.mean[1:], prior2.mean[1:])
+                               and np.allclose(prior.std, prior2.std)) else None
             belief = belief_at_width(belief, second, rover.wheel_width_m, law=args.law, shared_prior=shared)
             carried = (f"two probe widths ({args.law} law" + (", common prior counted once" if shared else "") + ")")
         a = PassabilityModel(rover).assess(belief, math.radians(slope_deg))

@@ -12,7 +12,9 @@ Streams and estimation (load on first access, so ``import terramech`` stays ligh
     from terramech import UKFSoilEstimator                         # the recursive alternative
     from terramech import read_probe_log, estimate_stream          # recorded runs, offline
     from terramech import SegmentedEstimator, SoilChangeDetector   # estimates per soil segment
+    from terramech import class_prior, select_prior, PRIOR_CLASSES # class priors, chosen by evidence
 
+``terramech.validation`` (the published single-wheel soil-bin tests, fitted and predicted),
 ``terramech.symbolic`` (casadi expressions from the same equations) and ``terramech.bench``
 (speed against a scipy reference) are submodules loaded the same way.
 """
@@ -61,7 +63,7 @@ __all__ = [
 ]
 
 _LAZY_SUBMODULES = ("symbolic", "bench", "reference", "stream", "filter", "estimate", "ukf", "probe_log",
-                    "offline", "segments")
+                    "offline", "segments", "priors", "validation")
 #: public name -> submodule that defines it (filterpy, scipy.stats and casadi load only on use)
 _LAZY_NAMES = {
     "ProbeSample": "stream", "OwnRutGate": "stream", "StreamNoise": "stream", "StreamTruth": "stream", "simulate_stream": "stream",
@@ -74,6 +76,7 @@ _LAZY_NAMES = {
     "estimate_stream": "offline",
     "SegmentedEstimator": "segments", "SoilChangeDetector": "segments", "Segment": "segments",
     "SegmentStep": "segments",
+    "PRIOR_CLASSES": "priors", "class_prior": "priors", "select_prior": "priors", "soil_class": "priors",
 }
 
 

@@ -53,8 +53,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
     e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
     e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
-    e.add_argument("--prior", default="sand",
-                   help="prior: 'sand' or 'clay' (generic), or a soil library name / YAML to centre it on")
+    e.add_argument("--prior", default="default",
+                   help="prior: a class prior (sand, loam, clay, simulant, or default: the broad one that "
+                        "covers every library soil; configs/priors), auto (the class with the highest "
+                        "evidence on the log's start), or a soil library name / YAML to centre it on")
     e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
     e.add_argument("--solve-every", type=int, metavar="N",
                    help="solve every N accepted samples (default: the window; 1 solves at every sample, "
@@ -102,11 +104,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--rover", default="probe_rover", help="rover config the verdicts are for (configs/rovers)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    w = sub.add_parser("sweep", help="a study: many closed-loop runs over soils, loads, slips, camera noise",
-                       description="Run a study (configs/studies/*.yaml: base scenario, axes, metrics, seed): "
-                                   "each run is a closed loop in its own PyBullet DIRECT client, on a local "
-                                   "process pool (default) or a Dask cluster. Rows are appended run by run to "
-                                   "OUT/results.csv (a rerun skips finished runs); OUT/report.html has the plots.")
+    w = sub.add_parser("sweep", help="a study: many closed-loop runs or generated streams, with a calibration report",
+                       description="Run a study (configs/studies/*.yaml: kind, base scenario or stream, axes, "
+                                   "metrics, seed). kind: closed_loop (default) runs each closed loop in its own "
+                                   "PyBullet DIRECT client; kind: streams generates probe streams from library "
+                                   "soils and estimates them offline. Runs go to a local process pool (default) "
+                                   "or a Dask cluster. Rows are appended run by run to OUT/results.csv (a rerun "
+                                   "skips finished runs); OUT/report.html has the calibration report (coverage, "
+                                   "P(go) reliability) and the plots.")
     w.add_argument("study", nargs="?", metavar="STUDY.yaml", help="study (default: configs/studies/default.yaml)")
     w.add_argument("--out", metavar="DIR", help="output folder (default: out/studies/<study name>)")
     where = w.add_mutually_exclusive_group()
@@ -197,15 +202,28 @@ def _noise_from_args(args):
     return MeasurementNoise(fuse_sinkage=False, **values)
 
 
-def _prior_from_arg(name: str, wheel):
-    """The estimator's prior from ``--prior``: 'sand' / 'clay' (generic), else a soil library name
-    or YAML the prior is centred on (raises SoilConfigError / TerramechError naming it)."""
+def _prior_from_arg(name: str, wheel, samples=(), noise=None):
+    """The estimator's prior from ``--prior``: a class prior (terramech.priors: sand, loam, clay,
+    simulant, default), ``auto`` (the class with the highest evidence on the log's first
+    ``AUTO_PRIOR_SAMPLES`` samples, its table printed), else a soil library name or YAML the prior
+    is centred on (raises SoilConfigError / TerramechError naming it)."""
     from terramech import load_soil
     from terramech.estimate import SoilPrior
+    from terramech.priors import PRIOR_CLASSES, class_prior, select_prior
 
-    if name in ("sand", "clay"):
-        return SoilPrior.generic(name)
+    if name in PRIOR_CLASSES:
+        return class_prior(name, float(wheel.width_m))
+    if name == "auto":
+        prior, table = select_prior(list(samples)[:AUTO_PRIOR_SAMPLES], wheel, noise=noise)
+        scores = ", ".join(f"{row.prior_class} {row.log_evidence:.1f}" for row in table)
+        print(f"--prior auto: {prior.name} (log evidence: {scores}"
+              f"{'; residual-cost proxy, no evidence' if any(r.fallback for r in table) else ''})")
+        return prior
     return SoilPrior.from_soil(load_soil(name), wheel.width_m)
+
+
+#: samples ``--prior auto`` compares the class priors on (the start of the log, its first soil)
+AUTO_PRIOR_SAMPLES = 300
 
 
 def _prepare_out(out, inputs):
@@ -253,7 +271,7 @@ def _estimate(args) -> int:
         noise = _noise_from_args(args)
         samples = read_probe_log(args.log, args.forces, rate_hz=args.rate_hz)
         wheel = load_wheel(args.wheel)
-        prior = _prior_from_arg(args.prior, wheel)
+        prior = _prior_from_arg(args.prior, wheel, samples, noise)
     except (ValueError, SoilConfigError, TerramechError) as exc:  # ProbeLogError is a ValueError
         return _err(str(exc))
     if not samples:

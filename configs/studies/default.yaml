@@ -5,6 +5,7 @@
 # limb's setpoint sets it; drive.normal_load_n is only the load the run starts settled at.)
 #
 # Keys (everything is validated before any run; errors name this file and the key or axis):
+#   kind       closed_loop (default; this file) or streams (configs/studies/streams.yaml)
 #   name       results go to out/studies/<name>/ unless --out says otherwise
 #   seed       study seed: each run's scenario seed is SeedSequence(seed).spawn'ed per run index
 #              (unless `seed` is itself an axis); random axes draw from it too
