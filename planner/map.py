@@ -52,6 +52,7 @@ from .passability import (
     WidthTransfer,
     verdict_codes,
     _P_FLOOR,
+    _pad_n1,
 )
 from .rover import RoverConfig
 
@@ -62,8 +63,8 @@ _DIM = len(PARAMETER_NAMES)
 DEFAULT_SLOPE_BINS_RAD = np.radians(np.arange(0.0, 30.0 + 1e-9, 2.5))
 _FORMAT = "planner.passability_map/1"
 _OMEGAS = np.linspace(0.0, 1.0, 21)
-#: Chi-square 99.9 % quantile, 7 dof: beyond it two beliefs of one cell are inconsistent.
-_GATE_CHI2 = 24.32
+#: Chi-square 99.9 % quantile, 8 dof: beyond it two beliefs of one cell are inconsistent.
+_GATE_CHI2 = 26.12
 
 
 @dataclass(frozen=True)
@@ -71,13 +72,14 @@ class FusionConfig:
     """How a probe estimate spreads to the cells around it (see the module docstring).
 
     ``spatial_std``: 1-sigma of the soil's spatial variability in estimation coordinates (ln k_eq,
-    n, c Pa, phi rad, ln K, c1, c2), an assumption: half the estimator's default prior spread
-    (terramech.estimate.DEFAULT_PRIOR_STD) at full decorrelation.
+    n, c Pa, phi rad, ln K, c1, c2, n1), an assumption: half the estimator's default prior spread
+    (terramech.estimate.DEFAULT_PRIOR_STD) at full decorrelation. Seven entries (a map saved
+    before n1 was estimated) get n1's 0.15 appended.
     """
 
     influence_radius_m: float = 1.0
     correlation_length_m: float = 5.0
-    spatial_std: tuple = (0.6, 0.07, 200.0, math.radians(1.5), 0.25, 0.1, 0.1)
+    spatial_std: tuple = (0.6, 0.07, 200.0, math.radians(1.5), 0.25, 0.1, 0.1, 0.15)
 
     def __post_init__(self) -> None:
         for key in ("influence_radius_m", "correlation_length_m"):
@@ -85,12 +87,14 @@ class FusionConfig:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise PlannerError(f"FusionConfig.{key} = {v!r} must be positive and finite")
         std = np.asarray(self.spatial_std, dtype=float)
+        if std.shape == (_DIM - 1,):
+            std = np.append(std, 0.15)
         if std.shape != (_DIM,) or not np.all(np.isfinite(std) & (std >= 0)):
             raise PlannerError(f"FusionConfig.spatial_std must be {_DIM} non-negative numbers, got {self.spatial_std!r}")
         object.__setattr__(self, "spatial_std", tuple(float(v) for v in std))
 
     def inflation(self, distance_m: np.ndarray) -> np.ndarray:
-        """Diagonal covariance added at distance d, shape d.shape + (7,)."""
+        """Diagonal covariance added at distance d, shape d.shape + (8,)."""
         var = np.square(np.asarray(self.spatial_std))
         d = np.asarray(distance_m, dtype=float)[..., None]
         return 2.0 * var * (1.0 - np.exp(-d / self.correlation_length_m))
@@ -190,7 +194,6 @@ class PassabilityMap:
         self._slot = np.full(self.shape, -1, dtype=np.int32)
         self._mean = np.zeros((0, _DIM))
         self._cov = np.zeros((0, _DIM, _DIM))
-        self._n1 = np.zeros(0)
         self._probit = np.full((ny, nx, bins.size), np.nan, dtype=np.float32)
         self._layer_cache: dict[float, np.ndarray] = {}
 
@@ -219,7 +222,7 @@ class PassabilityMap:
         if slot < 0:
             return None
         return SoilBelief(mean=self._mean[slot], cov=self._cov[slot], width_m=self.probe_width_m,
-                          n1=float(self._n1[slot]), source=f"map cell ({ix}, {iy})")
+                          source=f"map cell ({ix}, {iy})")
 
     # ----------------------------------------------------------------- fusion
     def add_estimate(self, estimate, x: float, y: float, *, n1: float | None = None) -> int:
@@ -233,7 +236,7 @@ class PassabilityMap:
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
                 raise PlannerError(f"{name} = {v!r} must be a finite world coordinate in m")
         belief = SoilBelief.from_estimate(estimate)
-        if n1 is not None:
+        if n1 is not None:  # re-centre n1 (SoilBelief: a template's value)
             belief = SoilBelief(mean=belief.mean, cov=belief.cov, width_m=belief.width_m, n1=n1,
                                 identifiable=belief.identifiable, source=belief.source)
         if self.probe_width_m is None:
@@ -269,21 +272,19 @@ class PassabilityMap:
         new_slots = np.arange(n_old, n_old + int(fresh.sum()), dtype=np.int32)
         self._mean = np.concatenate([self._mean, mean_new[fresh]])
         self._cov = np.concatenate([self._cov, cov_new[fresh]])
-        self._n1 = np.concatenate([self._n1, np.full(int(fresh.sum()), belief.n1)])
         self._slot[iy[fresh], ix[fresh]] = new_slots
         upd = slots[old]
         self._mean[upd] = mean_new[old]
         self._cov[upd] = cov_new[old]
-        self._n1[upd] = belief.n1
         self._refresh(self._slot[iy, ix], iy, ix)
         return int(iy.size)
 
     def _refresh(self, slots: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> None:
         """Recompute the probit table of the given cells (unique beliefs computed once)."""
-        key = np.concatenate([self._mean[slots], self._cov[slots].reshape(slots.size, -1), self._n1[slots, None]], axis=1)
+        key = np.concatenate([self._mean[slots], self._cov[slots].reshape(slots.size, -1)], axis=1)
         uniq, inverse = np.unique(key, axis=0, return_inverse=True)
-        beliefs = [SoilBelief(mean=row[:_DIM], cov=row[_DIM:_DIM + _DIM * _DIM].reshape(_DIM, _DIM),
-                              width_m=self.probe_width_m, n1=row[-1]) for row in uniq]
+        beliefs = [SoilBelief(mean=row[:_DIM], cov=row[_DIM:].reshape(_DIM, _DIM), width_m=self.probe_width_m)
+                   for row in uniq]
         p = self.model.p_go_table(beliefs, self.slope_bins_rad)
         z = ndtri(np.clip(p, _P_FLOOR, 1.0 - _P_FLOOR)).astype(np.float32)
         self._probit[iy, ix, :] = z[inverse.ravel()]
@@ -456,7 +457,7 @@ class PassabilityMap:
             raise PlannerError(f"path = {str(path)!r} must end in .yaml (the metadata; the arrays go to .npz)")
         data_path = path.with_suffix(".npz")
         np.savez_compressed(data_path, probit=self._probit, slot=self._slot, mean=self._mean, cov=self._cov,
-                            n1=self._n1, slope_bins_rad=self.slope_bins_rad)
+                            slope_bins_rad=self.slope_bins_rad)
         meta = self.metadata()
         meta["data"] = data_path.name
         path.write_text(yaml.safe_dump(meta, sort_keys=False))
@@ -491,7 +492,12 @@ class PassabilityMap:
                                        f"the metadata shape {out.shape}")
                 out._probit = probit.astype(np.float32)
                 out._slot = slot.astype(np.int32)
-                out._mean, out._cov, out._n1 = data["mean"], data["cov"], data["n1"]
+                out._mean, out._cov = data["mean"], data["cov"]
+                if out._mean.ndim == 2 and out._mean.shape[1] == _DIM - 1:
+                    # a map saved before n1 was estimated: n1 (its own array) held fixed
+                    pads = [_pad_n1(m, c, float(v)) for m, c, v in zip(out._mean, out._cov, data["n1"])]
+                    out._mean = np.array([p[0] for p in pads]).reshape(-1, _DIM)
+                    out._cov = np.array([p[1] for p in pads]).reshape(-1, _DIM, _DIM)
         except OSError as exc:
             raise PlannerError(f"{path}: cannot read the data file {data_file} ({exc})") from exc
         out.probe_width_m = meta.get("probe_width_m")

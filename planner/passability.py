@@ -86,17 +86,26 @@ __all__ = [
 ]
 
 #: Order of the estimate's parameters (terramech.estimate.PARAMETER_NAMES).
-PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2")
+PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
 #: Limits whose margins the verdict checks, in margin-vector order.
 LIMITS = ("slip", "sinkage", "torque")
-_DIM = 7
+_DIM = 8
 # The estimator's physical box in estimation coordinates (terramech.estimate._LOWER/_UPPER).
-_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
-_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95])
+_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0, -0.5])
+_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95, 1.5])
+#: 1-sigma given to n1 when a belief comes from a seven-parameter estimate (estimators and
+#: estimate.json files before n1 was estimated held n1 fixed, at 0 or a template's value): n1 is
+#: then taken as known, as those estimates assumed.
+LEGACY_N1_STD = 1e-3
 _C1_PLUS_C2_MAX = 0.99
 _N_DRAWS = 4096
 _P_FLOOR = 0.5 / _N_DRAWS  # probit clip: P in [P_FLOOR, 1 - P_FLOOR]
 _MARGIN_STD_FLOOR = 1e-4
+#: Under ``model_mismatch`` a verdict other than UNKNOWN needs P(go) beyond these (on the
+#: estimator's inflated covariance) and the nominal margin beyond +-MISMATCH_MARGIN (see
+#: :meth:`PassabilityModel.assess`).
+MISMATCH_P = 0.001
+MISMATCH_MARGIN = 0.25
 
 
 class Verdict(IntEnum):
@@ -177,49 +186,71 @@ class SoilBelief:
 
     Attributes
     ----------
-    mean : ndarray, shape (7,)
-        (ln k_eq, n, c Pa, phi rad, ln K, c1, c2), k_eq at ``width_m``.
-    cov : ndarray, shape (7, 7)
+    mean : ndarray, shape (8,)
+        (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1), k_eq at ``width_m``, n = n0 + n1 s.
+    cov : ndarray, shape (8, 8)
         Covariance of ``mean`` (positive definite).
     width_m : float
         Probe wheel width the k_eq refers to, m.
-    n1 : float
-        Slip-sinkage exponent n = n0 + n1 s (not estimated; 0 unless a template gives it).
+    n1 : float or None
+        The slip-sinkage coefficient. After construction always ``mean[7]``. As an argument: with
+        a seven-entry ``mean`` and ``cov`` (a belief from an estimator that held n1 fixed) it is
+        that fixed value (default 0), appended with 1-sigma :data:`LEGACY_N1_STD`; with an
+        eight-entry ``mean`` it re-centres ``mean[7]`` (a template's n1), the covariance unchanged.
     identifiable : tuple of bool or None
-        The estimator's identifiability mask, kept for the setpoint and the reasons.
+        The estimator's identifiability mask, kept for the setpoint and the reasons (seven
+        entries are padded with n1 not identified).
     source : str
+    model_mismatch : bool
+        The estimator found the window's residuals inconsistent with its noise model
+        (:attr:`terramech.estimate.SoilEstimate.model_mismatch`; its covariance is then the
+        inflated one). :meth:`PassabilityModel.assess` answers UNKNOWN unless the margin is large.
     """
 
     mean: np.ndarray
     cov: np.ndarray
     width_m: float
-    n1: float = 0.0
+    n1: float | None = None
     identifiable: tuple | None = None
     source: str = ""
+    model_mismatch: bool = False
 
     def __post_init__(self) -> None:
         mean = np.array(self.mean, dtype=float).reshape(-1)
-        if mean.shape != (_DIM,):
+        if mean.shape not in ((_DIM,), (_DIM - 1,)):
             raise PlannerError(f"SoilBelief.mean must have {_DIM} entries ({', '.join(PARAMETER_NAMES)}), "
                                f"got {mean.shape}")
         if not np.all(np.isfinite(mean)):
             raise PlannerError(f"SoilBelief.mean = {mean.tolist()} has NaN or infinite entries")
-        cov = _check_covariance("SoilBelief.cov", self.cov, _DIM)
-        w = _wheel_width("SoilBelief.width_m", self.width_m, "a probe width")
-        if not math.isfinite(float(self.n1)):
+        if self.n1 is not None and (isinstance(self.n1, bool) or not math.isfinite(float(self.n1))):
             raise PlannerError(f"SoilBelief.n1 = {self.n1!r} must be finite")
+        legacy = mean.size == _DIM - 1
+        cov = _check_covariance("SoilBelief.cov", self.cov, mean.size)
+        if legacy:
+            mean, cov = _pad_n1(mean, cov, 0.0 if self.n1 is None else float(self.n1))
+        elif self.n1 is not None:
+            mean[_DIM - 1] = float(self.n1)
+        w = _wheel_width("SoilBelief.width_m", self.width_m, "a probe width")
         for v in (mean, cov):
             v.flags.writeable = False
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "cov", cov)
         object.__setattr__(self, "width_m", float(w))
-        object.__setattr__(self, "n1", float(self.n1))
+        object.__setattr__(self, "n1", float(mean[_DIM - 1]))
+        object.__setattr__(self, "model_mismatch", bool(self.model_mismatch))
         if self.identifiable is not None:
-            object.__setattr__(self, "identifiable", tuple(bool(v) for v in self.identifiable))
+            ident = tuple(bool(v) for v in self.identifiable)
+            object.__setattr__(self, "identifiable", ident + (False,) * (_DIM - len(ident)))
 
     @classmethod
-    def from_estimate(cls, estimate: Any, *, n1: float = 0.0, name: str = "estimate") -> "SoilBelief":
+    def from_estimate(cls, estimate: Any, *, n1: float | None = None, name: str = "estimate") -> "SoilBelief":
         """From a :class:`terramech.estimate.SoilEstimate` (``est_values``, ``est_covariance``, ``width_m``).
+
+        Eight-parameter estimates carry n1 in their Gaussian. Seven-parameter ones (estimates and
+        ``estimate.json`` files from before n1 was estimated) are accepted: n1 is appended at
+        ``n1`` (default 0, what those estimators assumed) with 1-sigma :data:`LEGACY_N1_STD`.
+        ``n1`` given with an eight-parameter estimate re-centres n1 (see :class:`SoilBelief`).
+        ``model_mismatch`` is copied from the estimate when it has one.
 
         Raises
         ------
@@ -234,9 +265,10 @@ class SoilBelief:
                 raise PlannerError(f"{name} has no attribute {key!r}: expected a terramech SoilEstimate "
                                    "or a planner SoilBelief")
         values = np.array(estimate.est_values, dtype=float).reshape(-1)
-        if values.shape != (_DIM,) or not np.all(np.isfinite(values)):
-            raise PlannerError(f"{name}.est_values = {values.tolist()} must be {_DIM} finite numbers")
-        cov = _check_covariance(f"{name}.est_covariance", estimate.est_covariance, _DIM)
+        if values.shape not in ((_DIM,), (_DIM - 1,)) or not np.all(np.isfinite(values)):
+            raise PlannerError(f"{name}.est_values = {values.tolist()} must be {_DIM} finite numbers "
+                               f"({', '.join(PARAMETER_NAMES)}; {_DIM - 1} from an estimate without n1)")
+        cov = _check_covariance(f"{name}.est_covariance", estimate.est_covariance, values.size)
         width = float(estimate.width_m)
         if not (math.isfinite(width) and width > 0.0):
             raise PlannerError(f"{name}.width_m = {estimate.width_m!r} must be the probe width in m (> 0)")
@@ -244,16 +276,36 @@ class SoilBelief:
         status = getattr(estimate, "solver_status", "")
         return cls(mean=values, cov=cov, width_m=width, n1=n1,
                    identifiable=None if ident is None else tuple(np.asarray(ident, bool).tolist()),
-                   source=f"SoilEstimate ({status})" if status else "SoilEstimate")
+                   source=f"SoilEstimate ({status})" if status else "SoilEstimate",
+                   model_mismatch=bool(getattr(estimate, "model_mismatch", False)))
 
     @classmethod
     def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, std, width_m, corr=None, n1=0.0,
                     source="") -> "SoilBelief":
-        """Belief centred on physical values with 1-sigma ``std`` in estimation coordinates."""
-        mean = np.array([math.log(k_eq), n, c, phi_rad, math.log(K), c1, c2], dtype=float)
-        std = np.asarray(std, dtype=float)
-        corr = np.eye(_DIM) if corr is None else np.asarray(corr, dtype=float)
-        return cls(mean=mean, cov=corr * np.outer(std, std), width_m=width_m, n1=n1, source=source)
+        """Belief centred on physical values with 1-sigma ``std`` in estimation coordinates.
+
+        ``std`` (and ``corr``) with seven entries leave n1 out: it is then held at ``n1`` with
+        1-sigma :data:`LEGACY_N1_STD`.
+        """
+        std = np.asarray(std, dtype=float).reshape(-1)
+        if std.size == _DIM - 1:
+            std = np.append(std, LEGACY_N1_STD)
+        mean = np.array([math.log(k_eq), n, c, phi_rad, math.log(K), c1, c2, n1], dtype=float)
+        if corr is None:
+            corr = np.eye(_DIM)
+        else:
+            corr = np.asarray(corr, dtype=float)
+            if corr.shape == (_DIM - 1, _DIM - 1):
+                corr = _pad_n1(np.zeros(_DIM - 1), corr, 0.0, 1.0)[1]
+        return cls(mean=mean, cov=corr * np.outer(std, std), width_m=width_m, source=source)
+
+
+def _pad_n1(mean: np.ndarray, cov: np.ndarray, n1: float, std: float = LEGACY_N1_STD):
+    """A seven-parameter (mean, cov) with n1 appended at ``n1``, uncorrelated, 1-sigma ``std``."""
+    out = np.zeros((_DIM, _DIM))
+    out[:_DIM - 1, :_DIM - 1] = cov
+    out[_DIM - 1, _DIM - 1] = std**2
+    return np.append(mean, n1), out
 
 
 #: Width laws :func:`belief_at_width` can carry k_eq with: basis functions of k_eq(b), given n.
@@ -312,8 +364,8 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     Raises
     ------
     PlannerError
-        Widths too close, beliefs with different ``n1``, shared parameters that disagree, an
-        unknown law, or a law that gives no positive k_eq at ``width_m``.
+        Widths too close, shared parameters (n1 included) that disagree, an unknown law, or a
+        law that gives no positive k_eq at ``width_m``.
     """
     from scipy.stats import chi2
 
@@ -325,15 +377,13 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     if abs(math.log(b.width_m / a.width_m)) < math.log(1.1):
         raise PlannerError(f"first.width_m = {a.width_m:g} m and second.width_m = {b.width_m:g} m must differ "
                            "by at least 10 % to separate the width law")
-    if a.n1 != b.n1:
-        raise PlannerError(f"first.n1 = {a.n1:g} and second.n1 = {b.n1:g} differ: not one soil template")
-    # consistency of the shared parameters (n, c, phi, ln K, c1, c2)
+    # consistency of the shared parameters (n, c, phi, ln K, c1, c2, n1)
     d = a.mean[1:] - b.mean[1:]
     q = float(d @ np.linalg.solve(a.cov[1:, 1:] + b.cov[1:, 1:], d))
     if q > chi2.ppf(consistency_prob, _DIM - 1):
-        raise PlannerError(f"first and second disagree on n, c, phi, K, c1, c2 (chi-square {q:.1f} with "
+        raise PlannerError(f"first and second disagree on n, c, phi, K, c1, c2, n1 (chi-square {q:.1f} with "
                            f"{_DIM - 1} dof, above its {consistency_prob:g} quantile): not one soil")
-    # information fusion on the joint state y (8): a sees (y0, y2..), b sees (y1, y2..)
+    # information fusion on the joint state y (9): a sees (y0, y2..), b sees (y1, y2..)
     H_a = np.zeros((_DIM, _DIM + 1))
     H_b = np.zeros((_DIM, _DIM + 1))
     H_a[0, 0] = H_b[0, 1] = 1.0
@@ -344,14 +394,16 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     if shared_prior is not None:
         m0 = np.asarray(getattr(shared_prior, "mean", None), dtype=float).reshape(-1)
         s0 = np.asarray(getattr(shared_prior, "std", None), dtype=float).reshape(-1)
-        if m0.shape != (_DIM,) or s0.shape != (_DIM,) or not (np.all(np.isfinite(m0)) and np.all(s0 > 0)):
+        if m0.shape == (_DIM - 1,) and s0.shape == (_DIM - 1,):  # a prior without n1: n1 was held fixed
+            m0, s0 = np.append(m0, 0.0), np.append(s0, np.inf)
+        if m0.shape != (_DIM,) or s0.shape != (_DIM,) or not (np.all(~np.isnan(m0)) and np.all(s0 > 0)):
             raise PlannerError(f"shared_prior must have mean and std of {_DIM} finite numbers (std > 0) in "
                                "estimation coordinates, as a terramech SoilPrior")
         I0 = np.diag(1.0 / s0[1:] ** 2)
         J[2:, 2:] -= I0
-        h[2:] -= I0 @ m0[1:]
+        h[2:] -= I0 @ np.where(np.isfinite(m0[1:]), m0[1:], 0.0)
         if np.linalg.eigvalsh(0.5 * (J + J.T))[0] <= 0.0:
-            raise PlannerError("first and second hold less information on n, c, phi, K, c1, c2 than "
+            raise PlannerError("first and second hold less information on n, c, phi, K, c1, c2, n1 than "
                                "shared_prior: they were not estimated from it")
     P = np.linalg.inv(J)
     y = P @ h
@@ -375,8 +427,9 @@ def belief_at_width(first: Any, second: Any, width_m: float, *, law: str = "bekk
     if a.identifiable is not None and b.identifiable is not None:
         ident = (a.identifiable[0] and b.identifiable[0],
                  *(x or z for x, z in zip(a.identifiable[1:], b.identifiable[1:])))
-    return SoilBelief(mean=mean, cov=G @ P @ G.T, width_m=w, n1=a.n1, identifiable=ident,
-                      source=f"{law} width law through {a.width_m * 1e3:.1f} and {b.width_m * 1e3:.1f} mm probes")
+    return SoilBelief(mean=mean, cov=G @ P @ G.T, width_m=w, identifiable=ident,
+                      source=f"{law} width law through {a.width_m * 1e3:.1f} and {b.width_m * 1e3:.1f} mm probes",
+                      model_mismatch=a.model_mismatch or b.model_mismatch)
 
 
 @dataclass(frozen=True, eq=False)
@@ -441,7 +494,7 @@ class Assessment:
     prediction : WheelPrediction
         At the belief's mean (scalars).
     variance_shares : dict
-        Share of the binding margin's variance per uncertain input (the seven parameters and
+        Share of the binding margin's variance per uncertain input (the eight parameters and
         ``width_exponent``), first order; empty for ``method="sampling"``.
     reasons : tuple of str
     method : str
@@ -535,8 +588,9 @@ def _performance(soil, rover: RoverConfig, slope, nodes: int) -> WheelPrediction
     )
 
 
-def _soil_from_coords(x: np.ndarray, n1, ln_ratio: float):
-    """Bekker soils (kc = 0, kphi = k_eq at the rover width) from coordinates x (..., 7 or 8).
+def _soil_from_coords(x: np.ndarray, ln_ratio: float):
+    """Bekker soils (kc = 0, kphi = k_eq at the rover width) from coordinates x (..., 8 or 9:
+    the parameters, n1 last, then the width exponent).
 
     Fields get a trailing axis for the slip grid. Values are clipped to the estimator's box.
     """
@@ -549,8 +603,7 @@ def _soil_from_coords(x: np.ndarray, n1, ln_ratio: float):
     total = c1 + c2
     scale = np.where(total > _C1_PLUS_C2_MAX, _C1_PLUS_C2_MAX / np.maximum(total, 1e-300), 1.0)
     n = t[..., 1]
-    n1 = np.broadcast_to(np.asarray(n1, dtype=float), n.shape)
-    n1 = np.clip(n1, -n + 0.05, 2.95 - n)
+    n1 = np.clip(t[..., 7], -n + 0.05, 2.95 - n)  # n0 + n1 s in (0, 3] over the driving branch
 
     def e(v):
         return np.asarray(v, dtype=float)[..., None]
@@ -676,11 +729,11 @@ class PassabilityModel:
         """Prediction at a belief's mean (k_eq carried to the rover width with the mean exponent)."""
         belief = SoilBelief.from_estimate(belief)
         mean, _, ln_ratio = self._augmented(belief)
-        soil = _soil_from_coords(mean, belief.n1, ln_ratio)
+        soil = _soil_from_coords(mean, ln_ratio)
         return _performance(soil, self.rover, self.check_slope(slope_rad), self.nodes)
 
     # ----------------------------------------------------------------- propagation
-    def _unscented(self, means: np.ndarray, covs: np.ndarray, n1: np.ndarray, ln_ratio: float, slopes: np.ndarray):
+    def _unscented(self, means: np.ndarray, covs: np.ndarray, ln_ratio: float, slopes: np.ndarray):
         """Sigma-point margins. means (U, d), covs (U, d, d), slopes (NB,).
 
         Returns (margin_mean (U, NB, 3), margin_cov (U, NB, 3, 3), g (U, P, NB, 3), offsets (U, P, d), w).
@@ -693,7 +746,7 @@ class PassabilityModel:
         w = np.full(2 * d + 1, 0.5 / (d + self.kappa))
         w[0] = self.kappa / (d + self.kappa)
         points = means[:, None, :] + offsets
-        soil = _soil_from_coords(points[:, :, None, :], n1[:, None, None], ln_ratio)  # fields (U, P, 1, 1)
+        soil = _soil_from_coords(points[:, :, None, :], ln_ratio)  # fields (U, P, 1, 1)
         pred = _performance(soil, self.rover, slopes, self.nodes)  # (U, P, NB)
         g = np.stack([pred.margin_traction, pred.margin_sinkage, pred.margin_torque], axis=-1)
         mu = np.einsum("p,upbm->ubm", w, g)
@@ -708,8 +761,7 @@ class PassabilityModel:
         if len(widths) > 1:
             raise PlannerError(f"beliefs mix probe widths {sorted(widths)}: give one probe width per call")
         aug = [self._augmented(b) for b in beliefs]
-        return (np.stack([a[0] for a in aug]), np.stack([a[1] for a in aug]), aug[0][2],
-                np.array([b.n1 for b in beliefs]))
+        return np.stack([a[0] for a in aug]), np.stack([a[1] for a in aug]), aug[0][2]
 
     def p_go_table(self, beliefs: Sequence[SoilBelief], slopes_rad, *, chunk: int = 16) -> np.ndarray:
         """P(go) of many beliefs (one probe width) at many slopes, shape (len(beliefs), len(slopes))."""
@@ -717,11 +769,11 @@ class PassabilityModel:
         beliefs = [SoilBelief.from_estimate(b) for b in beliefs]
         if self.method == "sampling":
             return np.stack([self._sample_p(b, slopes) for b in beliefs])
-        means, covs, ln_ratio, n1 = self._beliefs(beliefs)
+        means, covs, ln_ratio = self._beliefs(beliefs)
         out = np.empty((len(beliefs), slopes.size))
         for start in range(0, len(beliefs), chunk):
             sl = slice(start, start + chunk)
-            mu, cov, *_ = self._unscented(means[sl], covs[sl], n1[sl], ln_ratio, slopes)
+            mu, cov, *_ = self._unscented(means[sl], covs[sl], ln_ratio, slopes)
             out[sl] = _gaussian_all_positive(mu, cov)
         return out
 
@@ -729,7 +781,7 @@ class PassabilityModel:
         mean, cov, ln_ratio = self._augmented(belief)
         rng = np.random.default_rng(self.seed)
         x = rng.multivariate_normal(mean, cov, size=self.n_samples, method="cholesky")
-        soil = _soil_from_coords(x[:, None, :], belief.n1, ln_ratio)
+        soil = _soil_from_coords(x[:, None, :], ln_ratio)
         pred = _performance(soil, self.rover, slopes, self.nodes)
         return np.mean(pred.go, axis=0)
 
@@ -742,7 +794,11 @@ class PassabilityModel:
     def assess(self, estimate, slope_rad: float = 0.0) -> Assessment:
         """Verdict, P(go), margins and reasons for one estimate at one slope.
 
-        ``estimate``: a :class:`terramech.estimate.SoilEstimate` or a :class:`SoilBelief`.
+        ``estimate``: a :class:`terramech.estimate.SoilEstimate` or a :class:`SoilBelief`. When it
+        carries ``model_mismatch`` the verdict is UNKNOWN (with the reason) unless the margin is
+        large: P(go) on the (inflated) covariance >= 1 - :data:`MISMATCH_P` and every nominal
+        margin >= :data:`MISMATCH_MARGIN` for GO, P(go) <= :data:`MISMATCH_P` and the smallest
+        nominal margin <= -:data:`MISMATCH_MARGIN` (or the capacity exceeded) for NO_GO.
         """
         belief = SoilBelief.from_estimate(estimate)
         slope = self.check_slope(slope_rad)
@@ -757,8 +813,7 @@ class PassabilityModel:
         shares: dict = {}
         if self.method == "unscented":
             mean, cov, ln_ratio = self._augmented(belief)
-            mu, mcov, g, offsets, w = self._unscented(mean[None], cov[None], np.array([belief.n1]), ln_ratio,
-                                                      np.array([slope]))
+            mu, mcov, g, offsets, w = self._unscented(mean[None], cov[None], ln_ratio, np.array([slope]))
             p = float(_gaussian_all_positive(mu, mcov)[0, 0])
             names = ("traction", "sinkage", "torque")
             sd = np.sqrt(np.clip(np.diag(mcov[0, 0]), 0.0, None))
@@ -768,7 +823,24 @@ class PassabilityModel:
         else:
             p = float(self._sample_p(belief, np.array([slope]))[0])
         verdict = Verdict(int(verdict_codes(p, self.thresholds)))
-        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares)
+        held = ()
+        if belief.model_mismatch and verdict != Verdict.UNKNOWN:
+            # The estimator's residuals said its soil model does not fit this soil: the Gaussian
+            # (already inflated by the measured excess) is then a rough guide, not a calibrated
+            # one. Keep a decided verdict only when it would survive a much larger error: P(go)
+            # beyond 0.999 / below 0.001 and the nominal margin beyond 25 % of the limit.
+            worst = -1.0 if binding == "capacity" else min(margins.values())
+            clear = (p >= 1.0 - MISMATCH_P and worst >= MISMATCH_MARGIN) if verdict == Verdict.GO else \
+                (p <= MISMATCH_P and worst <= -MISMATCH_MARGIN)
+            if not clear:
+                held = (f"model mismatch: the estimator's residuals do not fit its soil model; {verdict.name} "
+                        f"held back to UNKNOWN (needs P(go) beyond {1.0 - MISMATCH_P:g} / {MISMATCH_P:g} and a "
+                        f"nominal margin beyond {MISMATCH_MARGIN:.0%}, has {p:.3f} and {worst:+.0%})",)
+                verdict = Verdict.UNKNOWN
+            else:
+                held = (f"model mismatch flagged by the estimator; {verdict.name} kept: margin {worst:+.0%} and "
+                        f"P(go) {p:.3f} are clear of it",)
+        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares) + held
         return Assessment(verdict=verdict, p_go=p, slope_rad=slope, binding=binding, margins=margins,
                           margin_mean=margin_mean, margin_std=margin_std, prediction=nominal,
                           variance_shares=shares, reasons=reasons, method=self.method)

@@ -10,13 +10,21 @@ therefore
 name   meaning                                          estimation coordinate
 =====  ===============================================  ================================
 k_eq   pressure modulus at the probe width, N/m^(n+2)    ln k_eq
-n      sinkage exponent (n1 of slip-sinkage fixed at 0)  n
+n      sinkage exponent at zero slip (n0)                n
 c      cohesion, Pa                                      c
 phi    internal friction angle, rad                      phi
 K      Janosi-Hanamoto shear modulus, m                  ln K
 c1     Wong-Reece theta_m coefficient                    c1
 c2     Wong-Reece theta_m slip coefficient               c2
+n1     slip-sinkage coefficient, n = n0 + n1 s           n1
 =====  ===============================================  ================================
+
+n1 (slip-sinkage, Lyasko 2010 / Ding et al. 2011; Zhou et al. 2023 for the Mars simulant of
+``configs/soils``) is appended last, so the indices of the first seven stay. It shows only through
+how the load-sinkage law changes with the slip: with the slip held constant only n0 + n1 s is
+constrained, n1 stays near its prior (std ratio about 1, reported not identified) and the ridge
+along n0 - n1 is a weak direction, so n is reported not identified either instead of being
+given a false precision.
 
 theta2 is measured (camera) and enters as an input with its noise. c and phi act only through the
 shear stress, so they show in DP and T and, apart, only in how the shear changes with the load:
@@ -108,18 +116,19 @@ __all__ = [
 ]
 
 #: Estimated parameters, in the order of every array of a :class:`SoilEstimate`.
-PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2")
+PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
 #: True where the estimation coordinate is the natural log of the value.
-LOG_SCALE = (True, False, False, False, True, False, False)
+LOG_SCALE = (True, False, False, False, True, False, False, False)
 #: SI units of :attr:`SoilEstimate.values`.
-UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-")
+UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-", "-")
 _DIM = len(PARAMETER_NAMES)
 _LOG = np.array(LOG_SCALE)
 
-#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2): soils.md's
-#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2) and broad ones on the moduli
-#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65).
-DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2])
+#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1): soils.md's
+#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2), broad ones on the moduli
+#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65) and n1 0.3 around 0 (the library's
+#: slip-sinkage soils have n1 0 to 0.5: most published sets give none, Zhou et al. 2023 0.5).
+DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2, 0.3])
 
 #: The estimation issue's tolerances on the identifiable parameters: |estimate / truth - 1| <= 5 %
 #: for k_eq, |error| <= 0.05 for n, 1 deg for phi, max(20 %, 150 Pa) for c. Each entry maps
@@ -136,9 +145,10 @@ def within_tolerance(name: str, estimate: float, truth: float) -> bool:
 
 
 # Physical bounds in estimation coordinates (the NLP's box).
-_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
-_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95])
+_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0, -0.5])
+_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95, 1.5])
 _C1_PLUS_C2_MAX = 0.99  # theta_m = (c1 + c2 s) theta1 stays inside the contact (Soil needs <= 1)
+_N_MIN = 0.05  # smallest sinkage exponent n0 + n1 s the model is evaluated at (Soil needs > 0)
 
 #: Reasons a sample is not used, as counted in :attr:`SoilEstimate.rejected`.
 REJECT_REASONS = {
@@ -178,9 +188,9 @@ class SoilPrior:
 
     Attributes
     ----------
-    mean : ndarray, shape (7,)
-        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2).
-    std : ndarray, shape (7,)
+    mean : ndarray, shape (8,)
+        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+    std : ndarray, shape (8,)
         1-sigma in the same coordinates (default :data:`DEFAULT_PRIOR_STD`).
     name : str
         Where the centre comes from.
@@ -206,9 +216,9 @@ class SoilPrior:
         object.__setattr__(self, "std", std)
 
     @classmethod
-    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, std=None, name: str = "") -> "SoilPrior":
-        """Prior centred on physical values (SI: N/m^(n+2), -, Pa, rad, m, -, -)."""
-        values = np.array([k_eq, n, c, phi_rad, K, c1, c2], dtype=float)
+    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, n1=0.0, std=None, name: str = "") -> "SoilPrior":
+        """Prior centred on physical values (SI: N/m^(n+2), -, Pa, rad, m, -, -, -); ``n`` is n0."""
+        values = np.array([k_eq, n, c, phi_rad, K, c1, c2, n1], dtype=float)
         if not np.all(np.isfinite(values)) or values[0] <= 0.0 or values[4] <= 0.0:
             raise TerramechError(f"prior values {values.tolist()} must be finite with k_eq > 0 and K > 0")
         return cls(mean=_to_estimation(values), std=DEFAULT_PRIOR_STD if std is None else std, name=name)
@@ -220,7 +230,7 @@ class SoilPrior:
             raise TypeError(f"soil must be a terramech.Soil, got {type(soil).__name__}")
         k_eq = float(pressure_modulus(soil, float(width_m), sinkage_exponent(soil, 0.0)))
         return cls.from_values(k_eq=k_eq, n=float(soil.n0), c=float(soil.c), phi_rad=float(soil.phi_rad),
-                               K=float(soil.K), c1=float(soil.c1), c2=float(soil.c2), std=std,
+                               K=float(soil.K), c1=float(soil.c1), c2=float(soil.c2), n1=float(soil.n1), std=std,
                                name=soil.name if name is None else name)
 
     @classmethod
@@ -231,6 +241,7 @@ class SoilPrior:
         c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads.
         ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 1.5 kPa), phi 15 deg (sigma 5 deg), K 10 mm,
         c1 0.3, c2 0.3: clays scatter more than soils.md's sand-based spreads.
+        Both centre n1 on 0 (no slip-sinkage) with sigma 0.3.
         """
         if category == "sand":
             return cls.from_values(k_eq=2e6, n=0.9, c=800.0, phi_rad=math.radians(31.0), K=0.018, c1=0.3,
@@ -374,6 +385,31 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     return row, ""
 
 
+def _calibrated_slip(rows: np.ndarray) -> np.ndarray:
+    """``rows`` with the measured slip replaced by its regression calibration over the window.
+
+    The slip enters the model as an input, and n1 acts through n = n0 + n1 s: regressed on the
+    *measured* slip, n1 picks up information from the slip noise alone. With the slip held
+    constant (true spread 0) a 0.005 slip noise gave n1 a std ratio of 0.34 and put n0 and n1 six
+    sigma off (Mars simulant, slip 0.3). Regression calibration (Carroll, Ruppert, Stefanski &
+    Crainiceanu 2006, ch. 4; Fuller 1987 for the reliability ratio) replaces each measured slip by
+    its best linear predictor given the window, s~ = mean + kappa (s - mean), with the
+    reliability kappa = max(0, 1 - sigma_s^2 / var(s_meas)), and its variance by the predictor's
+    error variance kappa sigma_s^2. A constant slip gives kappa = 0: every sample sees the same
+    slip, and n1 only as n0 + n1 s (its prior, reported not identified). On the usual schedules
+    (spread 0.13-0.16 against a 0.005 noise) kappa is above 0.998 and nothing changes.
+    """
+    n = rows.shape[0]
+    slip, var_s = rows[:, 1], rows[:, 4]
+    spread = float(np.var(slip, ddof=1)) if n > 1 else 0.0
+    kappa = max(0.0, 1.0 - float(np.mean(var_s)) / spread) if spread > 0.0 else 0.0
+    out = rows.copy()
+    centre = float(np.mean(slip))
+    out[:, 1] = np.clip(centre + kappa * (slip - centre), 0.0, 0.999)
+    out[:, 4] = np.maximum(kappa * var_s, 1e-12)  # error variance of the predictor (kept > 0 for the weights)
+    return out
+
+
 # --------------------------------------------------------------------------- casadi model
 
 class _SymbolicParameters:
@@ -390,7 +426,9 @@ class _SymbolicParameters:
         self.kc = 0.0
         self.kphi = xp.exp(theta[0])  # k_eq = kc / b + kphi with kc = 0: k_eq at the probe width
         self.n0 = theta[1]
-        self.n1 = 0.0
+        # n0 + n1 s >= _N_MIN at this sample's slip: the box allows n0 = 0.1 with n1 = -0.5, and an
+        # IPOPT iterate may go there; a non-positive exponent has no pressure law
+        self.n1 = xp.fmax(theta[7], (_N_MIN - theta[1]) / xp.fmax(slip, 1e-6))
         self.c = theta[2]
         self.phi_rad = theta[3]
         self.K = xp.exp(theta[4])
@@ -445,9 +483,9 @@ def _sample_functions(radius_m: float, width_m: float, nodes: int, jit: bool = F
     Jx = casadi.jacobian(e, x)
     Jl = casadi.jacobian(e, lat)
     root = casadi.sqrt(wt * psi)
-    Mx = root * Jx.T  # 7 x 6
+    Mx = root * Jx.T  # 8 x 6
     Ml = root * Jl  # 6 x 2
-    B = casadi.mtimes(Mx, Ml)  # 7 x 2: cross block of the Gauss-Newton Hessian
+    B = casadi.mtimes(Mx, Ml)  # 8 x 2: cross block of the Gauss-Newton Hessian
     D = casadi.mtimes(Ml.T, Ml) + pin * casadi.DM.eye(2)
     args = [x, centre, scale, lat, d]
     f_cost = casadi.Function("cost", args, [cost])
@@ -479,8 +517,8 @@ def _window_solver(size: int, radius_m: float, width_m: float, nodes: int, optio
                    jit: bool = False) -> dict[str, Any]:
     """The window NLP for ``size`` samples, built once: data, weights and prior are parameters p.
 
-    Variables: [x (7); xi (size); eta (size)]. The Hessian handed to IPOPT is the Gauss-Newton
-    one (arrow-shaped: a dense 7 x 7 block, per-sample 2 x 2 latent blocks and their couplings).
+    Variables: [x (8); xi (size); eta (size)]. The Hessian handed to IPOPT is the Gauss-Newton
+    one (arrow-shaped: a dense 8 x 8 block, per-sample 2 x 2 latent blocks and their couplings).
     """
     fun = _sample_functions(radius_m, width_m, nodes, jit)
     mx = casadi.MX.sym
@@ -538,14 +576,14 @@ class SoilEstimate:
     ----------
     names : tuple of str
         :data:`PARAMETER_NAMES`.
-    values : ndarray, shape (7,)
-        k_eq (N/m^(n+2), at the probe width), n, c (Pa), phi (rad), K (m), c1, c2.
-    covariance : ndarray, shape (7, 7)
+    values : ndarray, shape (8,)
+        k_eq (N/m^(n+2), at the probe width), n (n0), c (Pa), phi (rad), K (m), c1, c2, n1.
+    covariance : ndarray, shape (8, 8)
         Posterior covariance of ``values`` (Gauss-Newton, linearised through the log scale of k_eq
         and K; :meth:`interval` uses the log scale itself).
-    identifiable : ndarray of bool, shape (7,)
+    identifiable : ndarray of bool, shape (8,)
         Posterior std below ``identifiable_ratio`` times the prior std (estimation coordinates).
-    prior_std : ndarray, shape (7,)
+    prior_std : ndarray, shape (8,)
         Prior 1-sigma in estimation coordinates (ln for k_eq and K, SI otherwise).
     residual_rms : float
         RMS of the whitened residuals of the used samples per force channel (about 1 when the
@@ -560,8 +598,8 @@ class SoilEstimate:
     success : bool
         True when the solve succeeded and the values come from it.
     est_values, est_covariance : ndarray
-        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2).
-    std_ratio : ndarray, shape (7,)
+        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2, n1).
+    std_ratio : ndarray, shape (8,)
         Posterior std over prior std per parameter (estimation coordinates).
     weak_directions : tuple of str
         Poorly determined eigen-directions of the posterior information, as combinations of the
@@ -570,7 +608,7 @@ class SoilEstimate:
         Probe width the k_eq refers to.
     iterations : int
         IPOPT iterations of the last solve (summed over re-gating passes).
-    prior_mean : ndarray, shape (7,), or None
+    prior_mean : ndarray, shape (8,), or None
         Prior mean in estimation coordinates (with ``prior_std`` the estimator's prior: what a
         fusion of two estimates must count once, :func:`planner.belief_at_width`).
     """
@@ -669,7 +707,7 @@ class SoilEstimate:
             "k_eq_note": "k_eq = kc / b + kphi at the probe width width_m; kc and kphi are not separable",
             # what `wheelsink assess` and planner.SoilBelief need: the full Gaussian
             "estimation": {
-                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2"],
+                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2", "n1"],
                 "values": [float(v) for v in self.est_values],
                 "covariance": [[float(v) for v in row] for row in self.est_covariance],
                 "prior_mean": None if self.prior_mean is None else [float(v) for v in self.prior_mean],
@@ -681,12 +719,12 @@ class SoilEstimate:
         """A Bekker :class:`Soil` with kc = 0 and kphi = k_eq.
 
         Valid only at the probe width :attr:`width_m`: at any other width the true
-        kc / b + kphi differs, and one wheel cannot tell by how much. ``template`` supplies n1
-        (slip-sinkage, not estimated) and the name; otherwise n1 = 0.
+        kc / b + kphi differs, and one wheel cannot tell by how much. n1 is the estimated
+        slip-sinkage coefficient; ``template`` supplies only the name.
         """
-        k_eq, n, c, phi, K, c1, c2 = (float(v) for v in self.values)
+        k_eq, n, c, phi, K, c1, c2, n1 = (float(v) for v in self.values)
         scale = min(1.0, 1.0 / (c1 + c2)) if c1 + c2 > 0 else 1.0
-        n1 = float(template.n1) if template is not None else 0.0
+        n1 = max(n1, _N_MIN - n)  # n0 + n1 s > 0 over the whole driving branch, as Soil requires
         base = template.name if template is not None and template.name else "probe"
         return Soil.bekker(kc=0.0, kphi=k_eq, n=n, n1=n1, c=c, phi_deg=math.degrees(phi), K=K, c1=c1 * scale,
                            c2=c2 * scale, name=f"estimate ({base})",
@@ -710,8 +748,8 @@ def identifiability(information: np.ndarray, ratio: float) -> tuple[np.ndarray, 
 
     Returns
     -------
-    identified : ndarray of bool, shape (7,)
-    std_ratio : ndarray, shape (7,)
+    identified : ndarray of bool, shape (8,)
+    std_ratio : ndarray, shape (8,)
         Marginal posterior std over prior std.
     weak : tuple of str
         The weak directions, e.g. ``"0.71 c - 0.70 phi (std ratio 0.82)"``.
@@ -916,7 +954,7 @@ class WindowEstimator:
         if n == 0:
             self._last = self._prior_estimate("empty_window")
             return self._last
-        rows = np.array(self._rows)
+        rows = _calibrated_slip(np.array(self._rows))
         present = np.isfinite(rows[:, 6:9])
         n_force = present.sum(axis=1)
         n_geom = 1 + np.isfinite(rows[:, 13]).astype(int) + np.isfinite(rows[:, 15]).astype(int)
@@ -1082,7 +1120,7 @@ class WindowEstimator:
         L[:, :n] = lat.T
         e, Jx, Jl = self._nlp["linear"](x, self.prior.mean, self.prior.std, L, data)
         e = np.array(e)[:, :n].T  # (n, 6)
-        Jx = np.array(Jx)[:, :_DIM * n].reshape(6, n, _DIM).transpose(1, 0, 2)  # (n, 6, 7)
+        Jx = np.array(Jx)[:, :_DIM * n].reshape(6, n, _DIM).transpose(1, 0, 2)  # (n, 6, 8)
         Jl = np.array(Jl)[:, :2 * n].reshape(6, n, 2).transpose(1, 0, 2)  # (n, 6, 2)
         return e, Jx, Jl
 
@@ -1134,7 +1172,7 @@ def _benchmark_stream(n_samples: int, seed: int):
 def _true_values(truth) -> np.ndarray:
     s = truth.soil
     return np.array([truth.pressure_modulus, float(s.n0), float(s.c), float(s.phi_rad), float(s.K),
-                     float(s.c1), float(s.c2)])
+                     float(s.c1), float(s.c2), float(s.n1)])
 
 
 def time_window_solve(n_samples: int = 100, repeats: int = 20, seed: int = 0, *, jit: bool = False) -> dict:

@@ -1,8 +1,8 @@
 """Recursive alternative to the window estimator: an unscented Kalman filter on the soil parameters.
 
-The state is the seven estimated parameters of :mod:`terramech.estimate` in the same scaled
+The state is the eight estimated parameters of :mod:`terramech.estimate` in the same scaled
 estimation coordinates (x = (theta - prior mean) / prior std, theta = (ln k_eq, n, c, phi, ln K,
-c1, c2)), modelled as a random walk, x_k = x_(k-1) + w, w ~ N(0, q^2 I). The measurement is
+c1, c2, n1)), modelled as a random walk, x_k = x_(k-1) + w, w ~ N(0, q^2 I). The measurement is
 z = (W, DP, T) (the channels present in the sample) predicted by the numpy terramech model at
 the sample's measured (theta1, s, theta2):
 
@@ -42,6 +42,7 @@ from .estimate import (
     _C1_PLUS_C2_MAX,
     _DIM,
     _LOWER,
+    _N_MIN,
     _UPPER,
     PARAMETER_NAMES,
     MeasurementNoise,
@@ -124,13 +125,14 @@ class UKFSoilEstimator:
         shrink = np.where(total > _C1_PLUS_C2_MAX, _C1_PLUS_C2_MAX / np.maximum(total, 1e-12), 1.0)
         theta[:, 5] *= shrink
         theta[:, 6] *= shrink
+        theta[:, 7] = np.maximum(theta[:, 7], _N_MIN - theta[:, 1])  # n0 + n1 s > 0 for every s in [0, 1)
         return theta
 
     def _forces(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(3, m) forces for m parameter rows ``theta`` at m input rows ``u`` (one numpy call)."""
         values = np.where(_LOG, np.exp(np.where(_LOG, theta, 0.0)), theta)
         soil = FlatSoil("bekker", {"kc": 0.0, "kphi": values[:, 0], "k1": None, "k2": None, "n0": values[:, 1],
-                                   "n1": 0.0, "c": values[:, 2], "phi_rad": values[:, 3], "K": values[:, 4],
+                                   "n1": values[:, 7], "c": values[:, 2], "phi_rad": values[:, 3], "K": values[:, 4],
                                    "c1": values[:, 5], "c2": values[:, 6]})
         out = evaluate(np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1]),
                        np.ascontiguousarray(u[:, 2]), soil, self.radius_m, self.width_m, self.nodes)

@@ -91,13 +91,14 @@ def test_verdict_agreement_two_probe_widths(model):
                                   "azimi2013_sand"])
 def test_belief_at_width_is_exact_on_the_soils_own_law(name):
     soil = tm.load_soil(name)
-    std = np.array([0.05, 0.02, 30.0, 0.01, 0.03, 0.01, 0.01])
-    pair = [SoilBelief(mean=true_coords(soil, w), cov=np.diag(std**2), width_m=w) for w in (0.05, 0.1)]
+    std = np.array([0.05, 0.02, 30.0, 0.01, 0.03, 0.01, 0.01, 0.05])  # n1 estimated (8 parameters)
+    pair = [SoilBelief(mean=np.append(true_coords(soil, w), float(soil.n1)), cov=np.diag(std**2), width_m=w)
+            for w in (0.05, 0.1)]
     for target in (0.03, 0.075, 0.16, 0.3):
         fused = belief_at_width(*pair, target, law=soil.form)
         assert fused.width_m == target
         assert fused.mean[0] == pytest.approx(math.log(float(soil.pressure_modulus(target))), abs=1e-9)
-        np.testing.assert_allclose(fused.mean[1:], true_coords(soil)[1:], atol=1e-12)
+        np.testing.assert_allclose(fused.mean[1:], np.append(true_coords(soil)[1:], float(soil.n1)), atol=1e-12)
         # two equal measurements of the shared parameters halve their variance
         np.testing.assert_allclose(np.diag(fused.cov)[1:], std[1:] ** 2 / 2, rtol=1e-9)
 
@@ -145,11 +146,12 @@ def test_belief_at_width_counts_a_shared_prior_once():
     mu0 = np.concatenate([[m0[0], m0[0]], m0[1:]])
     J = H_a.T @ Da @ H_a + H_b.T @ Db @ H_b + J0
     y = np.linalg.solve(J, H_a.T @ Da @ ya + H_b.T @ Db @ yb + J0 @ mu0)
-    np.testing.assert_allclose(fused.mean[1:], y[2:], rtol=1e-8, atol=1e-9)
-    np.testing.assert_allclose(fused.cov[1:, 1:], np.linalg.inv(J)[2:, 2:], rtol=1e-8, atol=1e-14)
+    # (seven-parameter beliefs and prior: n1, appended held fixed, is uncorrelated and left out)
+    np.testing.assert_allclose(fused.mean[1:7], y[2:], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(fused.cov[1:7, 1:7], np.linalg.inv(J)[2:, 2:], rtol=1e-8, atol=1e-14)
     # without it the prior counts twice: the shared variance comes out smaller
     twice = belief_at_width(*beliefs, 0.16, consistency_prob=1.0 - 1e-12)
-    assert np.all(np.diag(twice.cov)[1:] < np.diag(fused.cov)[1:])
+    assert np.all(np.diag(twice.cov)[1:7] < np.diag(fused.cov)[1:7])
     with pytest.raises(PlannerError, match="shared_prior"):
         belief_at_width(*beliefs, 0.16, shared_prior=SimpleNamespace(mean=m0, std=s0[:3]))
 
@@ -166,12 +168,12 @@ def test_belief_at_width_bad_input():
     with pytest.raises(PlannerError, match="width_m"):
         belief_at_width(a, b, -1.0)
     with pytest.raises(PlannerError, match="n1"):
-        belief_at_width(a, SoilBelief(mean=b.mean, cov=cov, width_m=0.1, n1=0.2), 0.16)
+        belief_at_width(a, SoilBelief(mean=true_coords(soil, 0.1), cov=cov, width_m=0.1, n1=0.2), 0.16)
     other = tm.load_soil("wong2008_heavy_clay_wes")
     with pytest.raises(PlannerError, match="not one soil"):
         belief_at_width(a, SoilBelief(mean=true_coords(other, 0.1), cov=cov, width_m=0.1), 0.16)
     # k_eq falling fast with width: the Bekker line reaches zero before 1 m
-    steep = SoilBelief(mean=np.concatenate([[b.mean[0] - 1.0], b.mean[1:]]), cov=cov, width_m=0.1)
+    steep = SoilBelief(mean=np.concatenate([[b.mean[0] - 1.0], b.mean[1:7]]), cov=cov, width_m=0.1)
     with pytest.raises(PlannerError, match="gives k_eq"):
         belief_at_width(a, steep, 1.0)
     with pytest.raises(PlannerError, match="second has no attribute"):
@@ -193,10 +195,10 @@ def test_calibration_reliability(model, rover):
         x = true_coords(soil) + rng.normal(0.0, spread)
         x[2] = float(soil.c) * math.exp(rng.normal(0.0, 0.2))
         e = rng.normal(model.width_transfer.exponent_mean, model.width_transfer.exponent_std)
-        truths.append(np.append(x, e))
+        truths.append(np.append(x, [0.0, e]))  # n1 = 0: the seven-parameter beliefs hold it there
         cov = honest_cov(float(x[2]), c_frac=0.15, scale=2.0)
         beliefs.append(SoilBelief(mean=rng.multivariate_normal(x, cov, method="cholesky"), cov=cov, width_m=PROBE_WIDTH_M))
-    truth_soil = _soil_from_coords(np.array(truths)[:, None, :], 0.0, ln_ratio)
+    truth_soil = _soil_from_coords(np.array(truths)[:, None, :], ln_ratio)
     go = _performance(truth_soil, rover, slopes, model.nodes).go  # (n_trials, n_slopes)
     p = model.p_go_table(beliefs, slopes)
     p_all, go_all = p.ravel(), go.ravel()

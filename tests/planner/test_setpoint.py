@@ -159,7 +159,8 @@ def test_sinkage_guard_settles_on_a_soft_soil(m_true):
     z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
     f0 = 40.0  # the load that gives z0; the up-step asks for 45 x 1.3 = 58.5 N
     sp = ForceSetpoint(45.0, cfg, initial_force_n=45.0)
-    unresolved = SimpleNamespace(identifiable=np.ones(7, bool), std_ratio=np.ones(7), names=PARAMETER_NAMES,
+    unresolved = SimpleNamespace(identifiable=np.ones(len(PARAMETER_NAMES), bool),
+                                 std_ratio=np.ones(len(PARAMETER_NAMES)), names=PARAMETER_NAMES,
                                  resolved=lambda name: False)
     forces, z = [], z0 * (45.0 / f0) ** (1.0 / m_true)
     for k in range(25):  # 2.5 s at 10 Hz, inside the first (upward) dwell

@@ -122,11 +122,15 @@ def test_constant_load_says_c_and_phi_are_poorly_identified():
         for seed in (0, 1):
             result, truth = run(soil_name, seed, constant_load=True)
             assert result.success
-            assert "c" in result.poorly_identified and "phi" in result.poorly_identified, (soil_name, seed)
+            z = z_scores(result, truth)
+            assert "c" in result.poorly_identified, (soil_name, seed)
+            # phi is reported poorly identified, or else its interval is honest: with n1 estimated
+            # the c-phi ridge of LETE sand seed 1 became c alone (c std ratio 0.99), phi at std
+            # ratio 0.42 with z 0.04
+            assert "phi" in result.poorly_identified or abs(z[3]) <= 2.5, (soil_name, seed, z)
             assert any("c" in direction_names(d) for d in result.weak_directions), result.weak_directions
             c = PARAMETER_NAMES.index("c")
             assert result.std_ratio[c] > 0.5  # c std above half its prior std: no false precision
-            z = z_scores(result, truth)
             assert abs(z[c]) <= 4.0 and abs(z[3]) <= 4.0, (soil_name, seed, z)
     # On the clay c (4 kPa against a 13 deg friction angle) is still not identified at constant
     # load; phi is, and correctly so (error 0.3-0.4 deg, std 0.5 deg).
@@ -149,7 +153,10 @@ def test_without_drawbar_pull_the_shear_parameters_are_not_identified():
     assert result.success
     for name in ("c", "phi", "K"):
         assert name in result.poorly_identified
-    assert errors(result, truth)["n"] <= 0.05
+    # With n1 estimated, W's change with the slip is shared by n1 and the theta_m law (c1, c2),
+    # so n0 alone is looser than with DP and T (dry sand seed 0: error 0.060, 1-sigma 0.031);
+    # the check is on its reported interval, no longer on the fixed 0.05.
+    assert errors(result, truth)["n"] <= max(0.05, 2.5 * result.std()[1])
 
 
 @pytest.mark.xfail(strict=True, reason="W alone: c1 and c2 come back 6-9 sigma off yet marked identified "
@@ -175,7 +182,10 @@ def test_push_and_update_agree_on_the_final_window_information():
         pushed_result = pushed.push(sample)
     batch = WindowEstimator(truth.wheel, prior).update(samples[:100])
     # the same 100 samples with no arrival cost yet: the same optimum up to solver tolerance
-    np.testing.assert_allclose(pushed_result.est_values, batch.est_values, atol=1e-4 * DEFAULT_PRIOR_STD.max())
+    # (IPOPT tol 1e-4 on the scaled problem: within a hundredth of a posterior sigma; the old
+    # absolute 0.04 in every coordinate was below that tolerance for c, in Pa, with n1 free)
+    sigma = np.sqrt(np.diag(batch.est_covariance))
+    np.testing.assert_array_less(np.abs(pushed_result.est_values - batch.est_values), 0.01 * sigma)
     assert pushed_result.samples_used == batch.samples_used
 
 
@@ -282,8 +292,8 @@ def test_construction_errors_name_the_argument():
     with pytest.raises(TypeError, match="prior"):
         WindowEstimator(wheel, prior={"k_eq": 1e6})
     with pytest.raises(tm.TerramechError, match="std"):
-        SoilPrior(mean=np.zeros(7), std=np.zeros(7))
-    with pytest.raises(tm.TerramechError, match="7 entries"):
+        SoilPrior(mean=np.zeros(8), std=np.zeros(8))
+    with pytest.raises(tm.TerramechError, match="8 entries"):
         SoilPrior(mean=np.zeros(3))
     with pytest.raises(tm.TerramechError, match="force_frac"):
         MeasurementNoise(force_frac=-0.1)
@@ -386,7 +396,7 @@ def _estimate_with(std_est, values_si):
     v = np.asarray(values_si, float)
     est = np.where(LOG_SCALE, np.log(v), v)
     cov = np.diag(np.asarray(std_est, float) ** 2)
-    return SoilEstimate(names=PARAMETER_NAMES, values=v, covariance=cov, identifiable=np.ones(7, bool),
+    return SoilEstimate(names=PARAMETER_NAMES, values=v, covariance=cov, identifiable=np.ones(8, bool),
                         prior_std=DEFAULT_PRIOR_STD, residual_rms=1.0, samples_used=100, rejected={},
                         solver_status="Solve_Succeeded", success=True, est_values=est, est_covariance=cov,
                         std_ratio=np.asarray(std_est, float) / DEFAULT_PRIOR_STD)
@@ -402,11 +412,11 @@ def test_tolerances_and_resolved_to_them():
     assert not within_tolerance("phi", math.radians(31.01), math.radians(30.0))
     assert within_tolerance("c", 249.0, 100.0) and not within_tolerance("c", 251.0, 100.0)  # 150 Pa floor
     assert within_tolerance("c", 2390.0, 2000.0) and not within_tolerance("c", 2410.0, 2000.0)  # 20 %
-    values = (1e6, 0.8, 2000.0, math.radians(30.0), 0.02, 0.4, 0.3)
+    values = (1e6, 0.8, 2000.0, math.radians(30.0), 0.02, 0.4, 0.3, 0.0)
     # 2 sigma = 4.8 % in k_eq (log 0.0235), 0.048 in n, 380 Pa in c, 0.96 deg in phi: all resolved
-    tight = _estimate_with((0.0235, 0.024, 190.0, math.radians(0.48), 0.1, 0.05, 0.05), values)
+    tight = _estimate_with((0.0235, 0.024, 190.0, math.radians(0.48), 0.1, 0.05, 0.05, 0.05), values)
     assert all(tight.resolved(n) for n in ("k_eq", "n", "c", "phi"))
-    loose = _estimate_with((0.025, 0.026, 210.0, math.radians(0.52), 0.1, 0.05, 0.05), values)
+    loose = _estimate_with((0.025, 0.026, 210.0, math.radians(0.52), 0.1, 0.05, 0.05, 0.05), values)
     assert not any(loose.resolved(n) for n in ("k_eq", "n", "c", "phi"))
 
 

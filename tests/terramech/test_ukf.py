@@ -91,11 +91,11 @@ def test_ukf_measurement_model_is_the_terramech_model():
     """h(x) at the prior mean equals terramech.wheel_forces for the same parameters."""
     samples, truth = stream("shibly2005_dry_sand", 0)
     ukf = UKFSoilEstimator(truth.wheel, perturbed_prior(truth, 0), nodes=16)
-    theta = ukf._theta(np.zeros(7))
+    theta = ukf._theta(np.zeros(8))
     u = np.array([[0.7, 0.2, 0.25]])
     out = ukf._forces(theta, u)[:, 0]
-    k_eq, n, c, phi, K, c1, c2 = ukf.prior.values()
-    soil = tm.Soil.bekker(kc=0.0, kphi=k_eq, n=n, c=c, phi_deg=math.degrees(phi), K=K,
+    k_eq, n, c, phi, K, c1, c2, n1 = ukf.prior.values()
+    soil = tm.Soil.bekker(kc=0.0, kphi=k_eq, n=n, n1=max(n1, 0.05 - n), c=c, phi_deg=math.degrees(phi), K=K,
                           c1=min(c1, 0.99 * c1 / max(c1 + c2, 1e-12) if c1 + c2 > 0.99 else c1),
                           c2=min(c2, 0.99 * c2 / max(c1 + c2, 1e-12) if c1 + c2 > 0.99 else c2))
     ref = tm.wheel_forces(theta1_rad=0.7, slip=0.2, theta2_rad=0.25, soil=soil, wheel=truth.wheel)
