@@ -92,6 +92,7 @@ from typing import Any, Iterable
 
 import casadi
 import numpy as np
+from scipy.special import ndtr
 from scipy.stats import chi2
 
 from .equations import contact_forces, pressure_modulus, sinkage_exponent
@@ -164,7 +165,7 @@ REJECT_REASONS = {
     "nonfinite_geometry": "theta1, sinkage or theta2 infinite, or theta2 NaN",
     "geometry_out_of_range": "theta1 outside (0, pi/2], theta2 outside [0, pi/2] or sinkage outside [0, R]",
     "nonfinite_force": "drawbar pull or torque infinite (NaN means not measured and is allowed)",
-    "bad_std": "a 1-sigma that is zero, negative or infinite (NaN means use the default)",
+    "bad_std": "a 1-sigma (vision or limb) that is zero, negative or infinite (NaN means use the default)",
     "gated_outlier": "Mahalanobis distance beyond the chi-square gate at the current estimate "
                      "(samples of the current window; not cumulative)",
 }
@@ -263,8 +264,24 @@ class MeasurementNoise:
     """Noise model of the probe readings (1-sigma) used to weight the residuals.
 
     Geometry 1-sigmas come from the samples; the fields here are the defaults for NaN ones. The
-    force channels have no 1-sigma in a :class:`~terramech.stream.ProbeSample`, so they are
-    modelled as relative noise with an absolute floor: sigma_F = sqrt((frac F)^2 + floor^2).
+    limb channels take a sample's own 1-sigma where it has one (``load_std_n``,
+    ``drawbar_pull_std_n``, ``torque_std_nm``, ``slip_std``; NaN or absent: the default here);
+    otherwise the nominal model is relative noise with an absolute floor,
+    sigma_F = sqrt((frac F)^2 + floor^2).
+
+    Noise learned from the data (``learn_scale``, variance components): per force channel c the
+    variance used is sigma_c,i^2 = a_c sigma_c,i,nominal^2 + b_c (frac W_i)^2 (for T
+    (frac W_i R)^2), the first component the nominal (or the sample's own) noise, the second one
+    proportional to the load instead of to the force. (a_c, b_c) are estimated from the window's
+    own residuals after each solve (Foerstner 1979 / Koch 1999 variance-component estimation:
+    each residual's squared value against its redundancy share, iterated with the solve), under
+    a weak prior worth ``scale_prior_dof`` samples centred on the nominal model (a = 1, b = 0;
+    scaled inverse chi-square for a single component, Gelman et al. 2013 sec. 2.6). Why this and
+    not a heavy-tailed likelihood (Student-t): it keeps the Gaussian posterior the planner needs,
+    learns 0.3x to 5x nominal noise and the force- against load-proportional shape within a
+    window, and the outliers are already handled by the gate and the Huber loss (residuals
+    beyond the Huber threshold are winsorised in the estimate, with the matching correction).
+    W has one component (its nominal noise is already proportional to the load).
     """
 
     force_frac: float = 0.02
@@ -274,9 +291,12 @@ class MeasurementNoise:
     sinkage_std_m: float = 0.3e-3
     angle_std_rad: float = math.radians(0.5)
     fuse_sinkage: bool = True
+    learn_scale: bool = True
+    scale_prior_dof: float = 3.0
 
     def __post_init__(self) -> None:
-        for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad"):
+        for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad",
+                    "scale_prior_dof"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise TerramechError(f"MeasurementNoise.{key} = {value!r} must be positive and finite")
@@ -295,6 +315,20 @@ _NROW = len(_ROW)
 
 def _number(sample, name):
     value = getattr(sample, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TypeError(name)
+    return float(value)
+
+
+#: Optional per-sample 1-sigma fields of the limb channels (NaN or absent: the nominal model).
+_LIMB_STD = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
+
+
+def _optional_number(sample, name):
+    """An optional numeric field: NaN when absent."""
+    value = getattr(sample, name, math.nan)
+    if value is None:
+        return math.nan
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise TypeError(name)
     return float(value)
@@ -339,6 +373,7 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         s_theta1 = _number(sample, prefix + "theta1_std_rad")
         s_theta2 = _number(sample, prefix + "theta2_std_rad")
         s_sinkage = _number(sample, prefix + "sinkage_std_m")
+        s_limb = [_optional_number(sample, key) for key in _LIMB_STD]
     except (AttributeError, TypeError, ValueError):
         return None, "bad_type"
     if not math.isfinite(load):
@@ -361,7 +396,8 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     s_theta1 = _std(s_theta1, noise.angle_std_rad)
     s_theta2 = _std(s_theta2, noise.angle_std_rad)
     s_sinkage = _std(s_sinkage, noise.sinkage_std_m)
-    if s_theta1 is None or s_theta2 is None or s_sinkage is None:
+    s_load, s_dp, s_torque, s_slip = (_std(v, math.nan) for v in s_limb)
+    if s_theta1 is None or s_theta2 is None or s_sinkage is None or None in (s_load, s_dp, s_torque, s_slip):
         return None, "bad_std"
     use_z = not math.isnan(sinkage) and (noise.fuse_sinkage or math.isnan(theta1))
     if math.isnan(theta1) and not 0.0 < sinkage < radius_m:
@@ -374,11 +410,16 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         parts.append((theta1_z, (s_sinkage / (radius_m * max(math.sin(theta1_z), 1e-3))) ** 2))
     info = sum(1.0 / v for _, v in parts)
     theta1_ref = min(max(sum(t / v for t, v in parts) / info, 1e-3), math.pi / 2)
-    var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2
-    var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isfinite(dp) else math.nan
-    var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isfinite(torque) else math.nan
+    var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2 if math.isnan(s_load) else s_load**2
+    var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isnan(s_dp) else s_dp**2
+    var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isnan(s_torque) else s_torque**2
+    if not math.isfinite(dp):
+        var_dp = math.nan
+    if not math.isfinite(torque):
+        var_t = math.nan
+    var_slip = noise.slip_std**2 if math.isnan(s_slip) else s_slip**2
     inf = math.inf
-    row = np.array([theta1_ref, slip, theta2, 1.0 / info, noise.slip_std**2, s_theta2 * s_theta2,
+    row = np.array([theta1_ref, slip, theta2, 1.0 / info, var_slip, s_theta2 * s_theta2,
                     load, dp, torque, var_force, var_dp, var_t,
                     0.0 if math.isnan(theta1) else theta1, inf if math.isnan(theta1) else s_theta1 * s_theta1,
                     sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf])
@@ -561,6 +602,11 @@ IPOPT_OPTIONS = (
 )
 
 
+#: Relative change of a learned noise scale (sqrt of a variance component) below which the
+#: noise has settled and :meth:`WindowEstimator.estimate` stops re-solving for it.
+SCALE_TOL = 0.05
+_SCALE_MIN = 0.05  # smallest learned noise scale against the nominal (keeps the weights finite)
+
 #: Share of the window above which the first gating pass of a solve is taken as a sign of a wrong
 #: estimate rather than of outliers (see :meth:`WindowEstimator.estimate`).
 MAX_GATED_SHARE = 0.3
@@ -611,6 +657,28 @@ class SoilEstimate:
     prior_mean : ndarray, shape (8,), or None
         Prior mean in estimation coordinates (with ``prior_std`` the estimator's prior: what a
         fusion of two estimates must count once, :func:`planner.belief_at_width`).
+    model_mismatch : bool
+        The window's residuals are not consistent with the noise model (chi-square or runs test,
+        :meth:`WindowEstimator.estimate`); the covariance is then inflated by the measured excess.
+    mismatch : dict
+        The tests behind ``model_mismatch``: statistics, p-values, ``alpha``, ``inflation`` (the
+        factor applied to the covariance, 1 when not flagged) and ``reasons``.
+    noise_scale : dict
+        Learned noise per force channel against the nominal model: ``W``, ``DP``, ``T`` the
+        scale lambda_c (sigma = lambda_c sigma_nominal), ``DP_load``, ``T_load`` the scale of the
+        load-proportional component (sigma^2 += (lambda frac W)^2, for T (lambda frac W R)^2);
+        see :class:`MeasurementNoise`. Empty when not learned.
+    log_evidence : float
+        Laplace approximation of the log marginal likelihood of the window, log p(y) ~ -J(x*) -
+        1/2 log det H_x + const, with J the solve's cost (data and prior, in the prior-scaled
+        coordinates x where the prior is N(0, I)) and H_x its Gauss-Newton Hessian (latents
+        eliminated). The constant (the noise normalisation) depends only on the data and the
+        noise model, so for one stream and one noise model the values of estimators that differ
+        only in their prior are comparable: exp of their difference is the Bayes factor of the
+        priors. It is the evidence of the samples in the window given the prior term: the
+        original prior until samples retire, then the arrival cost (the earlier samples), when it
+        is log p(window | earlier samples). To choose a prior, compare on the first window (or
+        with ``arrival_cost=False``). NaN without a solve.
     """
 
     names: tuple
@@ -630,6 +698,10 @@ class SoilEstimate:
     width_m: float = math.nan
     iterations: int = 0
     prior_mean: Any = None
+    model_mismatch: bool = False
+    mismatch: dict = field(default_factory=dict)
+    noise_scale: dict = field(default_factory=dict)
+    log_evidence: float = math.nan
 
     def __post_init__(self) -> None:
         for key in ("values", "covariance", "identifiable", "prior_std", "est_values", "est_covariance",
@@ -640,6 +712,8 @@ class SoilEstimate:
             value.flags.writeable = False
             object.__setattr__(self, key, value)
         object.__setattr__(self, "rejected", dict(self.rejected))
+        object.__setattr__(self, "mismatch", dict(self.mismatch))
+        object.__setattr__(self, "noise_scale", dict(self.noise_scale))
 
     def _index(self, name: str) -> int:
         if name not in self.names:
@@ -705,6 +779,10 @@ class SoilEstimate:
             "success": bool(self.success),
             "width_m": float(self.width_m),
             "k_eq_note": "k_eq = kc / b + kphi at the probe width width_m; kc and kphi are not separable",
+            "model_mismatch": bool(self.model_mismatch),
+            "mismatch": _jsonable(self.mismatch),
+            "noise_scale": {str(k): float(v) for k, v in self.noise_scale.items()},
+            "log_evidence": None if not math.isfinite(self.log_evidence) else float(self.log_evidence),
             # what `wheelsink assess` and planner.SoilBelief need: the full Gaussian
             "estimation": {
                 "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2", "n1"],
@@ -731,6 +809,21 @@ class SoilEstimate:
                            citation=f"terramech.estimate SoilEstimate ({self.solver_status}); "
                                     f"kc = 0, kphi = k_eq valid only at width {self.width_m:g} m",
                            defaulted=("kc", "kphi"))
+
+
+def _jsonable(value):
+    """``value`` with numpy scalars and arrays as plain Python (NaN as None), for json.dumps."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 #: Share of a weak eigen-direction (unit vector, prior-std units) from which a parameter counts as
@@ -827,23 +920,28 @@ class WindowEstimator:
         Compile the per-sample model functions to C (casadi JIT, needs a C compiler; about half
         a second per function once per process, then the function evaluations run about 4 times
         faster).
+    mismatch_alpha : float
+        Family-wise level of the model-mismatch tests (chi-square and runs, Bonferroni over them;
+        :meth:`_mismatch_tests`).
     """
 
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, window: int = 100, nodes: int = 8,
                  noise: MeasurementNoise | None = None, huber_prob: float = 0.99, gate_prob: float = 0.9999,
                  arrival_cost: bool = True, identifiable_ratio: float = 0.5, solve_every: int = 1,
-                 max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False):
+                 max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False,
+                 mismatch_alpha: float = 1e-3):
         self.wheel, self.radius_m, self.width_m, self.prior, self.noise = estimator_inputs(wheel, prior, noise)
         for key, value in (("window", window), ("solve_every", solve_every), ("max_passes", max_passes),
                            ("nodes", nodes)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise TerramechError(f"{key} = {value!r} must be a positive integer")
         for key, value in (("huber_prob", huber_prob), ("gate_prob", gate_prob),
-                           ("identifiable_ratio", identifiable_ratio)):
+                           ("identifiable_ratio", identifiable_ratio), ("mismatch_alpha", mismatch_alpha)):
             if not 0.0 < value < 1.0:
                 raise TerramechError(f"{key} = {value!r} must be in (0, 1)")
         self.window = window
         self.nodes = nodes
+        self.mismatch_alpha = float(mismatch_alpha)
         self.arrival_cost = bool(arrival_cost)
         self.identifiable_ratio = float(identifiable_ratio)
         self.solve_every = solve_every
@@ -852,6 +950,11 @@ class WindowEstimator:
         options.update(ipopt_options or {})
         self._options = tuple(sorted(options.items()))
         self._huber = {dof: math.sqrt(chi2.ppf(huber_prob, dof)) for dof in range(1, 7)}
+        # winsorising of one channel's squared residual at the 1-dof Huber threshold k^2, and the
+        # mean of min(chi2_1, k^2) that makes it unbiased for Gaussian noise
+        k2 = float(chi2.ppf(huber_prob, 1))
+        self._winsor_k2 = k2
+        self._winsor_mean = float(chi2.cdf(k2, 3) + k2 * chi2.sf(k2, 1))
         self._gate = {dof: float(chi2.ppf(gate_prob, dof)) for dof in range(1, 4)}
         self.jit = bool(jit)
         self._nlp = _window_solver(window, self.radius_m, self.width_m, self.nodes, self._options, self.jit)
@@ -870,6 +973,7 @@ class WindowEstimator:
         self._m = np.zeros(_DIM)  # arrival cost centre (scaled)
         self._U = np.eye(_DIM)  # arrival cost square root: |U (x - m)|^2
         self._x_fej: np.ndarray | None = None  # linearisation point of the arrival cost
+        self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
         self._solved_once = False
         self._pending = 0
         self._last: SoilEstimate | None = None
@@ -947,7 +1051,13 @@ class WindowEstimator:
 
     # ----------------------------------------------------------------- solve
     def estimate(self) -> SoilEstimate:
-        """Solve the window now (warm-started) and return the estimate."""
+        """Solve the window now (warm-started) and return the estimate.
+
+        Each pass: whitening and gate at the current estimate and noise components, a solve, then
+        (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
+        Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`) still
+        change, up to ``max_passes`` solves.
+        """
         t0 = time.perf_counter()
         self._pending = 0
         n = len(self._rows)
@@ -961,14 +1071,17 @@ class WindowEstimator:
         dof = n_force + np.maximum(n_geom - 2, 0)  # residual rows minus the two latent angles
         kh = np.array([self._huber[int(v)] for v in dof])
         gate_thr = np.array([self._gate[int(v)] for v in n_force])
+        basis = self._noise_basis(rows, present)
         cold = not self._solved_once
         x = self._x.copy()
         lat = np.array(self._lat)
+        vc = self._vc.copy()
         gate_prev = None
+        settled = True
         status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
-        A = d2 = None
+        A = lin = None
         for it in range(self.max_passes + 1):
-            A, d2 = self._weights(x, rows, present)
+            A_it, L_it, d2, x_slip = self._weights(x, rows, present, basis, vc)
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
             if it == 0 and gate.mean() > MAX_GATED_SHARE:
                 # Outliers are a few per cent of a stream: a gate that rejects most of the window
@@ -976,10 +1089,11 @@ class WindowEstimator:
                 # far from the prior would otherwise keep every later sample out). Solve ungated,
                 # then re-gate at that solution, as a cold start does.
                 gate = np.zeros(n, bool)
-            if gate_prev is not None and np.array_equal(gate, gate_prev):
+            if gate_prev is not None and settled and np.array_equal(gate, gate_prev):
                 break
             if it == self.max_passes:
                 break
+            A = A_it
             data = self._data(rows, present, A, kh, ~gate)
             t_solve = time.perf_counter()
             sol = self._solve_nlp(x, lat, data, rows)
@@ -988,28 +1102,33 @@ class WindowEstimator:
             status, success, iterations = sol["status"], sol["success"], iterations + sol["iterations"]
             if not success:
                 break
-            x, lat = sol["x"], sol["lat"]
+            x, lat, cost = sol["x"], sol["lat"], sol["f"]
             self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
             gate_prev = gate
+            L_used = L_it
+            lin = (data, *self._linear(x, lat, data, n))
+            if self.noise.learn_scale:
+                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, kh, dof)
+                settled = bool(np.all(np.abs(np.sqrt(new / np.maximum(vc, 1e-12)) - 1.0)[vc > 1e-6] <= SCALE_TOL)
+                               and np.all(np.abs(new - vc)[vc <= 1e-6] <= 1e-4))
+                vc = new
         stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
         if not success:
             self._last = self._failed_estimate(f"solver_failed: {status}")
             self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
             return self._last
         self._x = x
+        self._vc = vc
         self._solved_once = True
         for i in range(n):
             self._lat[i] = lat[i]
         # Posterior at the solution: Gauss-Newton information, latents eliminated per sample.
-        data = self._data(rows, present, A, kh, ~gate_prev)
-        e, Jx, Jl = self._linear(x, lat, data, n)
+        data, e, Jx, Jl = lin
         d2_prof = np.einsum("ni,ni->n", e, e)
         dist = np.sqrt(d2_prof)
         weight = np.where(gate_prev, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
         # Schur complement of the 2 x 2 latent block: Jx' (I - L (L'L)^-1 L') Jx per sample.
-        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
-        proj = Jl @ np.linalg.solve(LtL, np.transpose(Jl, (0, 2, 1)))  # (n, 6, 6)
-        resid = np.eye(6)[None] - proj
+        resid = np.eye(6)[None] - self._latent_projector(Jl)
         info_i = weight[:, None, None] * np.einsum("nri,nrs,nsj->nij", Jx, resid, Jx)
         for i in range(n):
             self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
@@ -1019,18 +1138,181 @@ class WindowEstimator:
         rejected = Counter(self.rejected)
         if gate_prev.any():
             rejected["gated_outlier"] = int(gate_prev.sum())
-        self._last = self._make_estimate(x, info, rms, int(used.sum()), rejected, status, True, iterations)
+        # Laplace evidence (SoilEstimate.log_evidence): -J - 1/2 log det H over x and the latents
+        # (latent blocks L'L per used sample, then the Schur complement on x), with the
+        # normalisations that differ between fits of one stream: the arrival-cost prior's
+        # log det U and the learned force whitening (sum of log diag L^-1).
+        LtL = np.einsum("nri,nrj->nij", Jl[used], Jl[used])
+        diag_L = np.diagonal(L_used[used], axis1=1, axis2=2)
+        log_evidence = (-cost - 0.5 * np.linalg.slogdet(0.5 * (info + info.T))[1]
+                        - 0.5 * float(np.sum(np.linalg.slogdet(LtL)[1]))
+                        + float(np.sum(np.log(np.abs(np.diag(self._U)))))
+                        - float(np.sum(np.log(diag_L[present[used]]))))
+        mismatch = self._mismatch_tests(rows, present, e, resid, L_used, used, dof)
+        factor = mismatch["inflation"] if mismatch["flagged"] else 1.0
+        noise_scale = {}
+        if self.noise.learn_scale:
+            noise_scale = {"W": math.sqrt(vc[0, 0]), "DP": math.sqrt(vc[1, 0]), "T": math.sqrt(vc[2, 0]),
+                           "DP_load": math.sqrt(vc[1, 1]), "T_load": math.sqrt(vc[2, 1])}
+        self._last = self._make_estimate(x, info / factor, rms, int(used.sum()), rejected, status, True, iterations,
+                                         model_mismatch=mismatch.pop("flagged"), mismatch=mismatch,
+                                         noise_scale=noise_scale, log_evidence=log_evidence)
         self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
         return self._last
 
-    def _weights(self, x, rows, present):
+    def _mismatch_tests(self, rows, present, e, resid, L, used, dof) -> dict:
+        """Is the window consistent with the noise model? (:attr:`SoilEstimate.mismatch`).
+
+        * Chi-square: Q = sum of the used samples' squared whitened residuals (forces at the
+          learned noise, geometry at the vision's own 1-sigma) against chi2(nu) with
+          nu = sum(dof_i) - 8 parameters - the learned noise components (3 scales and 2 load
+          components when learned: estimating a variance from the same residuals uses up their
+          degrees of freedom, as an F test does). With the noise learned, the force rows fit
+          their level by construction, so the test sees what the scales cannot absorb: forces and
+          camera geometry that disagree through the latent angles (a wrong soil model bends the
+          entry angle away from the measured one). With ``learn_scale=False`` it tests the nominal
+          (or per-sample) noise level as well.
+        * Runs (Wald & Wolfowitz 1940): the signs of each force channel's residual, ordered by
+          the slip and by the load (binned, time order within a bin); too few runs (a residual that follows the slip or the load)
+          is what a wrong model does and the noise scale cannot hide. Normal approximation of
+          the number of runs, one-sided.
+
+        Flagged when a p-value is below ``mismatch_alpha`` / (number of tests) (Bonferroni).
+        ``inflation``: max(Q / nu, the runs tests' expected / observed runs of the failed tests):
+        Q / nu is the variance excess of the residuals; for residuals correlated along the slip
+        or load, expected / observed runs approximates the loss of effective sample size
+        (n_eff / n ~ R / E[R] for an AR(1)-like sequence), by which the information is too large.
+        """
+        alpha = self.mismatch_alpha
+        out = {"alpha": alpha, "tests": {}, "reasons": [], "inflation": 1.0, "flagged": False}
+        k = int(used.sum())
+        if k < 10:
+            return out
+        e_u = e[used]
+        nu = int(dof[used].sum()) - _DIM - (5 if self.noise.learn_scale else 0)
+        if nu < 5:
+            return out
+        q = float(np.einsum("ni,ni->", e_u, e_u))
+        tests = {"chi2": (q, nu, float(chi2.sf(q, nu)))}
+        r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h
+        pres = present[used]
+        runs = {}
+        # Ordered by bins of the slip (0.05 wide, ten times its noise) and of the load (10 % of the
+        # median), in time order within a bin: ordering by the measured value itself would sort
+        # by its noise, which the residuals share (a high W reading is a high W residual and,
+        # through the latent entry angle, a low T one), and make runs where the model is right.
+        load = rows[used, 6]
+        bins = {"slip": np.floor(rows[used, 1] / 0.05), "load": np.floor(load / (0.1 * float(np.median(load))))}
+        for key in ("slip", "load"):
+            order = np.argsort(bins[key], kind="stable")
+            for c, name in enumerate(("W", "DP", "T")):
+                sel = order[pres[order, c]]
+                signs = r[sel, c] > 0.0
+                n1, n2 = int(signs.sum()), int((~signs).sum())
+                if n1 < 5 or n2 < 5:
+                    continue
+                observed = 1 + int(np.count_nonzero(signs[1:] != signs[:-1]))
+                mean = 1.0 + 2.0 * n1 * n2 / (n1 + n2)
+                var = (mean - 1.0) * (mean - 2.0) / (n1 + n2 - 1.0)
+                z = (observed - mean) / math.sqrt(max(var, 1e-12))
+                runs[f"runs_{name}_by_{key}"] = (observed, mean, float(ndtr(z)))
+        tests.update(runs)
+        level = alpha / len(tests)
+        factor = 1.0
+        for name, (stat, ref, p) in tests.items():
+            out["tests"][name] = {"statistic": float(stat), "expected": float(ref), "p_value": p}
+            if p < level:
+                excess = stat / ref if name == "chi2" else ref / max(stat, 1.0)
+                factor = max(factor, excess)
+                what = "chi-square of the window" if name == "chi2" else name.replace("_", " ")
+                out["reasons"].append(f"{what}: {stat:.1f} against {ref:.1f} expected, p = {p:.2g} < {level:.2g}")
+        out["flagged"] = bool(out["reasons"])
+        out["inflation"] = float(factor)
+        return out
+
+    @staticmethod
+    def _latent_projector(Jl):
+        """Per sample L (L'L)^-1 L' of the latent-angle Jacobian L (n, 6, 2): its hat matrix."""
+        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
+        return Jl @ np.linalg.solve(LtL, np.transpose(Jl, (0, 2, 1)))  # (n, 6, 6)
+
+    def _noise_basis(self, rows, present):
+        """(n, 3, 2) variance components per force channel: [nominal (or the sample's own), load
+        proportional (frac W)^2, for T (frac W R)^2]; W has no second component (its nominal noise
+        is already proportional to the load), missing channels 0."""
+        n = rows.shape[0]
+        out = np.zeros((n, 3, 2))
+        out[:, :, 0] = np.where(present, rows[:, 9:12], 0.0)
+        load_var = (self.noise.force_frac * rows[:, 6]) ** 2
+        out[:, 1, 1] = np.where(present[:, 1], load_var, 0.0)
+        out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
+        return out
+
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, kh, dof):
+        """Variance components (a_c, b_c) per force channel from the residuals at a solution.
+
+        Each sample's raw force residual r = y - h (unwhitened from the solve's residual) is set
+        against its expected value under the current noise, E[r_c^2] = rho_c V_c with
+        V_c = a_c v1 + b_c v2 + (slip part) and the redundancy share rho_c of that row (the
+        residual projector I - P of the whitened rows, latents and, on average, the parameters
+        eliminated). o = r^2 / rho is then an unbiased reading of V_c; (a_c, b_c) >= 0 follow by
+        iteratively reweighted least squares of o on (v1, v2), each reading weighted by rho / V^2
+        (var(r^2) = 2 (rho V)^2), with the prior as ``scale_prior_dof`` pseudo-readings at the
+        nominal model (a = 1, b = 0). Squared residuals are winsorised at the Huber threshold,
+        with the matching correction E[min(chi2_1, k^2)], so one gross reading does not inflate
+        the noise the gate then uses.
+        """
+        data, e, Jx, Jl = lin
+        keep = ~gate
+        if keep.sum() < 2:
+            return vc
+        e_f = e[:, :3]
+        r = np.einsum("nij,nj->ni", L, e_f)  # y - h: e = L^-1 r
+        R = np.eye(6)[None] - self._latent_projector(Jl)
+        cov_r = np.einsum("nij,njk,nlk->nil", L, R[:, :3, :3], L)  # Cov(r) = L (I - P)_ff L'
+        var_now = np.einsum("nck,ck->nc", basis, vc) + x_slip
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2) / var_now, 0.0)
+        rho *= max(0.0, 1.0 - _DIM / max(float(dof[keep].sum()), _DIM + 1.0))  # parameters' share
+        cap = self._winsor_k2
+        out = vc.copy()
+        nu = self.noise.scale_prior_dof
+        for c in range(3):
+            ok = keep & present[:, c] & (rho[:, c] > 1e-3)
+            if ok.sum() < 2:
+                continue
+            v_now = var_now[ok, c]
+            rr = np.minimum(r[ok, c] ** 2, cap * rho[ok, c] * v_now) / self._winsor_mean
+            o = rr / rho[ok, c] - x_slip[ok, c]
+            w = rho[ok, c] / v_now**2
+            G = basis[ok, c, :] if c > 0 else basis[ok, c, :1]
+            m = G.shape[1]
+            # normal equations with the prior: nu pseudo-readings of the nominal variance
+            v1 = basis[ok, c, 0]
+            scale = float(np.mean(w * v1 * v1))
+            N = (G * w[:, None]).T @ G + nu * scale * np.eye(m)
+            rhs = (G * w[:, None]).T @ o + nu * scale * np.array([1.0, 0.0][:m])
+            theta = np.linalg.solve(N, rhs)
+            if m == 2 and theta[1] < 0.0:  # the load component at its bound: refit a alone
+                theta = np.array([(rhs[0]) / N[0, 0], 0.0])
+            if m == 2 and theta[0] < 0.0:
+                theta = np.array([0.0, max(rhs[1] / N[1, 1], 0.0)])
+            out[c, :m] = np.maximum(theta, 0.0)
+            out[c, 0] = max(out[c, 0], _SCALE_MIN**2)
+        return out
+
+
+    def _weights(self, x, rows, present, basis, vc):
         """Whitening of the force residuals and the linearised distance of each sample.
 
-        Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y + g_s g_s' sigma_s^2 (the
-        slip noise, first order; the angles are latent in the NLP), and ``d2`` (n,), the squared
-        Mahalanobis distance of the force residual at the reference angles under the full
-        first-order covariance Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate.
-        Missing channels get zero rows and columns.
+        The force covariance is Sigma_y = diag(a_c v1 + b_c v2) from the noise components
+        ``vc`` (3, 2) on the ``basis`` (n, 3, 2) (:meth:`_noise_basis`; a = 1, b = 0 is the
+        nominal model). Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y +
+        g_s g_s' sigma_s^2 (the slip noise, first order; the angles are latent in the NLP), its
+        inverse ``L`` = chol(S_slip), ``d2`` (n,), the squared Mahalanobis distance of the force
+        residual at the reference angles under the full first-order covariance
+        Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate, and the slip part of each
+        channel's variance (n, 3). Missing channels get zero rows and columns.
         """
         n = rows.shape[0]
         U = np.empty((3, self.window))
@@ -1043,17 +1325,17 @@ class WindowEstimator:
         var_u = rows[:, 3:6]
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]
-        diag_y = np.where(present, rows[:, 9:12], 1.0)[:, :, None] * eye
+        var_y = np.einsum("nck,ck->nc", basis, vc)
+        diag_y = np.where(present, var_y, 1.0)[:, :, None] * eye
+        slip_part = G[:, :, 1] ** 2 * var_u[:, 1, None]
         S_slip = np.einsum("ni,nj->nij", G[:, :, 1], G[:, :, 1]) * var_u[:, 1, None, None] + diag_y
         S_full = np.einsum("nij,nj,nkj->nik", G, var_u, G) + diag_y  # S = Sy + G Su G'
         r = np.where(present, rows[:, 6:9] - h, 0.0)
-        out = []
-        for S in (S_slip, S_full):
-            L = np.linalg.cholesky(np.where(mask, S, eye))
-            out.append(np.linalg.inv(L) * mask)
-        A_slip, A_full = out
+        L_slip = np.linalg.cholesky(np.where(mask, S_slip, eye))
+        A_slip = np.linalg.inv(L_slip) * mask
+        A_full = np.linalg.inv(np.linalg.cholesky(np.where(mask, S_full, eye))) * mask
         e = np.einsum("nij,nj->ni", A_full, r)
-        return A_slip, np.einsum("ni,ni->n", e, e)
+        return A_slip, L_slip * mask, np.einsum("ni,ni->n", e, e), np.where(present, slip_part, 0.0)
 
     def _data(self, rows, present, A, kh, weight):
         """The NLP's per-slot data matrix (see ``_DATA``), padded to the window size."""
@@ -1109,7 +1391,7 @@ class WindowEstimator:
         w = np.array(res["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(w)))
         lat = np.stack([w[_DIM:_DIM + n], w[_DIM + size:_DIM + size + n]], axis=1)
-        return {"x": w[:_DIM], "lat": lat, "lam_x": np.array(res["lam_x"]).ravel()[:_DIM],
+        return {"x": w[:_DIM], "lat": lat, "lam_x": np.array(res["lam_x"]).ravel()[:_DIM], "f": float(res["f"]),
                 "lam_g": np.array(res["lam_g"]).ravel(), "status": str(stats.get("return_status", "unknown")),
                 "success": ok, "iterations": int(stats.get("iter_count", 0))}
 
@@ -1125,7 +1407,7 @@ class WindowEstimator:
         return e, Jx, Jl
 
     # ----------------------------------------------------------------- results
-    def _make_estimate(self, x, info, rms, used, rejected, status, success, iterations) -> SoilEstimate:
+    def _make_estimate(self, x, info, rms, used, rejected, status, success, iterations, **extra) -> SoilEstimate:
         scale = self.prior.std
         cov_x = np.linalg.inv(0.5 * (info + info.T))
         theta = self.prior.mean + scale * x
@@ -1138,7 +1420,7 @@ class WindowEstimator:
             identifiable=identified, prior_std=scale.copy(), residual_rms=rms,
             samples_used=used, rejected=dict(rejected), solver_status=status, success=success,
             est_values=theta, est_covariance=cov_theta, std_ratio=ratio, weak_directions=weak,
-            width_m=self.width_m, iterations=iterations, prior_mean=self.prior.mean.copy())
+            width_m=self.width_m, iterations=iterations, prior_mean=self.prior.mean.copy(), **extra)
 
     def _prior_estimate(self, status: str) -> SoilEstimate:
         """The current prior term (prior, plus the arrival cost) under ``status``."""

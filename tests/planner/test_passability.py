@@ -285,3 +285,56 @@ def test_non_positive_definite_covariance_is_named(model):
 def test_bad_slope_is_named(model, belief_of, slope):
     with pytest.raises(PlannerError, match="slope_rad"):
         model.assess(belief_of("wong2008_lete_sand"), slope)
+
+
+def test_model_mismatch_holds_a_verdict_back_unless_the_margin_is_large(model, belief_of):
+    """A belief flagged model_mismatch: GO / NO_GO only with P(go) beyond 0.999 / 0.001 and the
+    nominal margin beyond +-25 %; otherwise UNKNOWN with the reason. Both branches are exercised."""
+    from dataclasses import replace as dc_replace
+
+    from planner.passability import MISMATCH_MARGIN, MISMATCH_P
+
+    held = kept = 0
+    for name in ("wong2008_north_gower_clayey_loam", "wong2008_lete_sand", "wong2008_snow_us", "dlr_mars_simulant"):
+        for slope_deg in (0.0, 2.0, 10.0):
+            belief = belief_of(name)
+            plain = model.assess(belief, math.radians(slope_deg))
+            flagged = model.assess(dc_replace(belief, model_mismatch=True), math.radians(slope_deg))
+            assert flagged.p_go == plain.p_go
+            worst = -1.0 if plain.binding == "capacity" else min(plain.margins.values())
+            if plain.verdict == Verdict.UNKNOWN:
+                assert flagged.verdict == Verdict.UNKNOWN
+                continue
+            clear = (plain.p_go >= 1 - MISMATCH_P and worst >= MISMATCH_MARGIN) if plain.verdict == Verdict.GO \
+                else (plain.p_go <= MISMATCH_P and worst <= -MISMATCH_MARGIN)
+            if clear:
+                assert flagged.verdict == plain.verdict
+                kept += 1
+            else:
+                assert flagged.verdict == Verdict.UNKNOWN
+                assert any("model mismatch" in r for r in flagged.reasons)
+                held += 1
+    assert held and kept, (held, kept)
+
+
+def test_seven_parameter_estimates_are_padded_with_n1_held_fixed():
+    """Old estimate.json files (7 parameters, n1 fixed at 0) still give a belief: n1 = 0 with
+    1-sigma LEGACY_N1_STD; eight-parameter estimates carry their n1 and the mismatch flag."""
+    from planner.passability import LEGACY_N1_STD
+
+    soil = tm.load_soil("dlr_mars_simulant")
+    cov7 = honest_cov(float(soil.c))
+    old = SimpleNamespace(est_values=true_coords(soil), est_covariance=cov7, width_m=PROBE_WIDTH_M,
+                          solver_status="Solve_Succeeded", identifiable=[True] * 7)
+    belief = SoilBelief.from_estimate(old)
+    assert belief.mean.shape == (8,) and belief.n1 == 0.0
+    assert belief.cov[7, 7] == pytest.approx(LEGACY_N1_STD**2) and not belief.cov[7, :7].any()
+    np.testing.assert_allclose(belief.cov[:7, :7], cov7, rtol=1e-12)  # symmetrised only
+    assert belief.identifiable == (True,) * 7 + (False,) and not belief.model_mismatch
+    cov8 = np.zeros((8, 8))
+    cov8[:7, :7] = cov7
+    cov8[7, 7] = 0.05**2
+    new = SimpleNamespace(est_values=np.append(true_coords(soil), 0.4), est_covariance=cov8, width_m=PROBE_WIDTH_M,
+                          model_mismatch=True)
+    belief = SoilBelief.from_estimate(new)
+    assert belief.n1 == 0.4 and belief.cov[7, 7] == pytest.approx(0.05**2) and belief.model_mismatch

@@ -177,16 +177,20 @@ def test_deterministic():
 def test_push_and_update_agree_on_the_final_window_information():
     samples, truth = stream("shibly2005_dry_sand", 3)
     prior = perturbed_prior(truth, 3)
-    pushed = WindowEstimator(truth.wheel, prior, solve_every=33)
-    for sample in samples[:100]:
-        pushed_result = pushed.push(sample)
-    batch = WindowEstimator(truth.wheel, prior).update(samples[:100])
-    # the same 100 samples with no arrival cost yet: the same optimum up to solver tolerance
-    # (IPOPT tol 1e-4 on the scaled problem: within a hundredth of a posterior sigma; the old
-    # absolute 0.04 in every coordinate was below that tolerance for c, in Pa, with n1 free)
-    sigma = np.sqrt(np.diag(batch.est_covariance))
-    np.testing.assert_array_less(np.abs(pushed_result.est_values - batch.est_values), 0.01 * sigma)
-    assert pushed_result.samples_used == batch.samples_used
+    for learn, tol in ((False, 0.01), (True, 0.1)):
+        noise = MeasurementNoise(learn_scale=learn)
+        pushed = WindowEstimator(truth.wheel, prior, solve_every=33, noise=noise)
+        for sample in samples[:100]:
+            pushed_result = pushed.push(sample)
+        batch = WindowEstimator(truth.wheel, prior, noise=noise).update(samples[:100])
+        # the same 100 samples with no arrival cost yet: the same optimum up to solver tolerance
+        # (IPOPT tol 1e-4 on the scaled problem: within a hundredth of a posterior sigma; the old
+        # absolute 0.04 in every coordinate was below that tolerance for c, in Pa, with n1 free).
+        # With the noise learned, each path stops once the scales move by less than SCALE_TOL
+        # (5 %): the same optimum to a tenth of a sigma.
+        sigma = np.sqrt(np.diag(batch.est_covariance))
+        np.testing.assert_array_less(np.abs(pushed_result.est_values - batch.est_values), tol * sigma)
+        assert pushed_result.samples_used == batch.samples_used
 
 
 # --------------------------------------------------------------------------- bad input

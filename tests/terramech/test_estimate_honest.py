@@ -8,7 +8,9 @@ of the prior spread, with n1 centred on 0 as in the generic priors.
 """
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -18,12 +20,13 @@ import terramech as tm
 from terramech.estimate import (
     DEFAULT_PRIOR_STD,
     PARAMETER_NAMES,
+    MeasurementNoise,
     SoilPrior,
     WindowEstimator,
     _to_estimation,
     _true_values,
 )
-from terramech.stream import load_schedule, simulate_stream, slip_schedule
+from terramech.stream import ProbeSample, StreamNoise, load_schedule, simulate_stream, slip_schedule
 
 N_SAMPLES = 200
 CHUNK = 10
@@ -89,3 +92,169 @@ def test_constant_slip_leaves_n1_on_its_prior_and_says_so():
     # the slip's regression calibration n1 took information from the slip noise, z n -6, n1 -6.6)
     assert np.all(np.abs(z[:2]) <= 2.5), z
     assert any("n1" in d for d in result.weak_directions), result.weak_directions
+
+
+# --------------------------------------------------------------------------- noise learned from the data
+
+def with_force_noise(samples, truth, model: str, factor: float, seed: int) -> list:
+    """``samples`` with W, DP, T replaced by the truth plus noise of another model and level:
+    ``"force"``: sigma = 0.02 factor |F| per channel (the nominal model's shape); ``"load"``:
+    sigma = 0.02 factor W for W and DP and 0.02 factor W R for T (the issue's noise of the load)."""
+    rng = np.random.default_rng(500 + seed)
+    f = 0.02 * factor
+    W, DP, T = truth.load_n, truth.drawbar_pull_n, truth.torque_nm
+    if model == "force":
+        sW, sDP, sT = f * np.abs(W), f * np.abs(DP), f * np.abs(T)
+    else:
+        sW, sDP, sT = f * W, f * W, f * W * truth.wheel.radius_m
+    n = W.size
+    Wm, DPm, Tm = W + sW * rng.normal(size=n), DP + sDP * rng.normal(size=n), T + sT * rng.normal(size=n)
+    return [replace(s, load_n=float(a), drawbar_pull_n=float(b), torque_nm=float(c))
+            for s, a, b, c in zip(samples, Wm, DPm, Tm)]
+
+
+@lru_cache(maxsize=None)
+def noise_case(soil_name: str, model: str, factor: float, seed: int, learn: bool = True):
+    soil, wheel = tm.load_soil(soil_name), tm.load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 60.0), slip=slip_schedule(N_SAMPLES),
+                                     seed=seed, noise=StreamNoise(outlier_frac=0.0))
+    samples = with_force_noise(samples, truth, model, factor, seed)
+    return fit(samples, truth, seed, noise=MeasurementNoise(learn_scale=learn)), truth
+
+
+NOISE_CASES = [(soil, model, factor) for soil in ("shibly2005_dry_sand", "lunar_nominal_ding2015")
+               for model in ("force", "load") for factor in (0.5, 3.0)]
+
+
+def test_learned_noise_neither_over_gates_nor_over_trusts():
+    """Issue 13 item 3: streams with 0.5x and 3x the nominal noise, proportional to each force or to
+    the load, outlier-free. At most 2 % of the window gated, and the 2-sigma intervals of k_eq, n,
+    c, phi cover the truth in >= 80 % of the 32 cases (measured: 0 gated, 30 of 32 covered; with
+    the nominal noise held, learn_scale=False, up to 90 of 100 were gated and 19 of 32 covered)."""
+    covered = []
+    for soil_name, model, factor in NOISE_CASES:
+        result, truth = noise_case(soil_name, model, factor, 1)
+        assert result.success
+        assert result.rejected.get("gated_outlier", 0) <= 2, (soil_name, model, factor, result.rejected)
+        covered.extend(np.abs(z_scores(result, truth)[:4]) <= 2.0)
+        # W has one component, its level is learned (DP and T split theirs between the force and
+        # the load component, nearly collinear where DP ~ W: only their sum is checked, by coverage)
+        assert 0.5 * factor <= result.noise_scale["W"] <= 2.0 * factor, result.noise_scale
+    assert np.mean(covered) >= 0.8, np.mean(covered)
+
+
+def test_nominal_noise_held_fixed_is_what_the_learning_fixes():
+    """The same 3x load-noise stream with learn_scale=False: most of the window gated (the
+    failure the learned scale removes; also shows the test above can fail)."""
+    result, _ = noise_case("shibly2005_dry_sand", "load", 3.0, 1, learn=False)
+    assert result.rejected.get("gated_outlier", 0) >= 20
+    assert result.noise_scale == {}
+
+
+def test_clean_default_streams_gate_only_the_outliers():
+    """Default noise, no outliers: at most 2 % of the samples gated, scales near 1."""
+    for soil_name in ("shibly2005_dry_sand", "wong2008_lete_sand"):
+        soil, wheel = tm.load_soil(soil_name), tm.load_wheel("probe_wheel")
+        samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 60.0 if "dry" in soil_name
+                                                                           else 150.0),
+                                         slip=slip_schedule(N_SAMPLES), seed=3, noise=StreamNoise(outlier_frac=0.0))
+        result = fit(samples, truth, 3)
+        assert result.rejected.get("gated_outlier", 0) <= 2
+        assert 0.7 <= result.noise_scale["W"] <= 1.4 and 0.7 <= result.noise_scale["DP"] <= 1.4, result.noise_scale
+
+
+def test_per_sample_limb_std_replaces_the_nominal_model():
+    """A sample's own load/DP/torque 1-sigma is used (3x nominal given: the learned scale stays
+    near 1 against it); a bad one is rejected as bad_std."""
+    from terramech.estimate import prepare_sample
+
+    @dataclass(frozen=True)
+    class WithStd:
+        sample: ProbeSample
+        load_std_n: float = math.nan
+        drawbar_pull_std_n: float = math.nan
+        torque_std_nm: float = math.nan
+        slip_std: float = math.nan
+
+        def __getattr__(self, name):
+            return getattr(self.sample, name)
+
+    soil, wheel = tm.load_soil("shibly2005_dry_sand"), tm.load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 60.0), slip=slip_schedule(N_SAMPLES),
+                                     seed=4, noise=StreamNoise(outlier_frac=0.0))
+    noisy = with_force_noise(samples, truth, "force", 3.0, 4)
+    given = [WithStd(s, load_std_n=0.06 * abs(s.load_n), drawbar_pull_std_n=0.06 * abs(s.drawbar_pull_n) + 0.05,
+                     torque_std_nm=0.06 * abs(s.torque_nm) + 0.005) for s in noisy]
+    noise = MeasurementNoise()
+    row, reason = prepare_sample(given[0], noise, wheel.radius_m)
+    assert reason == "" and math.isclose(row[9], given[0].load_std_n ** 2)
+    assert prepare_sample(replace_std(given[0], WithStd, load_std_n=-1.0), noise, wheel.radius_m)[1] == "bad_std"
+    result = fit(given, truth, 4)
+    assert result.rejected.get("gated_outlier", 0) <= 2
+    # given 1-sigma (0.06 |DP| + 0.05 N) a little above the true 0.06 |DP|: DP's scale below 1
+    assert 0.7 <= result.noise_scale["W"] <= 1.4 and 0.55 <= result.noise_scale["DP"] <= 1.4, result.noise_scale
+
+
+def replace_std(record, cls, **changes):
+    fields = {k: getattr(record, k) for k in ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")}
+    fields.update(changes)
+    return cls(record.sample, **fields)
+
+
+# --------------------------------------------------------------------------- model mismatch
+
+def test_a_wrong_model_is_flagged_and_its_covariance_inflated():
+    """DP and T that grow 30 % more with the slip than Wong-Reece allows (x (1 + 0.6 s)): the
+    runs test sees the residuals follow the slip; the flag is set, the covariance inflated, and
+    the planner's belief carries the flag."""
+    from planner.passability import SoilBelief
+
+    for seed in (0, 1):
+        samples, truth = mars_stream(seed)
+        bad = [replace(s, drawbar_pull_n=s.drawbar_pull_n * (1 + 0.6 * s.slip),
+                       torque_nm=s.torque_nm * (1 + 0.6 * s.slip)) for s in samples]
+        clean = fit(samples, truth, seed)
+        result = fit(bad, truth, seed)
+        assert result.model_mismatch, result.mismatch
+        assert result.mismatch["inflation"] > 1.0 and result.mismatch["reasons"]
+        assert any(p["p_value"] < 1e-3 for p in result.mismatch["tests"].values())
+        assert not clean.model_mismatch, clean.mismatch
+        assert SoilBelief.from_estimate(result).model_mismatch
+        json.dumps(result.as_dict())
+
+
+def test_slip_sinkage_pinned_by_a_tight_prior_is_flagged():
+    """Generated with n1 = 0.5 while the prior pins n1 at 0 (std 0.01): a wrong model."""
+    samples, truth = mars_stream(0)
+    prior = prior_for(truth, 0)
+    std = prior.std.copy()
+    std[N1] = 0.01
+    result = fit(samples, truth, 0, prior=SoilPrior(mean=prior.mean, std=std, name="n1 pinned at 0"))
+    assert result.model_mismatch, result.mismatch
+
+
+@pytest.mark.parametrize("soil_name, base", [("shibly2005_dry_sand", 60.0), ("lunar_nominal_ding2015", 60.0),
+                                             ("wong2008_lete_sand", 150.0)])
+def test_clean_streams_are_rarely_flagged(soil_name, base):
+    """Default noise with its 5 % outliers, the model right: no flag on two seeds each (the
+    family-wise level is 0.001), evidence finite."""
+    soil, wheel = tm.load_soil(soil_name), tm.load_wheel("probe_wheel")
+    for seed in (0, 1):
+        samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, base),
+                                         slip=slip_schedule(N_SAMPLES), seed=seed)
+        result = fit(samples, truth, seed)
+        assert not result.model_mismatch, result.mismatch
+        assert result.mismatch["inflation"] == 1.0
+        assert math.isfinite(result.log_evidence)
+
+
+def test_log_evidence_prefers_the_prior_that_fits():
+    """Laplace evidence of one window under three priors: the sand priors (one near the truth,
+    the generic sand) win against the generic clay by a Bayes factor above e^3 (measured 63.7,
+    66.0 against 53.6). One window, no sample retired: the evidence of the data under each prior."""
+    samples, truth = mars_stream(0)
+    near = WindowEstimator(truth.wheel, prior_for(truth, 0)).update(samples[:100])
+    sand = WindowEstimator(truth.wheel, SoilPrior.generic("sand")).update(samples[:100])
+    clay = WindowEstimator(truth.wheel, SoilPrior.generic("clay")).update(samples[:100])
+    assert near.log_evidence > clay.log_evidence + 3.0, (near.log_evidence, clay.log_evidence)
+    assert sand.log_evidence > clay.log_evidence + 3.0, (sand.log_evidence, clay.log_evidence)
