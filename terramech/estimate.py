@@ -162,7 +162,8 @@ REJECT_REASONS = {
     "nonfinite_slip": "slip NaN or inf",
     "slip_out_of_range": "slip outside the driving branch [0, 1)",
     "no_geometry": "theta1 and sinkage both NaN",
-    "nonfinite_geometry": "theta1, sinkage or theta2 infinite, or theta2 NaN",
+    "nonfinite_geometry": "theta1, sinkage or theta2 infinite (a NaN theta2 is latent under the rebound "
+                          "prior of MeasurementNoise)",
     "geometry_out_of_range": "theta1 outside (0, pi/2], theta2 outside [0, pi/2] or sinkage outside [0, R]",
     "nonfinite_force": "drawbar pull or torque infinite (NaN means not measured and is allowed)",
     "bad_std": "a 1-sigma (vision or limb) that is zero, negative or infinite (NaN means use the default)",
@@ -282,6 +283,15 @@ class MeasurementNoise:
     window, and the outliers are already handled by the gate and the Huber loss (residuals
     beyond the Huber threshold are winsorised in the estimate, with the matching correction).
     W has one component (its nominal noise is already proportional to the load).
+
+    Samples without a departure angle (theta2 NaN: force-only rigs, a sinkage sensor only) keep
+    theta2 latent under a rebound prior theta2 = rho theta1, rho ~ N(``theta2_ratio_mean``,
+    ``theta2_ratio_std``), theta2 >= 0 (the NLP's bound). For small angles the angle ratio is the
+    square root of the height ratio of the rear contact to the sinkage, theta2 / theta1 ~
+    sqrt(z_r / z): the project's scenarios and :func:`terramech.stream.simulate_stream` use a
+    height rebound of 0.2 (angle ratio 0.45), and Wong (2008, sec. 4.2: rebound of sands and
+    loams, a few to about 30 % of the sinkage) spans height ratios 0.05-0.35, angle ratios
+    0.2-0.6: 0.45 +- 0.2.
     """
 
     force_frac: float = 0.02
@@ -293,10 +303,12 @@ class MeasurementNoise:
     fuse_sinkage: bool = True
     learn_scale: bool = True
     scale_prior_dof: float = 3.0
+    theta2_ratio_mean: float = 0.45
+    theta2_ratio_std: float = 0.2
 
     def __post_init__(self) -> None:
         for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad",
-                    "scale_prior_dof"):
+                    "scale_prior_dof", "theta2_ratio_mean", "theta2_ratio_std"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise TerramechError(f"MeasurementNoise.{key} = {value!r} must be positive and finite")
@@ -386,11 +398,12 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         return None, "slip_out_of_range"
     if math.isnan(theta1) and math.isnan(sinkage):
         return None, "no_geometry"
-    if math.isinf(theta1) or math.isinf(sinkage) or not math.isfinite(theta2):
+    if math.isinf(theta1) or math.isinf(sinkage) or math.isinf(theta2):
         return None, "nonfinite_geometry"
     if math.isinf(dp) or math.isinf(torque):
         return None, "nonfinite_force"
-    if (not math.isnan(theta1) and not 0.0 < theta1 <= math.pi / 2) or not 0.0 <= theta2 <= math.pi / 2 \
+    if (not math.isnan(theta1) and not 0.0 < theta1 <= math.pi / 2) \
+            or (not math.isnan(theta2) and not 0.0 <= theta2 <= math.pi / 2) \
             or (not math.isnan(sinkage) and not 0.0 <= sinkage <= radius_m):
         return None, "geometry_out_of_range"
     s_theta1 = _std(s_theta1, noise.angle_std_rad)
@@ -410,6 +423,12 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         parts.append((theta1_z, (s_sinkage / (radius_m * max(math.sin(theta1_z), 1e-3))) ** 2))
     info = sum(1.0 / v for _, v in parts)
     theta1_ref = min(max(sum(t / v for t, v in parts) / info, 1e-3), math.pi / 2)
+    var_theta2 = s_theta2 * s_theta2
+    if math.isnan(theta2):
+        # no departure angle (force-only rig, a sinkage sensor): theta2 latent under the rebound
+        # prior theta2 = rho theta1, its variance from rho's spread and theta1's own noise
+        theta2 = noise.theta2_ratio_mean * theta1_ref
+        var_theta2 = (noise.theta2_ratio_std * theta1_ref) ** 2 + noise.theta2_ratio_mean**2 / info
     var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2 if math.isnan(s_load) else s_load**2
     var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isnan(s_dp) else s_dp**2
     var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isnan(s_torque) else s_torque**2
@@ -419,7 +438,7 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         var_t = math.nan
     var_slip = noise.slip_std**2 if math.isnan(s_slip) else s_slip**2
     inf = math.inf
-    row = np.array([theta1_ref, slip, theta2, 1.0 / info, var_slip, s_theta2 * s_theta2,
+    row = np.array([theta1_ref, slip, theta2, 1.0 / info, var_slip, var_theta2,
                     load, dp, torque, var_force, var_dp, var_t,
                     0.0 if math.isnan(theta1) else theta1, inf if math.isnan(theta1) else s_theta1 * s_theta1,
                     sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf])

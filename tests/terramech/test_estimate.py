@@ -215,7 +215,7 @@ def bad_samples(good: ProbeSample) -> dict[str, object]:
         "nonfinite_slip": replace(good, slip=inf),
         "slip_out_of_range": replace(good, slip=1.2),
         "no_geometry": replace(good, sinkage_m=nan, theta1_rad=nan),
-        "nonfinite_geometry": replace(good, theta2_rad=nan),
+        "nonfinite_geometry": replace(good, theta2_rad=inf),  # NaN theta2 is latent now (issue 13)
         "geometry_out_of_range": replace(good, theta1_rad=2.0),
         "nonfinite_force": replace(good, torque_nm=-inf),
         "bad_std": replace(good, theta1_std_rad=0.0),

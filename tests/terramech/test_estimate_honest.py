@@ -258,3 +258,35 @@ def test_log_evidence_prefers_the_prior_that_fits():
     clay = WindowEstimator(truth.wheel, SoilPrior.generic("clay")).update(samples[:100])
     assert near.log_evidence > clay.log_evidence + 3.0, (near.log_evidence, clay.log_evidence)
     assert sand.log_evidence > clay.log_evidence + 3.0, (sand.log_evidence, clay.log_evidence)
+
+
+# --------------------------------------------------------------------------- theta2 optional
+
+def test_without_departure_angles_theta2_is_latent_and_the_intervals_cover():
+    """A stream whose theta2 column is all NaN (a force-only rig with a sinkage sensor): accepted,
+    theta2 latent under the rebound prior, k_eq / n / c / phi within their 2.5-sigma intervals."""
+    for soil_name, seed in (("shibly2005_dry_sand", 0), ("lunar_nominal_ding2015", 1)):
+        soil, wheel = tm.load_soil(soil_name), tm.load_wheel("probe_wheel")
+        samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 60.0),
+                                         slip=slip_schedule(N_SAMPLES), seed=seed)
+        blind = [replace(s, theta2_rad=math.nan) for s in samples]
+        result = fit(blind, truth, seed)
+        with_theta2 = fit(samples, truth, seed)
+        assert result.success and "nonfinite_geometry" not in result.rejected
+        assert result.samples_used >= 90
+        z = z_scores(result, truth)
+        assert np.all(np.abs(z[:4]) <= 2.5), (soil_name, z)
+        assert abs(result.value("n") - float(soil.n0)) <= 0.05
+        # less measured, so no tighter than with the camera's theta2
+        assert result.std()[0] >= 0.9 * with_theta2.std()[0]
+
+
+def test_theta1_missing_but_sinkage_given_is_used():
+    soil, wheel = tm.load_soil("shibly2005_dry_sand"), tm.load_wheel("probe_wheel")
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 60.0),
+                                     slip=slip_schedule(N_SAMPLES), seed=2)
+    sinkage_only = [replace(s, theta1_rad=math.nan, theta2_rad=math.nan) for s in samples]
+    result = fit(sinkage_only, truth, 2)
+    assert result.success and result.samples_used >= 90
+    z = z_scores(result, truth)
+    assert np.all(np.abs(z[:4]) <= 2.5), z
