@@ -86,7 +86,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any, Iterable
 
@@ -996,6 +996,8 @@ class WindowEstimator:
         self._solved_once = False
         self._pending = 0
         self._last: SoilEstimate | None = None
+        self._gated_last = 0  # samples gated in the window at the last successful solve
+        self.solves = 0  # estimate() calls (solves, including failed and empty ones)
         self.last_stats: dict = {}
 
     @property
@@ -1010,11 +1012,32 @@ class WindowEstimator:
 
     # ----------------------------------------------------------------- streaming API
     def push(self, sample) -> SoilEstimate:
-        """Add one sample; solve every ``solve_every`` accepted samples; return the estimate."""
+        """Add one sample; solve every ``solve_every`` accepted samples; return the estimate.
+
+        Between solves the estimate is the last solve's, with :attr:`SoilEstimate.rejected`
+        brought up to date (a new object only when a count changed; :attr:`solves` counts the
+        solves, to tell a new solve from a refreshed count).
+        """
         if self._add(sample):
             self._pending += 1
         if self._last is None or self._pending >= self.solve_every:
             return self.estimate()
+        return self._current()
+
+    def _rejected_counts(self) -> dict:
+        """Every sample not used: validation rejects since the start, plus the samples gated in
+        the window at the last solve."""
+        counts = Counter(self.rejected)
+        if self._gated_last:
+            counts["gated_outlier"] = self._gated_last
+        return dict(counts)
+
+    def _current(self) -> SoilEstimate:
+        """The last estimate with the reject counts of now (validation rejects after the last solve
+        were missing from it: a log that ended on 23 rejected samples reported 1)."""
+        counts = self._rejected_counts()
+        if self._last.rejected != counts:
+            self._last = replace(self._last, rejected=counts)
         return self._last
 
     def update(self, samples: Iterable) -> SoilEstimate:
@@ -1079,8 +1102,10 @@ class WindowEstimator:
         """
         t0 = time.perf_counter()
         self._pending = 0
+        self.solves += 1
         n = len(self._rows)
         if n == 0:
+            self._gated_last = 0
             self._last = self._prior_estimate("empty_window")
             return self._last
         rows = _calibrated_slip(np.array(self._rows))
@@ -1154,9 +1179,8 @@ class WindowEstimator:
         info = self._U.T @ self._U + info_i.sum(axis=0)
         used = ~gate_prev
         rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
-        rejected = Counter(self.rejected)
-        if gate_prev.any():
-            rejected["gated_outlier"] = int(gate_prev.sum())
+        self._gated_last = int(gate_prev.sum())
+        rejected = self._rejected_counts()
         # Laplace evidence (SoilEstimate.log_evidence): -J - 1/2 log det H over x and the latents
         # (latent blocks L'L per used sample, then the Schur complement on x), with the
         # normalisations that differ between fits of one stream: the arrival-cost prior's
@@ -1444,7 +1468,7 @@ class WindowEstimator:
     def _prior_estimate(self, status: str) -> SoilEstimate:
         """The current prior term (prior, plus the arrival cost) under ``status``."""
         info = self._U.T @ self._U
-        return self._make_estimate(self._m.copy(), info, math.nan, 0, Counter(self.rejected), status, False, 0)
+        return self._make_estimate(self._m.copy(), info, math.nan, 0, self._rejected_counts(), status, False, 0)
 
     def _failed_estimate(self, status: str) -> SoilEstimate:
         """The last good estimate (or the prior) under a failure status: never a poisoned value."""
@@ -1452,7 +1476,7 @@ class WindowEstimator:
         if base is None:
             return self._prior_estimate(status)
         return SoilEstimate(**{**base.__dict__, "solver_status": status, "success": False,
-                               "rejected": dict(Counter(self.rejected))})
+                               "rejected": self._rejected_counts()})
 
 
 # --------------------------------------------------------------------------- benchmark helper

@@ -290,3 +290,28 @@ def test_theta1_missing_but_sinkage_given_is_used():
     assert result.success and result.samples_used >= 90
     z = z_scores(result, truth)
     assert np.all(np.abs(z[:4]) <= 2.5), z
+
+
+# --------------------------------------------------------------------------- reject counts
+
+def test_rejected_counts_every_sample_the_estimator_did_not_use():
+    """Issue 13 item 8: the reported counts equal the estimator's own. Before, an estimate
+    returned between solves kept the counts of its solve: a log ending on 23 rejected samples
+    said {'slip_out_of_range': 1}. Also through terramech.offline.estimate_stream."""
+    from terramech.offline import estimate_stream
+
+    samples, truth = mars_stream(0)
+    bad = replace(samples[0], slip=1.2)
+    stream = list(samples[:120]) + [bad] + list(samples[120:150]) + [bad] * 23
+    est = WindowEstimator(truth.wheel, prior_for(truth, 0))
+    for sample in stream:
+        result = est.push(sample)
+    assert result.rejected["slip_out_of_range"] == 24 == est.rejected["slip_out_of_range"]
+    gated = result.rejected.get("gated_outlier", 0)
+    assert result.samples_used + gated == est.samples_in_window == 100
+    solves = est.solves
+    again = est.push(bad)
+    assert est.solves == solves and again.rejected["slip_out_of_range"] == 25
+    np.testing.assert_array_equal(again.values, result.values)
+    offline = estimate_stream(stream, truth.wheel, prior=prior_for(truth, 0))
+    assert offline.estimate.rejected.get("slip_out_of_range") == 24, offline.estimate.rejected
