@@ -624,6 +624,10 @@ IPOPT_OPTIONS = (
 #: Relative change of a learned noise scale (sqrt of a variance component) below which the
 #: noise has settled and :meth:`WindowEstimator.estimate` stops re-solving for it.
 SCALE_TOL = 0.05
+#: The same for a warm estimator (one that has solved before): the scales move a little with each
+#: new sample; below this they are used from the next solve on rather than re-solved for (a
+#: re-solve on 40 % of the pushes cost 40 % more time per push on average).
+SCALE_TOL_WARM = 0.15
 _SCALE_MIN = 0.05  # smallest learned noise scale against the nominal (keeps the weights finite)
 
 #: Share of the window above which the first gating pass of a solve is taken as a sign of a wrong
@@ -1097,8 +1101,8 @@ class WindowEstimator:
 
         Each pass: whitening and gate at the current estimate and noise components, a solve, then
         (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
-        Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`) still
-        change, up to ``max_passes`` solves.
+        Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`, warm
+        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves.
         """
         t0 = time.perf_counter()
         self._pending = 0
@@ -1153,8 +1157,11 @@ class WindowEstimator:
             lin = (data, *self._linear(x, lat, data, n))
             if self.noise.learn_scale:
                 new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, kh, dof)
-                settled = bool(np.all(np.abs(np.sqrt(new / np.maximum(vc, 1e-12)) - 1.0)[vc > 1e-6] <= SCALE_TOL)
-                               and np.all(np.abs(new - vc)[vc <= 1e-6] <= 1e-4))
+                tol = SCALE_TOL if cold else SCALE_TOL_WARM
+                # settled when no sample's force 1-sigma moves by more than tol
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
+                settled = bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
                 vc = new
         stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
         if not success:
