@@ -68,6 +68,17 @@ Gauss-Legendre nodes in the graph):
   from 88 % to 75 % over 32 constant-load runs).
   ``arrival_cost=False`` gives a plain sliding window over the original prior.
 
+* Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
+  gives n1 no information of its own when the slip does not vary.
+* Noise learned from the data: per force channel a nominal and a load-proportional variance
+  component, estimated from the window's residuals with a weak prior and iterated with the
+  solve (:class:`MeasurementNoise`); the weights, the Huber threshold, the gate and the
+  posterior all use the learned noise. Per-sample limb 1-sigma replace the nominal model.
+* Model mismatch: a chi-square test of the window and runs tests of the force residuals
+  against the slip and the load; when one fails the estimate says ``model_mismatch`` and its
+  covariance is inflated by the measured excess (:meth:`WindowEstimator._mismatch_tests`).
+* A NaN theta2 is latent under a rebound prior (:class:`MeasurementNoise`), not a reject.
+
 Posterior covariance: the Gauss-Newton information of x at the solution (latent angles eliminated
 by their Schur complement, plus U' U), inverted and mapped to the physical parameters with the
 scaling Jacobian. Identifiability (:func:`identifiability`): the posterior is compared with the
@@ -78,6 +89,8 @@ below 0.5 and it has no large share in a weak direction.
 
 Sources: Bekker (1956) / Wong (2008) pressure-sinkage, Wong & Reece (1967) stress distribution,
 Janosi & Hanamoto (1961) shear, as implemented in :mod:`terramech.equations`; Huber (1964) loss;
+Foerstner (1979) and Koch (1999) variance components; Carroll et al. (2006) regression
+calibration; Wald & Wolfowitz (1940) runs test; Laplace evidence as in MacKay (2003, ch. 27);
 Rao, Rawlings & Mayne (2003) for the arrival cost of moving-horizon estimation; Huang, Mourikis &
 Roumeliotis (2008) for first-estimate Jacobians.
 """
