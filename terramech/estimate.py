@@ -458,6 +458,18 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     return row, ""
 
 
+def _neighbour_median(values: np.ndarray, half: int = 3) -> np.ndarray:
+    """Per entry, the median of the up to ``2 half`` entries around it in order, itself left out
+    (independent of its own noise); the entry itself where it has no neighbours."""
+    n = values.size
+    out = values.astype(float).copy()
+    for i in range(n):
+        near = np.concatenate([values[max(0, i - half):i], values[i + 1:i + 1 + half]])
+        if near.size:
+            out[i] = float(np.median(near))
+    return out
+
+
 def _calibrated_slip(rows: np.ndarray) -> np.ndarray:
     """``rows`` with the measured slip replaced by its regression calibration over the window.
 
@@ -1236,7 +1248,8 @@ class WindowEstimator:
           entry angle away from the measured one). With ``learn_scale=False`` it tests the nominal
           (or per-sample) noise level as well.
         * Runs (Wald & Wolfowitz 1940): the signs of each force channel's residual, ordered by
-          the slip and by the load (binned, time order within a bin); too few runs (a residual that follows the slip or the load)
+          the slip and by the load (binned by the neighbours' readings, time order within a bin;
+          :func:`_neighbour_median`); too few runs (a residual that follows the slip or the load)
           is what a wrong model does and the noise scale cannot hide. Normal approximation of
           the number of runs, one-sided.
 
@@ -1260,12 +1273,13 @@ class WindowEstimator:
         r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h
         pres = present[used]
         runs = {}
-        # Ordered by bins of the slip (0.05 wide, ten times its noise) and of the load (10 % of the
-        # median), in time order within a bin: ordering by the measured value itself would sort
-        # by its noise, which the residuals share (a high W reading is a high W residual and,
+        # Ordered by bins of the slip (0.05 wide) and of the load (10 % of the median), in time
+        # order within a bin, each sample placed by the median of its time neighbours' readings
+        # (three either side, itself left out): ordering or binning by its own reading would sort
+        # by its noise, which its residuals share (a high W reading is a high W residual and,
         # through the latent entry angle, a low T one), and make runs where the model is right.
-        load = rows[used, 6]
-        bins = {"slip": np.floor(rows[used, 1] / 0.05), "load": np.floor(load / (0.1 * float(np.median(load))))}
+        slip_n, load_n = (_neighbour_median(rows[:, col])[used] for col in (1, 6))
+        bins = {"slip": np.floor(slip_n / 0.05), "load": np.floor(load_n / (0.1 * float(np.median(load_n))))}
         for key in ("slip", "load"):
             order = np.argsort(bins[key], kind="stable")
             for c, name in enumerate(("W", "DP", "T")):

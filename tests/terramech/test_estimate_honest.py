@@ -129,13 +129,16 @@ NOISE_CASES = [(soil, model, factor) for soil in ("shibly2005_dry_sand", "lunar_
 def test_learned_noise_neither_over_gates_nor_over_trusts():
     """Issue 13 item 3: streams with 0.5x and 3x the nominal noise, proportional to each force or to
     the load, outlier-free. At most 2 % of the window gated, and the 2-sigma intervals of k_eq, n,
-    c, phi cover the truth in >= 80 % of the 32 cases (measured: 0 gated, 30 of 32 covered; with
+    c, phi cover the truth in >= 80 % of the 32 cases (measured: 0 gated, 31 of 32 covered; with
     the nominal noise held, learn_scale=False, up to 90 of 100 were gated and 19 of 32 covered)."""
     covered = []
     for soil_name, model, factor in NOISE_CASES:
         result, truth = noise_case(soil_name, model, factor, 1)
         assert result.success
         assert result.rejected.get("gated_outlier", 0) <= 2, (soil_name, model, factor, result.rejected)
+        # the model is right, only the noise differs: no mismatch flag (before the runs tests
+        # binned by the neighbours' loads, all four 3x streams were flagged by W against load)
+        assert not result.model_mismatch, (soil_name, model, factor, result.mismatch["reasons"])
         covered.extend(np.abs(z_scores(result, truth)[:4]) <= 2.0)
         # W has one component, its level is learned (DP and T split theirs between the force and
         # the load component, nearly collinear where DP ~ W: only their sum is checked, by coverage)
