@@ -461,13 +461,13 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
 def _neighbour_median(values: np.ndarray, half: int = 3) -> np.ndarray:
     """Per entry, the median of the up to ``2 half`` entries around it in order, itself left out
     (independent of its own noise); the entry itself where it has no neighbours."""
-    n = values.size
-    out = values.astype(float).copy()
-    for i in range(n):
-        near = np.concatenate([values[max(0, i - half):i], values[i + 1:i + 1 + half]])
-        if near.size:
-            out[i] = float(np.median(near))
-    return out
+    values = np.asarray(values, float)
+    if values.size < 2:
+        return values.copy()
+    padded = np.concatenate([np.full(half, np.nan), values, np.full(half, np.nan)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).copy()
+    windows[:, half] = np.nan  # itself left out
+    return np.nanmedian(windows, axis=1)
 
 
 def _calibrated_slip(rows: np.ndarray) -> np.ndarray:

@@ -129,7 +129,7 @@ NOISE_CASES = [(soil, model, factor) for soil in ("shibly2005_dry_sand", "lunar_
 def test_learned_noise_neither_over_gates_nor_over_trusts():
     """Issue 13 item 3: streams with 0.5x and 3x the nominal noise, proportional to each force or to
     the load, outlier-free. At most 2 % of the window gated, and the 2-sigma intervals of k_eq, n,
-    c, phi cover the truth in >= 80 % of the 32 cases (measured: 0 gated, 31 of 32 covered; with
+    c, phi cover the truth in >= 80 % of the 32 cases (measured: 0 gated, 30 of 32 covered; with
     the nominal noise held, learn_scale=False, up to 90 of 100 were gated and 19 of 32 covered)."""
     covered = []
     for soil_name, model, factor in NOISE_CASES:
