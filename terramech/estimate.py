@@ -10,13 +10,21 @@ therefore
 name   meaning                                          estimation coordinate
 =====  ===============================================  ================================
 k_eq   pressure modulus at the probe width, N/m^(n+2)    ln k_eq
-n      sinkage exponent (n1 of slip-sinkage fixed at 0)  n
+n      sinkage exponent at zero slip (n0)                n
 c      cohesion, Pa                                      c
 phi    internal friction angle, rad                      phi
 K      Janosi-Hanamoto shear modulus, m                  ln K
 c1     Wong-Reece theta_m coefficient                    c1
 c2     Wong-Reece theta_m slip coefficient               c2
+n1     slip-sinkage coefficient, n = n0 + n1 s           n1
 =====  ===============================================  ================================
+
+n1 (slip-sinkage, Lyasko 2010 / Ding et al. 2011; Zhou et al. 2023 for the Mars simulant of
+``configs/soils``) is appended last, so the indices of the first seven stay. It shows only through
+how the load-sinkage law changes with the slip: with the slip held constant only n0 + n1 s is
+constrained, n1 stays near its prior (std ratio about 1, reported not identified) and the ridge
+along n0 - n1 is a weak direction, so n is reported not identified either instead of being
+given a false precision.
 
 theta2 is measured (camera) and enters as an input with its noise. c and phi act only through the
 shear stress, so they show in DP and T and, apart, only in how the shear changes with the load:
@@ -60,6 +68,17 @@ Gauss-Legendre nodes in the graph):
   from 88 % to 75 % over 32 constant-load runs).
   ``arrival_cost=False`` gives a plain sliding window over the original prior.
 
+* Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
+  gives n1 no information of its own when the slip does not vary.
+* Noise learned from the data: per force channel a nominal and a load-proportional variance
+  component, estimated from the window's residuals with a weak prior and iterated with the
+  solve (:class:`MeasurementNoise`); the weights, the Huber threshold, the gate and the
+  posterior all use the learned noise. Per-sample limb 1-sigma replace the nominal model.
+* Model mismatch: a chi-square test of the window and runs tests of the force residuals
+  against the slip and the load; when one fails the estimate says ``model_mismatch`` and its
+  covariance is inflated by the measured excess (:meth:`WindowEstimator._mismatch_tests`).
+* A NaN theta2 is latent under a rebound prior (:class:`MeasurementNoise`), not a reject.
+
 Posterior covariance: the Gauss-Newton information of x at the solution (latent angles eliminated
 by their Schur complement, plus U' U), inverted and mapped to the physical parameters with the
 scaling Jacobian. Identifiability (:func:`identifiability`): the posterior is compared with the
@@ -70,6 +89,8 @@ below 0.5 and it has no large share in a weak direction.
 
 Sources: Bekker (1956) / Wong (2008) pressure-sinkage, Wong & Reece (1967) stress distribution,
 Janosi & Hanamoto (1961) shear, as implemented in :mod:`terramech.equations`; Huber (1964) loss;
+Foerstner (1979) and Koch (1999) variance components; Carroll et al. (2006) regression
+calibration; Wald & Wolfowitz (1940) runs test; Laplace evidence as in MacKay (2003, ch. 27);
 Rao, Rawlings & Mayne (2003) for the arrival cost of moving-horizon estimation; Huang, Mourikis &
 Roumeliotis (2008) for first-estimate Jacobians.
 """
@@ -78,12 +99,13 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any, Iterable
 
 import casadi
 import numpy as np
+from scipy.special import ndtr
 from scipy.stats import chi2
 
 from .equations import contact_forces, pressure_modulus, sinkage_exponent
@@ -108,18 +130,19 @@ __all__ = [
 ]
 
 #: Estimated parameters, in the order of every array of a :class:`SoilEstimate`.
-PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2")
+PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
 #: True where the estimation coordinate is the natural log of the value.
-LOG_SCALE = (True, False, False, False, True, False, False)
+LOG_SCALE = (True, False, False, False, True, False, False, False)
 #: SI units of :attr:`SoilEstimate.values`.
-UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-")
+UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-", "-")
 _DIM = len(PARAMETER_NAMES)
 _LOG = np.array(LOG_SCALE)
 
-#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2): soils.md's
-#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2) and broad ones on the moduli
-#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65).
-DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2])
+#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1): soils.md's
+#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2), broad ones on the moduli
+#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65) and n1 0.3 around 0 (the library's
+#: slip-sinkage soils have n1 0 to 0.5: most published sets give none, Zhou et al. 2023 0.5).
+DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2, 0.3])
 
 #: The estimation issue's tolerances on the identifiable parameters: |estimate / truth - 1| <= 5 %
 #: for k_eq, |error| <= 0.05 for n, 1 deg for phi, max(20 %, 150 Pa) for c. Each entry maps
@@ -136,9 +159,10 @@ def within_tolerance(name: str, estimate: float, truth: float) -> bool:
 
 
 # Physical bounds in estimation coordinates (the NLP's box).
-_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0])
-_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95])
+_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0, -0.5])
+_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95, 1.5])
 _C1_PLUS_C2_MAX = 0.99  # theta_m = (c1 + c2 s) theta1 stays inside the contact (Soil needs <= 1)
+_N_MIN = 0.05  # smallest sinkage exponent n0 + n1 s the model is evaluated at (Soil needs > 0)
 
 #: Reasons a sample is not used, as counted in :attr:`SoilEstimate.rejected`.
 REJECT_REASONS = {
@@ -151,10 +175,11 @@ REJECT_REASONS = {
     "nonfinite_slip": "slip NaN or inf",
     "slip_out_of_range": "slip outside the driving branch [0, 1)",
     "no_geometry": "theta1 and sinkage both NaN",
-    "nonfinite_geometry": "theta1, sinkage or theta2 infinite, or theta2 NaN",
+    "nonfinite_geometry": "theta1, sinkage or theta2 infinite (a NaN theta2 is latent under the rebound "
+                          "prior of MeasurementNoise)",
     "geometry_out_of_range": "theta1 outside (0, pi/2], theta2 outside [0, pi/2] or sinkage outside [0, R]",
     "nonfinite_force": "drawbar pull or torque infinite (NaN means not measured and is allowed)",
-    "bad_std": "a 1-sigma that is zero, negative or infinite (NaN means use the default)",
+    "bad_std": "a 1-sigma (vision or limb) that is zero, negative or infinite (NaN means use the default)",
     "gated_outlier": "Mahalanobis distance beyond the chi-square gate at the current estimate "
                      "(samples of the current window; not cumulative)",
 }
@@ -178,9 +203,9 @@ class SoilPrior:
 
     Attributes
     ----------
-    mean : ndarray, shape (7,)
-        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2).
-    std : ndarray, shape (7,)
+    mean : ndarray, shape (8,)
+        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+    std : ndarray, shape (8,)
         1-sigma in the same coordinates (default :data:`DEFAULT_PRIOR_STD`).
     name : str
         Where the centre comes from.
@@ -206,9 +231,9 @@ class SoilPrior:
         object.__setattr__(self, "std", std)
 
     @classmethod
-    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, std=None, name: str = "") -> "SoilPrior":
-        """Prior centred on physical values (SI: N/m^(n+2), -, Pa, rad, m, -, -)."""
-        values = np.array([k_eq, n, c, phi_rad, K, c1, c2], dtype=float)
+    def from_values(cls, *, k_eq, n, c, phi_rad, K, c1, c2, n1=0.0, std=None, name: str = "") -> "SoilPrior":
+        """Prior centred on physical values (SI: N/m^(n+2), -, Pa, rad, m, -, -, -); ``n`` is n0."""
+        values = np.array([k_eq, n, c, phi_rad, K, c1, c2, n1], dtype=float)
         if not np.all(np.isfinite(values)) or values[0] <= 0.0 or values[4] <= 0.0:
             raise TerramechError(f"prior values {values.tolist()} must be finite with k_eq > 0 and K > 0")
         return cls(mean=_to_estimation(values), std=DEFAULT_PRIOR_STD if std is None else std, name=name)
@@ -220,7 +245,7 @@ class SoilPrior:
             raise TypeError(f"soil must be a terramech.Soil, got {type(soil).__name__}")
         k_eq = float(pressure_modulus(soil, float(width_m), sinkage_exponent(soil, 0.0)))
         return cls.from_values(k_eq=k_eq, n=float(soil.n0), c=float(soil.c), phi_rad=float(soil.phi_rad),
-                               K=float(soil.K), c1=float(soil.c1), c2=float(soil.c2), std=std,
+                               K=float(soil.K), c1=float(soil.c1), c2=float(soil.c2), n1=float(soil.n1), std=std,
                                name=soil.name if name is None else name)
 
     @classmethod
@@ -231,6 +256,7 @@ class SoilPrior:
         c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads.
         ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 1.5 kPa), phi 15 deg (sigma 5 deg), K 10 mm,
         c1 0.3, c2 0.3: clays scatter more than soils.md's sand-based spreads.
+        Both centre n1 on 0 (no slip-sinkage) with sigma 0.3.
         """
         if category == "sand":
             return cls.from_values(k_eq=2e6, n=0.9, c=800.0, phi_rad=math.radians(31.0), K=0.018, c1=0.3,
@@ -252,8 +278,33 @@ class MeasurementNoise:
     """Noise model of the probe readings (1-sigma) used to weight the residuals.
 
     Geometry 1-sigmas come from the samples; the fields here are the defaults for NaN ones. The
-    force channels have no 1-sigma in a :class:`~terramech.stream.ProbeSample`, so they are
-    modelled as relative noise with an absolute floor: sigma_F = sqrt((frac F)^2 + floor^2).
+    limb channels take a sample's own 1-sigma where it has one (``load_std_n``,
+    ``drawbar_pull_std_n``, ``torque_std_nm``, ``slip_std``; NaN or absent: the default here);
+    otherwise the nominal model is relative noise with an absolute floor,
+    sigma_F = sqrt((frac F)^2 + floor^2).
+
+    Noise learned from the data (``learn_scale``, variance components): per force channel c the
+    variance used is sigma_c,i^2 = a_c sigma_c,i,nominal^2 + b_c (frac W_i)^2 (for T
+    (frac W_i R)^2), the first component the nominal (or the sample's own) noise, the second one
+    proportional to the load instead of to the force. (a_c, b_c) are estimated from the window's
+    own residuals after each solve (Foerstner 1979 / Koch 1999 variance-component estimation:
+    each residual's squared value against its redundancy share, iterated with the solve), under
+    a weak prior worth ``scale_prior_dof`` samples centred on the nominal model (a = 1, b = 0;
+    scaled inverse chi-square for a single component, Gelman et al. 2013 sec. 2.6). Why this and
+    not a heavy-tailed likelihood (Student-t): it keeps the Gaussian posterior the planner needs,
+    learns 0.3x to 5x nominal noise and the force- against load-proportional shape within a
+    window, and the outliers are already handled by the gate and the Huber loss (residuals
+    beyond the Huber threshold are winsorised in the estimate, with the matching correction).
+    W has one component (its nominal noise is already proportional to the load).
+
+    Samples without a departure angle (theta2 NaN: force-only rigs, a sinkage sensor only) keep
+    theta2 latent under a rebound prior theta2 = rho theta1, rho ~ N(``theta2_ratio_mean``,
+    ``theta2_ratio_std``), theta2 >= 0 (the NLP's bound). For small angles the angle ratio is the
+    square root of the height ratio of the rear contact to the sinkage, theta2 / theta1 ~
+    sqrt(z_r / z): the project's scenarios and :func:`terramech.stream.simulate_stream` use a
+    height rebound of 0.2 (angle ratio 0.45), and Wong (2008, sec. 4.2: rebound of sands and
+    loams, a few to about 30 % of the sinkage) spans height ratios 0.05-0.35, angle ratios
+    0.2-0.6: 0.45 +- 0.2.
     """
 
     force_frac: float = 0.02
@@ -263,9 +314,14 @@ class MeasurementNoise:
     sinkage_std_m: float = 0.3e-3
     angle_std_rad: float = math.radians(0.5)
     fuse_sinkage: bool = True
+    learn_scale: bool = True
+    scale_prior_dof: float = 3.0
+    theta2_ratio_mean: float = 0.45
+    theta2_ratio_std: float = 0.2
 
     def __post_init__(self) -> None:
-        for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad"):
+        for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad",
+                    "scale_prior_dof", "theta2_ratio_mean", "theta2_ratio_std"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise TerramechError(f"MeasurementNoise.{key} = {value!r} must be positive and finite")
@@ -284,6 +340,20 @@ _NROW = len(_ROW)
 
 def _number(sample, name):
     value = getattr(sample, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TypeError(name)
+    return float(value)
+
+
+#: Optional per-sample 1-sigma fields of the limb channels (NaN or absent: the nominal model).
+_LIMB_STD = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
+
+
+def _optional_number(sample, name):
+    """An optional numeric field: NaN when absent."""
+    value = getattr(sample, name, math.nan)
+    if value is None:
+        return math.nan
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise TypeError(name)
     return float(value)
@@ -328,6 +398,7 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         s_theta1 = _number(sample, prefix + "theta1_std_rad")
         s_theta2 = _number(sample, prefix + "theta2_std_rad")
         s_sinkage = _number(sample, prefix + "sinkage_std_m")
+        s_limb = [_optional_number(sample, key) for key in _LIMB_STD]
     except (AttributeError, TypeError, ValueError):
         return None, "bad_type"
     if not math.isfinite(load):
@@ -340,17 +411,19 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         return None, "slip_out_of_range"
     if math.isnan(theta1) and math.isnan(sinkage):
         return None, "no_geometry"
-    if math.isinf(theta1) or math.isinf(sinkage) or not math.isfinite(theta2):
+    if math.isinf(theta1) or math.isinf(sinkage) or math.isinf(theta2):
         return None, "nonfinite_geometry"
     if math.isinf(dp) or math.isinf(torque):
         return None, "nonfinite_force"
-    if (not math.isnan(theta1) and not 0.0 < theta1 <= math.pi / 2) or not 0.0 <= theta2 <= math.pi / 2 \
+    if (not math.isnan(theta1) and not 0.0 < theta1 <= math.pi / 2) \
+            or (not math.isnan(theta2) and not 0.0 <= theta2 <= math.pi / 2) \
             or (not math.isnan(sinkage) and not 0.0 <= sinkage <= radius_m):
         return None, "geometry_out_of_range"
     s_theta1 = _std(s_theta1, noise.angle_std_rad)
     s_theta2 = _std(s_theta2, noise.angle_std_rad)
     s_sinkage = _std(s_sinkage, noise.sinkage_std_m)
-    if s_theta1 is None or s_theta2 is None or s_sinkage is None:
+    s_load, s_dp, s_torque, s_slip = (_std(v, math.nan) for v in s_limb)
+    if s_theta1 is None or s_theta2 is None or s_sinkage is None or None in (s_load, s_dp, s_torque, s_slip):
         return None, "bad_std"
     use_z = not math.isnan(sinkage) and (noise.fuse_sinkage or math.isnan(theta1))
     if math.isnan(theta1) and not 0.0 < sinkage < radius_m:
@@ -363,15 +436,63 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         parts.append((theta1_z, (s_sinkage / (radius_m * max(math.sin(theta1_z), 1e-3))) ** 2))
     info = sum(1.0 / v for _, v in parts)
     theta1_ref = min(max(sum(t / v for t, v in parts) / info, 1e-3), math.pi / 2)
-    var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2
-    var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isfinite(dp) else math.nan
-    var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isfinite(torque) else math.nan
+    var_theta2 = s_theta2 * s_theta2
+    if math.isnan(theta2):
+        # no departure angle (force-only rig, a sinkage sensor): theta2 latent under the rebound
+        # prior theta2 = rho theta1, its variance from rho's spread and theta1's own noise
+        theta2 = noise.theta2_ratio_mean * theta1_ref
+        var_theta2 = (noise.theta2_ratio_std * theta1_ref) ** 2 + noise.theta2_ratio_mean**2 / info
+    var_force = (noise.force_frac * load) ** 2 + noise.force_floor_n**2 if math.isnan(s_load) else s_load**2
+    var_dp = (noise.force_frac * dp) ** 2 + noise.force_floor_n**2 if math.isnan(s_dp) else s_dp**2
+    var_t = (noise.force_frac * torque) ** 2 + noise.torque_floor_nm**2 if math.isnan(s_torque) else s_torque**2
+    if not math.isfinite(dp):
+        var_dp = math.nan
+    if not math.isfinite(torque):
+        var_t = math.nan
+    var_slip = noise.slip_std**2 if math.isnan(s_slip) else s_slip**2
     inf = math.inf
-    row = np.array([theta1_ref, slip, theta2, 1.0 / info, noise.slip_std**2, s_theta2 * s_theta2,
+    row = np.array([theta1_ref, slip, theta2, 1.0 / info, var_slip, var_theta2,
                     load, dp, torque, var_force, var_dp, var_t,
                     0.0 if math.isnan(theta1) else theta1, inf if math.isnan(theta1) else s_theta1 * s_theta1,
                     sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf])
     return row, ""
+
+
+def _neighbour_median(values: np.ndarray, half: int = 3) -> np.ndarray:
+    """Per entry, the median of the up to ``2 half`` entries around it in order, itself left out
+    (independent of its own noise); the entry itself where it has no neighbours."""
+    values = np.asarray(values, float)
+    if values.size < 2:
+        return values.copy()
+    padded = np.concatenate([np.full(half, np.nan), values, np.full(half, np.nan)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).copy()
+    windows[:, half] = np.nan  # itself left out
+    return np.nanmedian(windows, axis=1)
+
+
+def _calibrated_slip(rows: np.ndarray) -> np.ndarray:
+    """``rows`` with the measured slip replaced by its regression calibration over the window.
+
+    The slip enters the model as an input, and n1 acts through n = n0 + n1 s: regressed on the
+    *measured* slip, n1 picks up information from the slip noise alone. With the slip held
+    constant (true spread 0) a 0.005 slip noise gave n1 a std ratio of 0.34 and put n0 and n1 six
+    sigma off (Mars simulant, slip 0.3). Regression calibration (Carroll, Ruppert, Stefanski &
+    Crainiceanu 2006, ch. 4; Fuller 1987 for the reliability ratio) replaces each measured slip by
+    its best linear predictor given the window, s~ = mean + kappa (s - mean), with the
+    reliability kappa = max(0, 1 - sigma_s^2 / var(s_meas)), and its variance by the predictor's
+    error variance kappa sigma_s^2. A constant slip gives kappa = 0: every sample sees the same
+    slip, and n1 only as n0 + n1 s (its prior, reported not identified). On the usual schedules
+    (spread 0.13-0.16 against a 0.005 noise) kappa is above 0.998 and nothing changes.
+    """
+    n = rows.shape[0]
+    slip, var_s = rows[:, 1], rows[:, 4]
+    spread = float(np.var(slip, ddof=1)) if n > 1 else 0.0
+    kappa = max(0.0, 1.0 - float(np.mean(var_s)) / spread) if spread > 0.0 else 0.0
+    out = rows.copy()
+    centre = float(np.mean(slip))
+    out[:, 1] = np.clip(centre + kappa * (slip - centre), 0.0, 0.999)
+    out[:, 4] = np.maximum(kappa * var_s, 1e-12)  # error variance of the predictor (kept > 0 for the weights)
+    return out
 
 
 # --------------------------------------------------------------------------- casadi model
@@ -390,7 +511,9 @@ class _SymbolicParameters:
         self.kc = 0.0
         self.kphi = xp.exp(theta[0])  # k_eq = kc / b + kphi with kc = 0: k_eq at the probe width
         self.n0 = theta[1]
-        self.n1 = 0.0
+        # n0 + n1 s >= _N_MIN at this sample's slip: the box allows n0 = 0.1 with n1 = -0.5, and an
+        # IPOPT iterate may go there; a non-positive exponent has no pressure law
+        self.n1 = xp.fmax(theta[7], (_N_MIN - theta[1]) / xp.fmax(slip, 1e-6))
         self.c = theta[2]
         self.phi_rad = theta[3]
         self.K = xp.exp(theta[4])
@@ -445,9 +568,9 @@ def _sample_functions(radius_m: float, width_m: float, nodes: int, jit: bool = F
     Jx = casadi.jacobian(e, x)
     Jl = casadi.jacobian(e, lat)
     root = casadi.sqrt(wt * psi)
-    Mx = root * Jx.T  # 7 x 6
+    Mx = root * Jx.T  # 8 x 6
     Ml = root * Jl  # 6 x 2
-    B = casadi.mtimes(Mx, Ml)  # 7 x 2: cross block of the Gauss-Newton Hessian
+    B = casadi.mtimes(Mx, Ml)  # 8 x 2: cross block of the Gauss-Newton Hessian
     D = casadi.mtimes(Ml.T, Ml) + pin * casadi.DM.eye(2)
     args = [x, centre, scale, lat, d]
     f_cost = casadi.Function("cost", args, [cost])
@@ -479,8 +602,8 @@ def _window_solver(size: int, radius_m: float, width_m: float, nodes: int, optio
                    jit: bool = False) -> dict[str, Any]:
     """The window NLP for ``size`` samples, built once: data, weights and prior are parameters p.
 
-    Variables: [x (7); xi (size); eta (size)]. The Hessian handed to IPOPT is the Gauss-Newton
-    one (arrow-shaped: a dense 7 x 7 block, per-sample 2 x 2 latent blocks and their couplings).
+    Variables: [x (8); xi (size); eta (size)]. The Hessian handed to IPOPT is the Gauss-Newton
+    one (arrow-shaped: a dense 8 x 8 block, per-sample 2 x 2 latent blocks and their couplings).
     """
     fun = _sample_functions(radius_m, width_m, nodes, jit)
     mx = casadi.MX.sym
@@ -523,6 +646,15 @@ IPOPT_OPTIONS = (
 )
 
 
+#: Relative change of a learned noise scale (sqrt of a variance component) below which the
+#: noise has settled and :meth:`WindowEstimator.estimate` stops re-solving for it.
+SCALE_TOL = 0.05
+#: The same for a warm estimator (one that has solved before): the scales move a little with each
+#: new sample; below this they are used from the next solve on rather than re-solved for (a
+#: re-solve on 40 % of the pushes cost 40 % more time per push on average).
+SCALE_TOL_WARM = 0.15
+_SCALE_MIN = 0.05  # smallest learned noise scale against the nominal (keeps the weights finite)
+
 #: Share of the window above which the first gating pass of a solve is taken as a sign of a wrong
 #: estimate rather than of outliers (see :meth:`WindowEstimator.estimate`).
 MAX_GATED_SHARE = 0.3
@@ -538,14 +670,14 @@ class SoilEstimate:
     ----------
     names : tuple of str
         :data:`PARAMETER_NAMES`.
-    values : ndarray, shape (7,)
-        k_eq (N/m^(n+2), at the probe width), n, c (Pa), phi (rad), K (m), c1, c2.
-    covariance : ndarray, shape (7, 7)
+    values : ndarray, shape (8,)
+        k_eq (N/m^(n+2), at the probe width), n (n0), c (Pa), phi (rad), K (m), c1, c2, n1.
+    covariance : ndarray, shape (8, 8)
         Posterior covariance of ``values`` (Gauss-Newton, linearised through the log scale of k_eq
         and K; :meth:`interval` uses the log scale itself).
-    identifiable : ndarray of bool, shape (7,)
+    identifiable : ndarray of bool, shape (8,)
         Posterior std below ``identifiable_ratio`` times the prior std (estimation coordinates).
-    prior_std : ndarray, shape (7,)
+    prior_std : ndarray, shape (8,)
         Prior 1-sigma in estimation coordinates (ln for k_eq and K, SI otherwise).
     residual_rms : float
         RMS of the whitened residuals of the used samples per force channel (about 1 when the
@@ -560,8 +692,8 @@ class SoilEstimate:
     success : bool
         True when the solve succeeded and the values come from it.
     est_values, est_covariance : ndarray
-        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2).
-    std_ratio : ndarray, shape (7,)
+        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2, n1).
+    std_ratio : ndarray, shape (8,)
         Posterior std over prior std per parameter (estimation coordinates).
     weak_directions : tuple of str
         Poorly determined eigen-directions of the posterior information, as combinations of the
@@ -570,9 +702,31 @@ class SoilEstimate:
         Probe width the k_eq refers to.
     iterations : int
         IPOPT iterations of the last solve (summed over re-gating passes).
-    prior_mean : ndarray, shape (7,), or None
+    prior_mean : ndarray, shape (8,), or None
         Prior mean in estimation coordinates (with ``prior_std`` the estimator's prior: what a
         fusion of two estimates must count once, :func:`planner.belief_at_width`).
+    model_mismatch : bool
+        The window's residuals are not consistent with the noise model (chi-square or runs test,
+        :meth:`WindowEstimator.estimate`); the covariance is then inflated by the measured excess.
+    mismatch : dict
+        The tests behind ``model_mismatch``: statistics, p-values, ``alpha``, ``inflation`` (the
+        factor applied to the covariance, 1 when not flagged) and ``reasons``.
+    noise_scale : dict
+        Learned noise per force channel against the nominal model: ``W``, ``DP``, ``T`` the
+        scale lambda_c (sigma = lambda_c sigma_nominal), ``DP_load``, ``T_load`` the scale of the
+        load-proportional component (sigma^2 += (lambda frac W)^2, for T (lambda frac W R)^2);
+        see :class:`MeasurementNoise`. Empty when not learned.
+    log_evidence : float
+        Laplace approximation of the log marginal likelihood of the window, log p(y) ~ -J(x*) -
+        1/2 log det H_x + const, with J the solve's cost (data and prior, in the prior-scaled
+        coordinates x where the prior is N(0, I)) and H_x its Gauss-Newton Hessian (latents
+        eliminated). The constant (the noise normalisation) depends only on the data and the
+        noise model, so for one stream and one noise model the values of estimators that differ
+        only in their prior are comparable: exp of their difference is the Bayes factor of the
+        priors. It is the evidence of the samples in the window given the prior term: the
+        original prior until samples retire, then the arrival cost (the earlier samples), when it
+        is log p(window | earlier samples). To choose a prior, compare on the first window (or
+        with ``arrival_cost=False``). NaN without a solve.
     """
 
     names: tuple
@@ -592,6 +746,10 @@ class SoilEstimate:
     width_m: float = math.nan
     iterations: int = 0
     prior_mean: Any = None
+    model_mismatch: bool = False
+    mismatch: dict = field(default_factory=dict)
+    noise_scale: dict = field(default_factory=dict)
+    log_evidence: float = math.nan
 
     def __post_init__(self) -> None:
         for key in ("values", "covariance", "identifiable", "prior_std", "est_values", "est_covariance",
@@ -602,6 +760,8 @@ class SoilEstimate:
             value.flags.writeable = False
             object.__setattr__(self, key, value)
         object.__setattr__(self, "rejected", dict(self.rejected))
+        object.__setattr__(self, "mismatch", dict(self.mismatch))
+        object.__setattr__(self, "noise_scale", dict(self.noise_scale))
 
     def _index(self, name: str) -> int:
         if name not in self.names:
@@ -667,9 +827,13 @@ class SoilEstimate:
             "success": bool(self.success),
             "width_m": float(self.width_m),
             "k_eq_note": "k_eq = kc / b + kphi at the probe width width_m; kc and kphi are not separable",
+            "model_mismatch": bool(self.model_mismatch),
+            "mismatch": _jsonable(self.mismatch),
+            "noise_scale": {str(k): float(v) for k, v in self.noise_scale.items()},
+            "log_evidence": None if not math.isfinite(self.log_evidence) else float(self.log_evidence),
             # what `wheelsink assess` and planner.SoilBelief need: the full Gaussian
             "estimation": {
-                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2"],
+                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2", "n1"],
                 "values": [float(v) for v in self.est_values],
                 "covariance": [[float(v) for v in row] for row in self.est_covariance],
                 "prior_mean": None if self.prior_mean is None else [float(v) for v in self.prior_mean],
@@ -681,18 +845,33 @@ class SoilEstimate:
         """A Bekker :class:`Soil` with kc = 0 and kphi = k_eq.
 
         Valid only at the probe width :attr:`width_m`: at any other width the true
-        kc / b + kphi differs, and one wheel cannot tell by how much. ``template`` supplies n1
-        (slip-sinkage, not estimated) and the name; otherwise n1 = 0.
+        kc / b + kphi differs, and one wheel cannot tell by how much. n1 is the estimated
+        slip-sinkage coefficient; ``template`` supplies only the name.
         """
-        k_eq, n, c, phi, K, c1, c2 = (float(v) for v in self.values)
+        k_eq, n, c, phi, K, c1, c2, n1 = (float(v) for v in self.values)
         scale = min(1.0, 1.0 / (c1 + c2)) if c1 + c2 > 0 else 1.0
-        n1 = float(template.n1) if template is not None else 0.0
+        n1 = max(n1, _N_MIN - n)  # n0 + n1 s > 0 over the whole driving branch, as Soil requires
         base = template.name if template is not None and template.name else "probe"
         return Soil.bekker(kc=0.0, kphi=k_eq, n=n, n1=n1, c=c, phi_deg=math.degrees(phi), K=K, c1=c1 * scale,
                            c2=c2 * scale, name=f"estimate ({base})",
                            citation=f"terramech.estimate SoilEstimate ({self.solver_status}); "
                                     f"kc = 0, kphi = k_eq valid only at width {self.width_m:g} m",
                            defaulted=("kc", "kphi"))
+
+
+def _jsonable(value):
+    """``value`` with numpy scalars and arrays as plain Python (NaN as None), for json.dumps."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 #: Share of a weak eigen-direction (unit vector, prior-std units) from which a parameter counts as
@@ -710,8 +889,8 @@ def identifiability(information: np.ndarray, ratio: float) -> tuple[np.ndarray, 
 
     Returns
     -------
-    identified : ndarray of bool, shape (7,)
-    std_ratio : ndarray, shape (7,)
+    identified : ndarray of bool, shape (8,)
+    std_ratio : ndarray, shape (8,)
         Marginal posterior std over prior std.
     weak : tuple of str
         The weak directions, e.g. ``"0.71 c - 0.70 phi (std ratio 0.82)"``.
@@ -789,23 +968,28 @@ class WindowEstimator:
         Compile the per-sample model functions to C (casadi JIT, needs a C compiler; about half
         a second per function once per process, then the function evaluations run about 4 times
         faster).
+    mismatch_alpha : float
+        Family-wise level of the model-mismatch tests (chi-square and runs, Bonferroni over them;
+        :meth:`_mismatch_tests`).
     """
 
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, window: int = 100, nodes: int = 8,
                  noise: MeasurementNoise | None = None, huber_prob: float = 0.99, gate_prob: float = 0.9999,
                  arrival_cost: bool = True, identifiable_ratio: float = 0.5, solve_every: int = 1,
-                 max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False):
+                 max_passes: int = 4, ipopt_options: dict | None = None, jit: bool = False,
+                 mismatch_alpha: float = 1e-3):
         self.wheel, self.radius_m, self.width_m, self.prior, self.noise = estimator_inputs(wheel, prior, noise)
         for key, value in (("window", window), ("solve_every", solve_every), ("max_passes", max_passes),
                            ("nodes", nodes)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise TerramechError(f"{key} = {value!r} must be a positive integer")
         for key, value in (("huber_prob", huber_prob), ("gate_prob", gate_prob),
-                           ("identifiable_ratio", identifiable_ratio)):
+                           ("identifiable_ratio", identifiable_ratio), ("mismatch_alpha", mismatch_alpha)):
             if not 0.0 < value < 1.0:
                 raise TerramechError(f"{key} = {value!r} must be in (0, 1)")
         self.window = window
         self.nodes = nodes
+        self.mismatch_alpha = float(mismatch_alpha)
         self.arrival_cost = bool(arrival_cost)
         self.identifiable_ratio = float(identifiable_ratio)
         self.solve_every = solve_every
@@ -814,6 +998,11 @@ class WindowEstimator:
         options.update(ipopt_options or {})
         self._options = tuple(sorted(options.items()))
         self._huber = {dof: math.sqrt(chi2.ppf(huber_prob, dof)) for dof in range(1, 7)}
+        # winsorising of one channel's squared residual at the 1-dof Huber threshold k^2, and the
+        # mean of min(chi2_1, k^2) that makes it unbiased for Gaussian noise
+        k2 = float(chi2.ppf(huber_prob, 1))
+        self._winsor_k2 = k2
+        self._winsor_mean = float(chi2.cdf(k2, 3) + k2 * chi2.sf(k2, 1))
         self._gate = {dof: float(chi2.ppf(gate_prob, dof)) for dof in range(1, 4)}
         self.jit = bool(jit)
         self._nlp = _window_solver(window, self.radius_m, self.width_m, self.nodes, self._options, self.jit)
@@ -832,9 +1021,12 @@ class WindowEstimator:
         self._m = np.zeros(_DIM)  # arrival cost centre (scaled)
         self._U = np.eye(_DIM)  # arrival cost square root: |U (x - m)|^2
         self._x_fej: np.ndarray | None = None  # linearisation point of the arrival cost
+        self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
         self._solved_once = False
         self._pending = 0
         self._last: SoilEstimate | None = None
+        self._gated_last = 0  # samples gated in the window at the last successful solve
+        self.solves = 0  # estimate() calls (solves, including failed and empty ones)
         self.last_stats: dict = {}
 
     @property
@@ -849,11 +1041,32 @@ class WindowEstimator:
 
     # ----------------------------------------------------------------- streaming API
     def push(self, sample) -> SoilEstimate:
-        """Add one sample; solve every ``solve_every`` accepted samples; return the estimate."""
+        """Add one sample; solve every ``solve_every`` accepted samples; return the estimate.
+
+        Between solves the estimate is the last solve's, with :attr:`SoilEstimate.rejected`
+        brought up to date (a new object only when a count changed; :attr:`solves` counts the
+        solves, to tell a new solve from a refreshed count).
+        """
         if self._add(sample):
             self._pending += 1
         if self._last is None or self._pending >= self.solve_every:
             return self.estimate()
+        return self._current()
+
+    def _rejected_counts(self) -> dict:
+        """Every sample not used: validation rejects since the start, plus the samples gated in
+        the window at the last solve."""
+        counts = Counter(self.rejected)
+        if self._gated_last:
+            counts["gated_outlier"] = self._gated_last
+        return dict(counts)
+
+    def _current(self) -> SoilEstimate:
+        """The last estimate with the reject counts of now (validation rejects after the last solve
+        were missing from it: a log that ended on 23 rejected samples reported 1)."""
+        counts = self._rejected_counts()
+        if self._last.rejected != counts:
+            self._last = replace(self._last, rejected=counts)
         return self._last
 
     def update(self, samples: Iterable) -> SoilEstimate:
@@ -909,28 +1122,39 @@ class WindowEstimator:
 
     # ----------------------------------------------------------------- solve
     def estimate(self) -> SoilEstimate:
-        """Solve the window now (warm-started) and return the estimate."""
+        """Solve the window now (warm-started) and return the estimate.
+
+        Each pass: whitening and gate at the current estimate and noise components, a solve, then
+        (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
+        Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`, warm
+        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves.
+        """
         t0 = time.perf_counter()
         self._pending = 0
+        self.solves += 1
         n = len(self._rows)
         if n == 0:
+            self._gated_last = 0
             self._last = self._prior_estimate("empty_window")
             return self._last
-        rows = np.array(self._rows)
+        rows = _calibrated_slip(np.array(self._rows))
         present = np.isfinite(rows[:, 6:9])
         n_force = present.sum(axis=1)
         n_geom = 1 + np.isfinite(rows[:, 13]).astype(int) + np.isfinite(rows[:, 15]).astype(int)
         dof = n_force + np.maximum(n_geom - 2, 0)  # residual rows minus the two latent angles
         kh = np.array([self._huber[int(v)] for v in dof])
         gate_thr = np.array([self._gate[int(v)] for v in n_force])
+        basis = self._noise_basis(rows, present)
         cold = not self._solved_once
         x = self._x.copy()
         lat = np.array(self._lat)
+        vc = self._vc.copy()
         gate_prev = None
+        settled = True
         status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
-        A = d2 = None
+        A = lin = None
         for it in range(self.max_passes + 1):
-            A, d2 = self._weights(x, rows, present)
+            A_it, L_it, d2, x_slip = self._weights(x, rows, present, basis, vc)
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
             if it == 0 and gate.mean() > MAX_GATED_SHARE:
                 # Outliers are a few per cent of a stream: a gate that rejects most of the window
@@ -938,10 +1162,11 @@ class WindowEstimator:
                 # far from the prior would otherwise keep every later sample out). Solve ungated,
                 # then re-gate at that solution, as a cold start does.
                 gate = np.zeros(n, bool)
-            if gate_prev is not None and np.array_equal(gate, gate_prev):
+            if gate_prev is not None and settled and np.array_equal(gate, gate_prev):
                 break
             if it == self.max_passes:
                 break
+            A = A_it
             data = self._data(rows, present, A, kh, ~gate)
             t_solve = time.perf_counter()
             sol = self._solve_nlp(x, lat, data, rows)
@@ -950,49 +1175,221 @@ class WindowEstimator:
             status, success, iterations = sol["status"], sol["success"], iterations + sol["iterations"]
             if not success:
                 break
-            x, lat = sol["x"], sol["lat"]
+            x, lat, cost = sol["x"], sol["lat"], sol["f"]
             self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
             gate_prev = gate
+            L_used = L_it
+            lin = (data, *self._linear(x, lat, data, n))
+            if self.noise.learn_scale:
+                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, kh, dof)
+                tol = SCALE_TOL if cold else SCALE_TOL_WARM
+                # settled when no sample's force 1-sigma moves by more than tol
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
+                settled = bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
+                vc = new
         stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
         if not success:
             self._last = self._failed_estimate(f"solver_failed: {status}")
             self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
             return self._last
         self._x = x
+        self._vc = vc
         self._solved_once = True
         for i in range(n):
             self._lat[i] = lat[i]
         # Posterior at the solution: Gauss-Newton information, latents eliminated per sample.
-        data = self._data(rows, present, A, kh, ~gate_prev)
-        e, Jx, Jl = self._linear(x, lat, data, n)
+        data, e, Jx, Jl = lin
         d2_prof = np.einsum("ni,ni->n", e, e)
         dist = np.sqrt(d2_prof)
         weight = np.where(gate_prev, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
         # Schur complement of the 2 x 2 latent block: Jx' (I - L (L'L)^-1 L') Jx per sample.
-        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
-        proj = Jl @ np.linalg.solve(LtL, np.transpose(Jl, (0, 2, 1)))  # (n, 6, 6)
-        resid = np.eye(6)[None] - proj
+        resid = np.eye(6)[None] - self._latent_projector(Jl)
         info_i = weight[:, None, None] * np.einsum("nri,nrs,nsj->nij", Jx, resid, Jx)
         for i in range(n):
             self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
         info = self._U.T @ self._U + info_i.sum(axis=0)
         used = ~gate_prev
         rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
-        rejected = Counter(self.rejected)
-        if gate_prev.any():
-            rejected["gated_outlier"] = int(gate_prev.sum())
-        self._last = self._make_estimate(x, info, rms, int(used.sum()), rejected, status, True, iterations)
+        self._gated_last = int(gate_prev.sum())
+        rejected = self._rejected_counts()
+        # Laplace evidence (SoilEstimate.log_evidence): -J - 1/2 log det H over x and the latents
+        # (latent blocks L'L per used sample, then the Schur complement on x), with the
+        # normalisations that differ between fits of one stream: the arrival-cost prior's
+        # log det U and the learned force whitening (sum of log diag L^-1).
+        LtL = np.einsum("nri,nrj->nij", Jl[used], Jl[used])
+        diag_L = np.diagonal(L_used[used], axis1=1, axis2=2)
+        log_evidence = (-cost - 0.5 * np.linalg.slogdet(0.5 * (info + info.T))[1]
+                        - 0.5 * float(np.sum(np.linalg.slogdet(LtL)[1]))
+                        + float(np.sum(np.log(np.abs(np.diag(self._U)))))
+                        - float(np.sum(np.log(diag_L[present[used]]))))
+        mismatch = self._mismatch_tests(rows, present, e, resid, L_used, used, dof)
+        factor = mismatch["inflation"] if mismatch["flagged"] else 1.0
+        noise_scale = {}
+        if self.noise.learn_scale:
+            noise_scale = {"W": math.sqrt(vc[0, 0]), "DP": math.sqrt(vc[1, 0]), "T": math.sqrt(vc[2, 0]),
+                           "DP_load": math.sqrt(vc[1, 1]), "T_load": math.sqrt(vc[2, 1])}
+        self._last = self._make_estimate(x, info / factor, rms, int(used.sum()), rejected, status, True, iterations,
+                                         model_mismatch=mismatch.pop("flagged"), mismatch=mismatch,
+                                         noise_scale=noise_scale, log_evidence=log_evidence)
         self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
         return self._last
 
-    def _weights(self, x, rows, present):
+    def _mismatch_tests(self, rows, present, e, resid, L, used, dof) -> dict:
+        """Is the window consistent with the noise model? (:attr:`SoilEstimate.mismatch`).
+
+        * Chi-square: Q = sum of the used samples' squared whitened residuals (forces at the
+          learned noise, geometry at the vision's own 1-sigma) against chi2(nu) with
+          nu = sum(dof_i) - 8 parameters - the learned noise components (3 scales and 2 load
+          components when learned: estimating a variance from the same residuals uses up their
+          degrees of freedom, as an F test does). With the noise learned, the force rows fit
+          their level by construction, so the test sees what the scales cannot absorb: forces and
+          camera geometry that disagree through the latent angles (a wrong soil model bends the
+          entry angle away from the measured one). With ``learn_scale=False`` it tests the nominal
+          (or per-sample) noise level as well.
+        * Runs (Wald & Wolfowitz 1940): the signs of each force channel's residual, ordered by
+          the slip and by the load (binned by the neighbours' readings, time order within a bin;
+          :func:`_neighbour_median`); too few runs (a residual that follows the slip or the load)
+          is what a wrong model does and the noise scale cannot hide. Normal approximation of
+          the number of runs, one-sided.
+
+        Flagged when a p-value is below ``mismatch_alpha`` / (number of tests) (Bonferroni).
+        ``inflation``: max(Q / nu, the runs tests' expected / observed runs of the failed tests):
+        Q / nu is the variance excess of the residuals; for residuals correlated along the slip
+        or load, expected / observed runs approximates the loss of effective sample size
+        (n_eff / n ~ R / E[R] for an AR(1)-like sequence), by which the information is too large.
+        """
+        alpha = self.mismatch_alpha
+        out = {"alpha": alpha, "tests": {}, "reasons": [], "inflation": 1.0, "flagged": False}
+        k = int(used.sum())
+        if k < 10:
+            return out
+        e_u = e[used]
+        nu = int(dof[used].sum()) - _DIM - (5 if self.noise.learn_scale else 0)
+        if nu < 5:
+            return out
+        q = float(np.einsum("ni,ni->", e_u, e_u))
+        tests = {"chi2": (q, nu, float(chi2.sf(q, nu)))}
+        r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h
+        pres = present[used]
+        runs = {}
+        # Ordered by bins of the slip (0.05 wide) and of the load (10 % of the median), in time
+        # order within a bin, each sample placed by the median of its time neighbours' readings
+        # (three either side, itself left out): ordering or binning by its own reading would sort
+        # by its noise, which its residuals share (a high W reading is a high W residual and,
+        # through the latent entry angle, a low T one), and make runs where the model is right.
+        slip_n, load_n = (_neighbour_median(rows[:, col])[used] for col in (1, 6))
+        bins = {"slip": np.floor(slip_n / 0.05), "load": np.floor(load_n / (0.1 * float(np.median(load_n))))}
+        for key in ("slip", "load"):
+            order = np.argsort(bins[key], kind="stable")
+            for c, name in enumerate(("W", "DP", "T")):
+                sel = order[pres[order, c]]
+                signs = r[sel, c] > 0.0
+                n1, n2 = int(signs.sum()), int((~signs).sum())
+                if n1 < 5 or n2 < 5:
+                    continue
+                observed = 1 + int(np.count_nonzero(signs[1:] != signs[:-1]))
+                mean = 1.0 + 2.0 * n1 * n2 / (n1 + n2)
+                var = (mean - 1.0) * (mean - 2.0) / (n1 + n2 - 1.0)
+                z = (observed - mean) / math.sqrt(max(var, 1e-12))
+                runs[f"runs_{name}_by_{key}"] = (observed, mean, float(ndtr(z)))
+        tests.update(runs)
+        level = alpha / len(tests)
+        factor = 1.0
+        for name, (stat, ref, p) in tests.items():
+            out["tests"][name] = {"statistic": float(stat), "expected": float(ref), "p_value": p}
+            if p < level:
+                excess = stat / ref if name == "chi2" else ref / max(stat, 1.0)
+                factor = max(factor, excess)
+                what = "chi-square of the window" if name == "chi2" else name.replace("_", " ")
+                out["reasons"].append(f"{what}: {stat:.1f} against {ref:.1f} expected, p = {p:.2g} < {level:.2g}")
+        out["flagged"] = bool(out["reasons"])
+        out["inflation"] = float(factor)
+        return out
+
+    @staticmethod
+    def _latent_projector(Jl):
+        """Per sample L (L'L)^-1 L' of the latent-angle Jacobian L (n, 6, 2): its hat matrix."""
+        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
+        return Jl @ np.linalg.solve(LtL, np.transpose(Jl, (0, 2, 1)))  # (n, 6, 6)
+
+    def _noise_basis(self, rows, present):
+        """(n, 3, 2) variance components per force channel: [nominal (or the sample's own), load
+        proportional (frac W)^2, for T (frac W R)^2]; W has no second component (its nominal noise
+        is already proportional to the load), missing channels 0."""
+        n = rows.shape[0]
+        out = np.zeros((n, 3, 2))
+        out[:, :, 0] = np.where(present, rows[:, 9:12], 0.0)
+        load_var = (self.noise.force_frac * rows[:, 6]) ** 2
+        out[:, 1, 1] = np.where(present[:, 1], load_var, 0.0)
+        out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
+        return out
+
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, kh, dof):
+        """Variance components (a_c, b_c) per force channel from the residuals at a solution.
+
+        Each sample's raw force residual r = y - h (unwhitened from the solve's residual) is set
+        against its expected value under the current noise, E[r_c^2] = rho_c V_c with
+        V_c = a_c v1 + b_c v2 + (slip part) and the redundancy share rho_c of that row (the
+        residual projector I - P of the whitened rows, latents and, on average, the parameters
+        eliminated). o = r^2 / rho is then an unbiased reading of V_c; (a_c, b_c) >= 0 follow by
+        iteratively reweighted least squares of o on (v1, v2), each reading weighted by rho / V^2
+        (var(r^2) = 2 (rho V)^2), with the prior as ``scale_prior_dof`` pseudo-readings at the
+        nominal model (a = 1, b = 0). Squared residuals are winsorised at the Huber threshold,
+        with the matching correction E[min(chi2_1, k^2)], so one gross reading does not inflate
+        the noise the gate then uses.
+        """
+        data, e, Jx, Jl = lin
+        keep = ~gate
+        if keep.sum() < 2:
+            return vc
+        e_f = e[:, :3]
+        r = np.einsum("nij,nj->ni", L, e_f)  # y - h: e = L^-1 r
+        R = np.eye(6)[None] - self._latent_projector(Jl)
+        cov_r = np.einsum("nij,njk,nlk->nil", L, R[:, :3, :3], L)  # Cov(r) = L (I - P)_ff L'
+        var_now = np.einsum("nck,ck->nc", basis, vc) + x_slip
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2) / var_now, 0.0)
+        rho *= max(0.0, 1.0 - _DIM / max(float(dof[keep].sum()), _DIM + 1.0))  # parameters' share
+        cap = self._winsor_k2
+        out = vc.copy()
+        nu = self.noise.scale_prior_dof
+        for c in range(3):
+            ok = keep & present[:, c] & (rho[:, c] > 1e-3)
+            if ok.sum() < 2:
+                continue
+            v_now = var_now[ok, c]
+            rr = np.minimum(r[ok, c] ** 2, cap * rho[ok, c] * v_now) / self._winsor_mean
+            o = rr / rho[ok, c] - x_slip[ok, c]
+            w = rho[ok, c] / v_now**2
+            G = basis[ok, c, :] if c > 0 else basis[ok, c, :1]
+            m = G.shape[1]
+            # normal equations with the prior: nu pseudo-readings of the nominal variance
+            v1 = basis[ok, c, 0]
+            scale = float(np.mean(w * v1 * v1))
+            N = (G * w[:, None]).T @ G + nu * scale * np.eye(m)
+            rhs = (G * w[:, None]).T @ o + nu * scale * np.array([1.0, 0.0][:m])
+            theta = np.linalg.solve(N, rhs)
+            if m == 2 and theta[1] < 0.0:  # the load component at its bound: refit a alone
+                theta = np.array([(rhs[0]) / N[0, 0], 0.0])
+            if m == 2 and theta[0] < 0.0:
+                theta = np.array([0.0, max(rhs[1] / N[1, 1], 0.0)])
+            out[c, :m] = np.maximum(theta, 0.0)
+            out[c, 0] = max(out[c, 0], _SCALE_MIN**2)
+        return out
+
+
+    def _weights(self, x, rows, present, basis, vc):
         """Whitening of the force residuals and the linearised distance of each sample.
 
-        Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y + g_s g_s' sigma_s^2 (the
-        slip noise, first order; the angles are latent in the NLP), and ``d2`` (n,), the squared
-        Mahalanobis distance of the force residual at the reference angles under the full
-        first-order covariance Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate.
-        Missing channels get zero rows and columns.
+        The force covariance is Sigma_y = diag(a_c v1 + b_c v2) from the noise components
+        ``vc`` (3, 2) on the ``basis`` (n, 3, 2) (:meth:`_noise_basis`; a = 1, b = 0 is the
+        nominal model). Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y +
+        g_s g_s' sigma_s^2 (the slip noise, first order; the angles are latent in the NLP), its
+        inverse ``L`` = chol(S_slip), ``d2`` (n,), the squared Mahalanobis distance of the force
+        residual at the reference angles under the full first-order covariance
+        Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate, and the slip part of each
+        channel's variance (n, 3). Missing channels get zero rows and columns.
         """
         n = rows.shape[0]
         U = np.empty((3, self.window))
@@ -1005,17 +1402,17 @@ class WindowEstimator:
         var_u = rows[:, 3:6]
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]
-        diag_y = np.where(present, rows[:, 9:12], 1.0)[:, :, None] * eye
+        var_y = np.einsum("nck,ck->nc", basis, vc)
+        diag_y = np.where(present, var_y, 1.0)[:, :, None] * eye
+        slip_part = G[:, :, 1] ** 2 * var_u[:, 1, None]
         S_slip = np.einsum("ni,nj->nij", G[:, :, 1], G[:, :, 1]) * var_u[:, 1, None, None] + diag_y
         S_full = np.einsum("nij,nj,nkj->nik", G, var_u, G) + diag_y  # S = Sy + G Su G'
         r = np.where(present, rows[:, 6:9] - h, 0.0)
-        out = []
-        for S in (S_slip, S_full):
-            L = np.linalg.cholesky(np.where(mask, S, eye))
-            out.append(np.linalg.inv(L) * mask)
-        A_slip, A_full = out
+        L_slip = np.linalg.cholesky(np.where(mask, S_slip, eye))
+        A_slip = np.linalg.inv(L_slip) * mask
+        A_full = np.linalg.inv(np.linalg.cholesky(np.where(mask, S_full, eye))) * mask
         e = np.einsum("nij,nj->ni", A_full, r)
-        return A_slip, np.einsum("ni,ni->n", e, e)
+        return A_slip, L_slip * mask, np.einsum("ni,ni->n", e, e), np.where(present, slip_part, 0.0)
 
     def _data(self, rows, present, A, kh, weight):
         """The NLP's per-slot data matrix (see ``_DATA``), padded to the window size."""
@@ -1071,7 +1468,7 @@ class WindowEstimator:
         w = np.array(res["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(w)))
         lat = np.stack([w[_DIM:_DIM + n], w[_DIM + size:_DIM + size + n]], axis=1)
-        return {"x": w[:_DIM], "lat": lat, "lam_x": np.array(res["lam_x"]).ravel()[:_DIM],
+        return {"x": w[:_DIM], "lat": lat, "lam_x": np.array(res["lam_x"]).ravel()[:_DIM], "f": float(res["f"]),
                 "lam_g": np.array(res["lam_g"]).ravel(), "status": str(stats.get("return_status", "unknown")),
                 "success": ok, "iterations": int(stats.get("iter_count", 0))}
 
@@ -1082,12 +1479,12 @@ class WindowEstimator:
         L[:, :n] = lat.T
         e, Jx, Jl = self._nlp["linear"](x, self.prior.mean, self.prior.std, L, data)
         e = np.array(e)[:, :n].T  # (n, 6)
-        Jx = np.array(Jx)[:, :_DIM * n].reshape(6, n, _DIM).transpose(1, 0, 2)  # (n, 6, 7)
+        Jx = np.array(Jx)[:, :_DIM * n].reshape(6, n, _DIM).transpose(1, 0, 2)  # (n, 6, 8)
         Jl = np.array(Jl)[:, :2 * n].reshape(6, n, 2).transpose(1, 0, 2)  # (n, 6, 2)
         return e, Jx, Jl
 
     # ----------------------------------------------------------------- results
-    def _make_estimate(self, x, info, rms, used, rejected, status, success, iterations) -> SoilEstimate:
+    def _make_estimate(self, x, info, rms, used, rejected, status, success, iterations, **extra) -> SoilEstimate:
         scale = self.prior.std
         cov_x = np.linalg.inv(0.5 * (info + info.T))
         theta = self.prior.mean + scale * x
@@ -1100,12 +1497,12 @@ class WindowEstimator:
             identifiable=identified, prior_std=scale.copy(), residual_rms=rms,
             samples_used=used, rejected=dict(rejected), solver_status=status, success=success,
             est_values=theta, est_covariance=cov_theta, std_ratio=ratio, weak_directions=weak,
-            width_m=self.width_m, iterations=iterations, prior_mean=self.prior.mean.copy())
+            width_m=self.width_m, iterations=iterations, prior_mean=self.prior.mean.copy(), **extra)
 
     def _prior_estimate(self, status: str) -> SoilEstimate:
         """The current prior term (prior, plus the arrival cost) under ``status``."""
         info = self._U.T @ self._U
-        return self._make_estimate(self._m.copy(), info, math.nan, 0, Counter(self.rejected), status, False, 0)
+        return self._make_estimate(self._m.copy(), info, math.nan, 0, self._rejected_counts(), status, False, 0)
 
     def _failed_estimate(self, status: str) -> SoilEstimate:
         """The last good estimate (or the prior) under a failure status: never a poisoned value."""
@@ -1113,7 +1510,7 @@ class WindowEstimator:
         if base is None:
             return self._prior_estimate(status)
         return SoilEstimate(**{**base.__dict__, "solver_status": status, "success": False,
-                               "rejected": dict(Counter(self.rejected))})
+                               "rejected": self._rejected_counts()})
 
 
 # --------------------------------------------------------------------------- benchmark helper
@@ -1134,7 +1531,7 @@ def _benchmark_stream(n_samples: int, seed: int):
 def _true_values(truth) -> np.ndarray:
     s = truth.soil
     return np.array([truth.pressure_modulus, float(s.n0), float(s.c), float(s.phi_rad), float(s.K),
-                     float(s.c1), float(s.c2)])
+                     float(s.c1), float(s.c2), float(s.n1)])
 
 
 def time_window_solve(n_samples: int = 100, repeats: int = 20, seed: int = 0, *, jit: bool = False) -> dict:
