@@ -146,7 +146,8 @@ def belief_from_json(path, segment: int | None = None):
         raise PlannerError(f"{path}: 'width_m' (the probe width, m) is missing or not a number")
     estimate = SimpleNamespace(est_values=est["values"], est_covariance=est["covariance"], width_m=data["width_m"],
                                solver_status=data.get("solver_status", ""),
-                               identifiable=[bool(v) for v in (data.get("identifiable") or {}).values()] or None)
+                               identifiable=[bool(v) for v in (data.get("identifiable") or {}).values()] or None,
+                               model_mismatch=bool(data.get("model_mismatch", False)))
     belief = SoilBelief.from_estimate(estimate, name=str(path))
     prior = None
     if est.get("prior_mean") is not None and est.get("prior_std") is not None:

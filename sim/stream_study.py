@@ -281,13 +281,11 @@ def information_bound(truth, spec: dict) -> dict:
     stream's mean load (sigma_W = sigma_DP = f mean(W), sigma_T = f mean(W) R): the load moves
     +-30 % around that mean, so the bound is approximate there. Returns ``{name: P(|error| <=
     tolerance)}`` for the toleranced parameters (phi as ``phi_deg``; n1 with :data:`N1_TOLERANCE`)
-    and ``sigma_ln_k_eq``. An estimator that learns its noise scale from the residuals would find
-    none on the noise-free stream: a learned scale away from 1 raises (the run records the bound
-    as not computed).
+    and ``sigma_ln_k_eq``. The noise is held at the stream's own level (``learn_scale=False``): an
+    estimator that learns its noise from the residuals would find none on the noise-free stream.
     """
     from scipy.stats import norm
 
-    from terramech.errors import TerramechError
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import ProbeSample
 
@@ -297,11 +295,12 @@ def information_bound(truth, spec: dict) -> dict:
     radius = float(truth.wheel.radius_m)
     if spec["noise_model"] == "force":
         noise = MeasurementNoise(force_frac=f, slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z,
-                                 angle_std_rad=s_a)
+                                 angle_std_rad=s_a, learn_scale=False)
     else:
         w_mean = float(np.mean(truth.load_n))
         noise = MeasurementNoise(force_frac=1e-9, force_floor_n=f * w_mean, torque_floor_nm=f * w_mean * radius,
-                                 slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z, angle_std_rad=s_a)
+                                 slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z, angle_std_rad=s_a,
+                                 learn_scale=False)
     nan = math.nan
     samples = [ProbeSample(time_s=float(truth.time_s[i]), sinkage_m=float(truth.sinkage_m[i]),
                            theta1_rad=float(truth.theta1_rad[i]),
@@ -316,14 +315,6 @@ def information_bound(truth, spec: dict) -> dict:
     result = None
     for start in range(0, len(samples), 10):
         result = est.update(samples[start:start + 10])
-    learned = getattr(result, "noise_scale", None)
-    if learned is not None:
-        scale = np.ravel(np.asarray(learned, dtype=float))
-        if scale.size and np.any(np.abs(scale - 1.0) > 0.1):
-            # an estimator that learns its noise from the residuals finds none in a noise-free
-            # stream: its covariance is then no bound for the stream's real noise
-            raise TerramechError(f"the estimator learned a noise scale {scale.round(3).tolist()} from the "
-                                 "noise-free stream; the bound needs it held at 1")
     sd = np.sqrt(np.clip(np.diag(result.est_covariance), 0.0, None))
     true = truth_values(truth)
     out = {"sigma_ln_k_eq": float(sd[result.names.index("k_eq")])}

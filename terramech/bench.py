@@ -295,7 +295,8 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
 
     from scipy.stats import norm
 
-    from .estimate import PARAMETER_NAMES, TOLERANCES, SoilPrior, WindowEstimator, _to_estimation, _true_values
+    from .estimate import (PARAMETER_NAMES, TOLERANCES, MeasurementNoise, SoilPrior, WindowEstimator,
+                           _to_estimation, _true_values)
     from .stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
 
     quiet = StreamNoise(sinkage_m=1e-12, angle_rad=1e-12, force_frac=1e-12, slip=1e-12, outlier_frac=0.0)
@@ -305,7 +306,9 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
     samples = [dataclasses.replace(s, sinkage_std_m=nominal.sinkage_m, theta1_std_rad=nominal.angle_rad,
                                    theta2_std_rad=nominal.angle_rad) for s in samples]
     true = _true_values(truth)
-    est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(true), name="truth"))
+    # the noise held at its nominal level: learned from a noise-free stream it would vanish
+    est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(true), name="truth"),
+                          noise=MeasurementNoise(learn_scale=False))
     for start in range(0, n_samples, 10):
         result = est.update(samples[start:start + 10])
     sd = np.sqrt(np.diag(result.est_covariance))

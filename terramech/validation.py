@@ -275,7 +275,8 @@ def _latent_theta2(radius_m: float) -> bool:
     return prepare_sample(probe, MeasurementNoise(), radius_m)[0] is not None
 
 
-def trials_to_samples(trials: Sequence[Trial], wheel: Wheel, *, std: ChannelStd | None = None) -> list:
+def trials_to_samples(trials: Sequence[Trial], wheel: Wheel, *, std: ChannelStd | None = None,
+                      theta2_rad: float | None = None) -> list:
     """One :class:`~terramech.stream.ProbeSample` per trial, for the window estimator.
 
     Parameters
@@ -286,6 +287,9 @@ def trials_to_samples(trials: Sequence[Trial], wheel: Wheel, *, std: ChannelStd 
         The model wheel the samples are for; every sinkage must be below its radius.
     std : ChannelStd, optional
         Per-channel 1-sigma; default :func:`digitising_std` of ``trials``.
+    theta2_rad : float, optional
+        A departure angle the rig knows (data generated with theta2 = 0, say), given with
+        :data:`THETA2_STD_RAD`; default None: not measured (see below).
 
     Returns
     -------
@@ -303,7 +307,8 @@ def trials_to_samples(trials: Sequence[Trial], wheel: Wheel, *, std: ChannelStd 
         raise TypeError("wheel must be a scalar terramech.Wheel")
     radius = float(wheel.radius_m)
     std = digitising_std(trials) if std is None else std
-    latent = _latent_theta2(radius)
+    latent = theta2_rad is None and _latent_theta2(radius)
+    theta2 = 0.0 if theta2_rad is None else float(theta2_rad)
     per_sample = _per_sample_force_std()
     out = []
     for i, t in enumerate(trials):
@@ -316,7 +321,7 @@ def trials_to_samples(trials: Sequence[Trial], wheel: Wheel, *, std: ChannelStd 
                      "torque_std_nm": std.torque_nm}
         out.append(ProbeSample(
             time_s=float(i), sinkage_m=t.sinkage_m, theta1_rad=math.nan,
-            theta2_rad=math.nan if latent else 0.0, load_n=t.load_n, slip=t.slip,
+            theta2_rad=math.nan if latent else theta2, load_n=t.load_n, slip=t.slip,
             drawbar_pull_n=t.drawbar_pull_n, torque_nm=t.torque_nm, sinkage_std_m=std.sinkage_m,
             theta2_std_rad=math.nan if latent else THETA2_STD_RAD, **extra))
     return out
@@ -522,7 +527,8 @@ def default_prior(wheel: Wheel):
 
 
 def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=None, noise=None,
-                    share: float = DIGITISING_SHARE, draws: int = 1000, seed: int = 0) -> ValidationResult:
+                    share: float = DIGITISING_SHARE, draws: int = 1000, seed: int = 0,
+                    theta2_rad: float | None = None) -> ValidationResult:
     """Fit the window estimator on the masked trials and predict the others.
 
     Parameters
@@ -543,6 +549,8 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
         Posterior draws of the predictive band.
     seed : int
         Seed of the draws and of the measurement-noise draws added to them.
+    theta2_rad : float, optional
+        A known departure angle (:func:`trials_to_samples`); default: not measured.
 
     Returns
     -------
@@ -563,7 +571,7 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
     std = digitising_std(trials, share)
     fit = [t for t, m in zip(trials, mask) if m]
     held = [t for t, m in zip(trials, mask) if not m]
-    samples = trials_to_samples(fit, wheel, std=std)
+    samples = trials_to_samples(fit, wheel, std=std, theta2_rad=theta2_rad)
     noise = estimator_noise(trials, std=std) if noise is None else noise
     prior = default_prior(wheel) if prior is None else prior
     estimator = WindowEstimator(wheel, prior, window=len(samples), noise=noise)

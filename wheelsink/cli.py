@@ -60,9 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
     e.add_argument("--solve-every", type=int, metavar="N",
                    help="solve every N accepted samples (default: the window; 1 solves at every sample, "
-                        "as an online estimator does, and gives the same estimate to within 0.1 sigma)")
+                        "as an online estimator does)")
     e.add_argument("--rate-hz", type=float, default=10.0, help="frame rate when the logs have no time_s")
-    noise = e.add_argument_group("nominal noise (1-sigma; per-sample std columns of the log take precedence)")
+    noise = e.add_argument_group("nominal noise (1-sigma; per-sample std columns of the log take precedence; "
+                                 "the force noise is then learned from the residuals, weakly tied to it)")
     noise.add_argument("--force-noise-frac", type=float, metavar="F",
                        help="force and torque noise as a fraction of each reading (default 0.02)")
     noise.add_argument("--force-floor-n", type=float, metavar="N", help="absolute force noise floor, N (default 0.05)")
@@ -71,6 +72,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="entry / departure angle noise where the log has no std, deg (default 0.5)")
     noise.add_argument("--sinkage-noise-mm", type=float, metavar="MM",
                        help="sinkage noise where the log has no std, mm (default 0.3)")
+    noise.add_argument("--fixed-noise", action="store_true",
+                       help="take the nominal (or per-sample) force noise as known: do not learn it from the data")
     e.add_argument("--no-segments", action="store_true", help="one estimate for the whole log (no soil-change split)")
     e.add_argument("--out", metavar="DIR", help="write estimate.json, history.csv and convergence.png here")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -199,7 +202,7 @@ def _noise_from_args(args):
         values[field] = value * factor
     # z and theta1 of one frame come from the same circle and line: their errors are correlated,
     # so the estimator must not average them as independent
-    return MeasurementNoise(fuse_sinkage=False, **values)
+    return MeasurementNoise(fuse_sinkage=False, learn_scale=not getattr(args, "fixed_noise", False), **values)
 
 
 def _prior_from_arg(name: str, wheel, samples=(), noise=None):

@@ -165,7 +165,9 @@ def test_on_data_from_its_own_model_nothing_is_gated_and_the_bands_cover():
     for seed in (1, 2):
         trials = _model_set(seed)
         for split, mask in V.split_masks(len(trials)).items():
-            r = V.fit_and_predict(trials, trials[0].wheel, mask, prior=tm.SoilPrior.generic("sand"), seed=seed)
+            # the set was generated with theta2 = 0, which the rig here knows (the published sets do not)
+            r = V.fit_and_predict(trials, trials[0].wheel, mask, prior=tm.SoilPrior.generic("sand"), seed=seed,
+                                  theta2_rad=0.0)
             assert r.gated == 0, (seed, split)
             for p in r.predictions:
                 for c in (p.drawbar_pull, p.sinkage, p.torque):

@@ -403,13 +403,18 @@ def test_estimate_noise_options(tmp_path, capsys):
         assert main(["estimate", str(log), "--no-progress", *argv]) == 2, argv
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and needle in err, (argv, err)
-    # the options reach the estimator: four times the force noise widens the intervals
-    widths = []
-    for frac in ("0.02", "0.08"):
-        out = tmp_path / frac
-        assert main(["estimate", str(log), "--out", str(out), "--no-progress", "--force-noise-frac", frac]) == 0
-        widths.append(json.loads((out / "estimate.json").read_text())["std"]["phi_deg"])
-    assert widths[1] > 1.5 * widths[0], widths
+    # the options reach the estimator: with the noise taken as known, four times the force noise
+    # widens the intervals; learned from the residuals (the default), the nominal level is only a
+    # weak prior, and the stream's own 2 % noise sets the width either way
+    widths = {}
+    for fixed in (True, False):
+        for frac in ("0.02", "0.08"):
+            out = tmp_path / f"{frac}_{fixed}"
+            argv = ["estimate", str(log), "--out", str(out), "--no-progress", "--force-noise-frac", frac]
+            assert main(argv + (["--fixed-noise"] if fixed else [])) == 0
+            widths[fixed, frac] = json.loads((out / "estimate.json").read_text())["std"]["phi_deg"]
+    assert widths[True, "0.08"] > 1.5 * widths[True, "0.02"], widths
+    assert abs(widths[False, "0.08"] / widths[False, "0.02"] - 1.0) < 0.3, widths
 
 
 def test_estimate_no_usable_sample_exits_2_without_an_estimate(tmp_path, capsys):
