@@ -67,6 +67,7 @@ STREAM_DEFAULTS = {
     "vision_std": "reported",   # reported: the samples carry the true geometry 1-sigma; absent: NaN
     "rebound_ratio": 0.2,
     "bound": True,              # compute this stream's information bound (about 1 s more per run)
+    "prior": "estimator",       # the estimator's own default, or a class prior (terramech.priors)
 }
 
 NOISE_MODELS = ("force", "load")
@@ -144,6 +145,10 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
     for key in ("forces", "theta2", "bound"):
         if not isinstance(spec[key], bool):
             _fail(source, key, f"expected true or false, got {spec[key]!r}")
+    from terramech.priors import PRIOR_CLASSES
+
+    if spec["prior"] not in ("estimator", *PRIOR_CLASSES):
+        _fail(source, "prior", f"expected estimator or one of {', '.join(PRIOR_CLASSES)}, got {spec['prior']!r}")
     if spec["noise_model"] not in NOISE_MODELS:
         _fail(source, "noise_model", f"expected one of {', '.join(NOISE_MODELS)}, got {spec['noise_model']!r}")
     if spec["vision_std"] not in ("reported", "absent"):
@@ -392,7 +397,12 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
                                rebound_ratio=spec["rebound_ratio"], noise=quiet, seed=spec["seed"])
     samples, outlier = noisy_samples(truth, spec, np.random.default_rng([spec["seed"], 0x57E4]))
     t0 = time.perf_counter()
-    est = estimate_stream(samples, wheel).estimate
+    prior = None
+    if spec["prior"] != "estimator":
+        from terramech.priors import class_prior
+
+        prior = class_prior(spec["prior"], float(wheel.width_m))
+    est = estimate_stream(samples, wheel, prior=prior).estimate
     est_s = time.perf_counter() - t0
 
     gated = int(est.rejected.get("gated_outlier", 0))

@@ -26,6 +26,8 @@
 #     vision_std      reported (the samples carry their true geometry 1-sigma) or absent (NaN)
 #     rebound_ratio   rear contact height over sinkage
 #     bound           compute each stream's information bound (about 1 s a run)
+#     prior           the estimator's prior: estimator (its own default, the generic sand prior)
+#                     or a class prior of terramech.priors (sand, loam, clay, simulant, default)
 #   Every generated stream is checked before any run: the soil must carry its loads at its slips
 #   and the wheel sink 3-60 % of R.
 #
