@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES"]
@@ -61,9 +61,6 @@ class LimbSample:
     drawbar_pull_std_n: float = NAN
     torque_std_nm: float = NAN
     slip_std: float = NAN
-
-
-_LIMB_STD_FIELDS = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,7 +156,6 @@ class OnboardChain:
         self.estimation = SegmentedEstimator(wheel, prior, noise=noise, window=window, solve_every=solve_every,
                                              jit=jit, detect_changes=detect_changes)
         self._probe_sample = ProbeSample
-        self._probe_fields = {f.name for f in fields(ProbeSample)}
         self._frame = 0
         self._assessment = None
 
@@ -181,10 +177,9 @@ class OnboardChain:
                       theta1_std_rad=getattr(measurement, "entry_angle_std_rad", NAN),
                       theta2_std_rad=getattr(measurement, "departure_angle_std_rad", NAN),
                       status=measurement.status, x_m=limb.x_m)
-        # the limb's 1-sigma columns go where the sample type carries them
-        for key in _LIMB_STD_FIELDS:
-            if key in self._probe_fields:
-                values[key] = getattr(limb, key, NAN)
+        from terramech.stream import LIMB_STD_FIELDS
+
+        values.update({key: getattr(limb, key, NAN) for key in LIMB_STD_FIELDS})
         return self._probe_sample(**values)
 
     def step(self, limb, *, frame=None, measurement=None) -> ChainStep:

@@ -111,6 +111,8 @@ from scipy.stats import chi2
 from .equations import contact_forces, pressure_modulus, sinkage_exponent
 from .errors import TerramechError
 from .params import Soil, Wheel
+# optional per-sample 1-sigma fields of the limb channels (NaN or absent: the nominal model)
+from .stream import LIMB_STD_FIELDS as _LIMB_STD
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -345,8 +347,6 @@ def _number(sample, name):
     return float(value)
 
 
-#: Optional per-sample 1-sigma fields of the limb channels (NaN or absent: the nominal model).
-_LIMB_STD = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 
 
 def _optional_number(sample, name):

@@ -87,7 +87,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from .errors import TerramechError
-from .stream import ProbeSample
+from .stream import LIMB_STD_FIELDS as _LIMB_STD, ProbeSample
 
 # time_update is the benchmark's hook, importable from here but not part of the surface.
 __all__ = ["GeometryFilter", "FilteredSample", "FilteredStream", "REJECT_REASONS"]
@@ -210,10 +210,6 @@ class FilteredSample:
         if self.status == "ok" and math.isfinite(th1) and 0.0 < th1 < math.pi / 2:
             return float(th1)
         return float(self.theta1_rad)
-
-
-#: the limb 1-sigma fields of a ProbeSample, passed through to the records
-_LIMB_STD = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 
 
 def _position(sample) -> float:

@@ -41,14 +41,14 @@ import csv
 import math
 from pathlib import Path
 
-from .stream import ProbeSample
+from .stream import LIMB_STD_FIELDS, ProbeSample
 
 __all__ = ["ProbeLogError", "read_probe_log", "FORCE_COLUMNS", "LIMB_STD_COLUMNS", "write_probe_log"]
 
 FORCE_COLUMNS = ("load_n", "slip")
 _OPTIONAL_FORCE_COLUMNS = ("drawbar_pull_n", "torque_nm", "x_m")
 #: Optional 1-sigma columns of the limb channels (force / slip log), in ProbeSample's units.
-LIMB_STD_COLUMNS = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
+LIMB_STD_COLUMNS = LIMB_STD_FIELDS
 _GEOMETRY_COLUMNS = ("sinkage_mm", "entry_angle_deg", "departure_angle_deg")
 NAN = float("nan")
 

@@ -23,10 +23,12 @@ from .errors import TerramechError
 from .params import Soil, Wheel
 from .solve import solve_load
 
-__all__ = ["ProbeSample", "OwnRutGate", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule",
+__all__ = ["ProbeSample", "LIMB_STD_FIELDS", "OwnRutGate", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule",
            "load_schedule", "FORCE_NOISE_MODELS"]
 
 NAN = float("nan")
+#: The limb 1-sigma fields of a :class:`ProbeSample` (and the probe log's columns of that name).
+LIMB_STD_FIELDS = ("load_std_n", "drawbar_pull_std_n", "torque_std_nm", "slip_std")
 
 
 @dataclass(frozen=True, slots=True)
