@@ -179,35 +179,25 @@ def test_on_data_from_its_own_model_nothing_is_gated_and_the_bands_cover():
 
 # --------------------------------------------------------------------------- issue 13's target
 
-#: Measured with the estimator of this branch's base (theta2 = 0 +- 2 deg, force 1-sigma through the
-#: equivalent MeasurementNoise, no model_mismatch flag), 1000 draws, seed 0, under the generic sand
-#: prior (this branch alone) / the simulant class prior (with terramech.priors merged): every case
-#: fails under both. The model misses these soils by several digitising sigmas (sinkage rising with
-#: slip at constant load, n1 fixed at 0; DP rising faster at low slip; lugs not modelled): with the
-#: 1-sigma at 20 % of full scale instead of 5 % nothing is gated and 5 of the 10 cases pass.
+#: Measured with the merged estimator (n1 estimated, force noise learned under its weak prior
+#: from the digitising 1-sigma carried per sample, theta2 latent under the rebound prior, the
+#: mismatch tests), 1000 draws, seed 0, default prior of terramech.validation (the simulant
+#: class): 1 of 27 fitted trials gated; 7 of 27 held-out trials covered; the mismatch tests never
+#: fire on windows of 2-3 trials (too few residual degrees of freedom to test anything). The model
+#: misses these soils: DP predicted 2-28 % of the load low at held-out slips (lugs not modelled,
+#: DP rising faster at low slip than Wong-Reece gives), sinkage within 1-9 % of R except the
+#: KLS-1 smooth even split (30-36 %). That the model fits them is issue 14.
 XFAIL = {
-    ("ding2011 smooth", "even"): "0 gated, 1/3 covered (either prior): s=0.1 DP 11.0 N vs [-1.8, 4.3] / [-0.8, 6.3]; "
-                                 "s=0.6 z 17.5 mm vs [8.8, 15.0] / [8.5, 14.8]; residual rms 1.72 / 1.65; no "
-                                 "model_mismatch flag",
-    ("ding2011 smooth", "odd"): "1 of 3 gated (either prior); 1/3 covered: s=0 z 5.0 mm vs [7.1, 14.7] / [7.3, 14.5], "
-                                "s=0.2 DP 14.5 N vs [2.1, 11.1] / [3.7, 14.1]; no flag",
-    ("ding2011 lug10", "even"): "0 gated, 1/3 covered (either prior): s=0.1 DP 14.0 N vs [1.7, 10.9] / [2.6, 11.5]; "
-                                "s=0.6 z 27.0 mm vs [8.0, 15.7] / [7.4, 15.7] (+7 sigma); no flag",
-    ("ding2011 lug10", "odd"): "2 of 3 gated (either prior; the fit rests on s=0.6 alone); 0/3 covered (sand: z "
-                               "predicted 25 mm vs 4.5-14 mm) / 2/3 (simulant); no flag",
-    ("wang_han2016 smooth", "even"): "2 of 3 gated (sand) / 3 of 3 (simulant: the estimate is the prior); 0/2 "
-                                     "covered: T 1.55, 2.05 N m vs [0.42, 0.96], [0.79, 1.40] (sand), z 4.3 mm vs "
-                                     "[5.5, 84.7] (simulant); no flag",
-    ("wang_han2016 smooth", "odd"): "2 of 2 gated (either prior): the estimate is the prior (std ratio 1), whose "
-                                    "band covers 3/3 (sand) / 1/3 (simulant); no flag",
-    ("wang_han2016 lug10", "even"): "2 of 3 gated (either prior); 0/2 covered: s=0.2 DP 9.0 N vs [-3.4, 6.0] / "
-                                    "[-3.4, 6.9], T 2.95 N m at +7.4 / +6.4 sigma; no flag",
-    ("wang_han2016 lug10", "odd"): "1 of 2 gated (either prior); 0/3 covered: s=0.1 T at +7.0 / +6.2 sigma, s=0.5 "
-                                   "DP 6.4 N vs [9.9, 17.7] / [9.5, 18.2]; no flag",
-    ("hurrell2025 lug20", "even"): "1 of 3 gated (either prior); the 2 held-out trials are covered; no flag",
-    ("hurrell2025 lug20", "odd"): "0 gated, 1/3 covered (either prior): s=0.1 DP 8.1 N vs [2.6, 7.1] / [2.8, 7.7], "
-                                  "z 6.0 mm vs [7.9, 15.8] / [7.7, 15.3]; s=0.5 z 19.5 mm vs [10.1, 18.0] / "
-                                  "[9.9, 17.9]; no flag",
+    ("ding2011 smooth", "even"): "0 gated, 2/3 covered; DP -16 % of the load at s = 0.1; no flag",
+    ("ding2011 smooth", "odd"): "0 gated, 2/3 covered; DP -11 % of the load at s = 0.3; no flag",
+    ("ding2011 lug10", "even"): "0 gated, 1/3 covered; DP -11 to -16 % of the load (lugs not modelled); no flag",
+    ("ding2011 lug10", "odd"): "0 gated, 2/3 covered; DP -11 % of the load at s = 0.3; no flag",
+    ("wang_han2016 smooth", "even"): "0 gated, 0/2 covered; sinkage +30 / +36 % of R; no flag",
+    ("wang_han2016 smooth", "odd"): "0 gated, 0/3 covered; DP -9 to -11 % of the load; no flag",
+    ("wang_han2016 lug10", "even"): "0 gated, 0/2 covered; DP -15 % of the load (lugs); no flag",
+    ("wang_han2016 lug10", "odd"): "1 of 2 gated; 0/3 covered; DP -16 % of the load at s = 0.1; no flag",
+    ("hurrell2025 lug20", "even"): "0 gated, 0/2 covered; DP -18 / -21 % of the load (lugs); no flag",
+    ("hurrell2025 lug20", "odd"): "0 gated, 0/3 covered; DP -16 to -28 % of the load (lugs); no flag",
 }
 
 CASES = [(name, split) for name in ("ding2011 smooth", "ding2011 lug10", "wang_han2016 smooth",
