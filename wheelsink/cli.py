@@ -53,10 +53,11 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
     e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
     e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
-    e.add_argument("--prior", default="default",
-                   help="prior: a class prior (sand, loam, clay, simulant, or default: the broad one that "
-                        "covers every library soil; configs/priors), auto (the class with the highest "
-                        "evidence on the log's start), or a soil library name / YAML to centre it on")
+    e.add_argument("--prior", default="generic",
+                   help="prior: generic (the estimator's default, a generic sand prior), a class prior "
+                        "(sand, loam, clay, simulant, or default: the broad one that covers every library "
+                        "soil; configs/priors), auto (the class with the highest evidence on the log's "
+                        "start), or a soil library name / YAML to centre it on")
     e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
     e.add_argument("--solve-every", type=int, metavar="N",
                    help="solve every N accepted samples (default: the window; 1 solves at every sample, "
@@ -206,7 +207,8 @@ def _noise_from_args(args):
 
 
 def _prior_from_arg(name: str, wheel, samples=(), noise=None):
-    """The estimator's prior from ``--prior``: a class prior (terramech.priors: sand, loam, clay,
+    """The estimator's prior from ``--prior``: ``generic`` (the estimator's own default,
+    :meth:`terramech.SoilPrior.generic` ``("sand")``), a class prior (terramech.priors: sand, loam, clay,
     simulant, default), ``auto`` (the class with the highest evidence on the log's first
     ``AUTO_PRIOR_SAMPLES`` samples, its table printed), else a soil library name or YAML the prior
     is centred on (raises SoilConfigError / TerramechError naming it)."""
@@ -214,6 +216,8 @@ def _prior_from_arg(name: str, wheel, samples=(), noise=None):
     from terramech.estimate import SoilPrior
     from terramech.priors import PRIOR_CLASSES, class_prior, select_prior
 
+    if name == "generic":
+        return SoilPrior.generic("sand")
     if name in PRIOR_CLASSES:
         return class_prior(name, float(wheel.width_m))
     if name == "auto":
