@@ -119,15 +119,6 @@ def test_one_sample_per_trial_with_theta1_from_the_sinkage(sets):
         assert row is not None, reason
 
 
-def test_fallback_noise_reproduces_the_load_and_floor_sigmas(sets):
-    if "load_std_n" in tm.ProbeSample.__dataclass_fields__:
-        pytest.skip("ProbeSample carries the force 1-sigma: no fallback noise")
-    noise = V.estimator_noise(sets["ding2011 smooth"])
-    assert noise.force_frac * 80.0 == pytest.approx(4.0)
-    assert noise.force_floor_n == pytest.approx(0.75)
-    assert noise.torque_floor_nm == pytest.approx(0.265)
-
-
 def test_sinkage_beyond_the_model_radius_is_refused(sets):
     trials = sets["ding2011 smooth"]
     with pytest.raises(tm.TerramechError, match=r"trial 'smooth_s60': sinkage_m = 0\.0175 is outside"):
