@@ -145,7 +145,7 @@ class OnboardChain:
                  setpoint=None, detector=None, assess_every: int = 5, slope_rad: float = 0.0, jit: bool = False,
                  detect_changes: bool = True):
         from terramech.segments import SegmentedEstimator
-        from terramech.stream import ProbeSample
+        from terramech.stream import LIMB_STD_FIELDS, ProbeSample
 
         if isinstance(assess_every, bool) or not isinstance(assess_every, int) or assess_every < 1:
             from .errors import PlannerError
@@ -156,6 +156,7 @@ class OnboardChain:
         self.estimation = SegmentedEstimator(wheel, prior, noise=noise, window=window, solve_every=solve_every,
                                              jit=jit, detect_changes=detect_changes)
         self._probe_sample = ProbeSample
+        self._limb_std_fields = LIMB_STD_FIELDS
         self._frame = 0
         self._assessment = None
 
@@ -177,9 +178,7 @@ class OnboardChain:
                       theta1_std_rad=getattr(measurement, "entry_angle_std_rad", NAN),
                       theta2_std_rad=getattr(measurement, "departure_angle_std_rad", NAN),
                       status=measurement.status, x_m=limb.x_m)
-        from terramech.stream import LIMB_STD_FIELDS
-
-        values.update({key: getattr(limb, key, NAN) for key in LIMB_STD_FIELDS})
+        values.update({key: getattr(limb, key, NAN) for key in self._limb_std_fields})
         return self._probe_sample(**values)
 
     def step(self, limb, *, frame=None, measurement=None) -> ChainStep:

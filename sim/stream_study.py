@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from terramech.stream import StreamNoise
+
 __all__ = ["STREAM_DEFAULTS", "NOISE_MODELS", "NOMINAL_NOISE", "BASELINE_SINKAGE_FRAC", "N1_TOLERANCE",
            "StreamSpecError", "stream_from_dict", "baseline_load_n", "stream_schedules", "noisy_samples",
            "truth_values", "information_bound", "execute_stream_run", "stream_metric_columns"]
@@ -72,7 +74,10 @@ STREAM_DEFAULTS = {
 
 NOISE_MODELS = ("force", "load")
 #: Nominal 1-sigma (issue 4): relative force noise, slip, sinkage (m), angles (rad).
-NOMINAL_NOISE = {"force_frac": 0.02, "slip": 0.005, "sinkage_m": 0.3e-3, "angle_rad": math.radians(0.5)}
+#: the generator's nominal 1-sigmas (terramech.StreamNoise defaults), which noise_scale multiplies
+NOMINAL_NOISE = {key: getattr(StreamNoise(), key) for key in ("force_frac", "slip", "sinkage_m", "angle_rad")}
+#: |true margin| beyond which a verdict case counts as clear (issue 13)
+CLEAR_MARGIN = 0.1
 BASELINE_SINKAGE_FRAC = 0.17
 _BASELINE_SLIP = 0.2
 #: the sinkage range (share of R) a stream must stay in
@@ -442,7 +447,7 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
     pred = model.predict(soil, 0.0)
     margin = float(pred.margin)
     row.update({"verdict_estimate": Verdict(a.verdict).name, "verdict_truth": "GO" if bool(pred.go) else "NO_GO",
-                "p_go": round(float(a.p_go), 6), "true_margin": round(margin, 6), "clear_case": abs(margin) > 0.1})
+                "p_go": round(float(a.p_go), 6), "true_margin": round(margin, 6), "clear_case": abs(margin) > CLEAR_MARGIN})
     row["verdict_match"] = row["verdict_estimate"] == row["verdict_truth"]
 
     if spec["bound"]:

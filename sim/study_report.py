@@ -313,7 +313,6 @@ _COVERAGE_TARGETED = ("k_eq", "n", "n1", "c", "phi_deg")
 #: parameters with a "within tolerance in >= 90 %" target (k_eq: as the information bound allows)
 _TOLERANCE_TARGETED = ("n", "c", "phi_deg")
 _ORDER = ("k_eq", "n", "n1", "c", "phi_deg", "K", "c1", "c2")
-CLEAR_MARGIN = 0.1
 SEAM_FRAMES = 10
 VERDICT_TRAVEL_M = 0.10
 _BINS = 10
@@ -342,6 +341,8 @@ def calibration_records(rows: list[dict], kind: str = "closed_loop") -> list[dic
     {err, covered, within_tol, identified}), ``verdict_estimate``, ``verdict_truth``, ``p_go``,
     ``true_margin``, ``clear_case`` and ``bound`` (name -> expected share within tolerance).
     """
+    from .stream_study import CLEAR_MARGIN
+
     out = []
     for r in rows:
         if r.get("status") != "ok":

@@ -644,6 +644,8 @@ def _seam_metrics(summary: dict, frames: dict, scenario: dict, model) -> dict:
     from planner.passability import Verdict, verdict_codes
     from terramech import load_soil
 
+    from .stream_study import CLEAR_MARGIN
+
     patches = scenario["soil_bin"]["patches"]
     x = np.asarray(frames["x_m"], float)
     seg = np.asarray(frames["segment"], int)
@@ -659,7 +661,7 @@ def _seam_metrics(summary: dict, frames: dict, scenario: dict, model) -> dict:
         pred = model.predict(load_soil(p["soil"]), 0.0)
         margin = float(pred.margin)
         out[pre + "true_margin"] = round(margin, 6)
-        out[pre + "clear_case"] = abs(margin) > 0.1
+        out[pre + "clear_case"] = abs(margin) > CLEAR_MARGIN
         if not sel.size:
             continue
         segs, counts = np.unique(seg[sel], return_counts=True)

@@ -1181,7 +1181,7 @@ class WindowEstimator:
             L_used = L_it
             lin = (data, *self._linear(x, lat, data, n))
             if self.noise.learn_scale:
-                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, kh, dof)
+                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, dof)
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
                 # settled when no sample's force 1-sigma moves by more than tol
                 with np.errstate(divide="ignore", invalid="ignore"):
@@ -1325,7 +1325,7 @@ class WindowEstimator:
         out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
         return out
 
-    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, kh, dof):
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof):
         """Variance components (a_c, b_c) per force channel from the residuals at a solution.
 
         Each sample's raw force residual r = y - h (unwhitened from the solve's residual) is set
@@ -1339,7 +1339,7 @@ class WindowEstimator:
         with the matching correction E[min(chi2_1, k^2)], so one gross reading does not inflate
         the noise the gate then uses.
         """
-        data, e, Jx, Jl = lin
+        _, e, _, Jl = lin
         keep = ~gate
         if keep.sum() < 2:
             return vc

@@ -454,12 +454,12 @@ def _posterior_soils(estimate, draws: int, rng: np.random.Generator) -> Soil:
     bounded problem), c1, c2 rescaled to the estimator's c1 + c2 <= 0.99, and a slip-sinkage n1
     (where the estimator has it) kept to 0 < n0 + n1 < 3.
     """
-    from .estimate import _C1_PLUS_C2_MAX, _LOWER, _UPPER, LOG_SCALE
+    from .estimate import _C1_PLUS_C2_MAX, _LOWER, _UPPER, _from_estimation
 
     x = rng.multivariate_normal(np.asarray(estimate.est_values, float), np.asarray(estimate.est_covariance, float),
                                 size=draws, method="eigh")
     x = np.clip(x, _LOWER, _UPPER)
-    values = np.where(np.array(LOG_SCALE), np.exp(np.where(LOG_SCALE, x, 0.0)), x)
+    values = _from_estimation(x)
     p = {name: values[:, i:i + 1] for i, name in enumerate(estimate.names)}
     n0 = p["n"]
     # n = n0 + n1 s must stay in the model's (0, 3) over the driving branch (Soil checks s up to 1)
@@ -475,15 +475,10 @@ def default_prior(wheel: Wheel):
     """The prior of the validation fits: the lunar / Mars simulant class prior at the wheel's width.
 
     Every soil of the measured sets is a planetary simulant (HIT, KLS-1, FJS-1), so the class prior
-    of :mod:`terramech.priors` (``"simulant"``) where that module exists; otherwise
-    :meth:`SoilPrior.generic` ``("sand")`` (broad on k_eq and K, soils.md's spreads elsewhere).
+    of :mod:`terramech.priors` ``"simulant"``.
     """
-    from .estimate import SoilPrior
+    from .priors import class_prior
 
-    try:
-        from .priors import class_prior
-    except ImportError:
-        return SoilPrior.generic("sand")
     return class_prior("simulant", float(wheel.width_m))
 
 

@@ -338,3 +338,14 @@ def test_seven_parameter_estimates_are_padded_with_n1_held_fixed():
                           model_mismatch=True)
     belief = SoilBelief.from_estimate(new)
     assert belief.n1 == 0.4 and belief.cov[7, 7] == pytest.approx(0.05**2) and belief.model_mismatch
+
+
+def test_the_planner_copies_of_the_estimators_coordinates_match_it():
+    """planner.passability keeps its own copy of the estimator's parameter order and box (so
+    ``import planner`` needs no casadi): both must stay what terramech.estimate has."""
+    import planner.passability as pp
+    import terramech.estimate as te
+
+    assert pp.PARAMETER_NAMES == te.PARAMETER_NAMES and pp._DIM == len(te.PARAMETER_NAMES)
+    np.testing.assert_array_equal(pp._LOWER, te._LOWER)
+    np.testing.assert_array_equal(pp._UPPER, te._UPPER)
