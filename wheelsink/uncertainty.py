@@ -1,7 +1,8 @@
 """1-sigma uncertainty of one frame's sinkage and contact angles, from its quality figures.
 
-The Kalman filter downstream (``terramech.filter``) takes these as its measurement noise R, so
-they must be honest, not just monotone in quality. The propagation is first order:
+The Kalman filter downstream (``terramech.filter``) and the soil estimator take these as their
+measurement noise R, so they must be honest, not just monotone in quality. The propagation is
+first order:
 
 - The boundary line's offset at the wheel centre has the error of a mean over the inlier
   points, ``line_residual_px / sqrt(n_eff)``. Neighbouring columns (3 px apart) share the
@@ -10,28 +11,90 @@ they must be honest, not just monotone in quality. The propagation is first orde
 - The rim circle's centre and radius have ``rim_residual_px / sqrt(rim points)`` each; both
   enter the sinkage z = r - l_p (twice the variance).
 - ``FLOOR_PX`` is what no residual shows: the sub-pixel edge's bias on dark or blurred soil.
-- z in metres is z_px R / r_px. An angle moves by the line offset error over r sin(theta), plus
-  the line's tilt error (its slope error, of which ``SLOPE_GAIN`` reaches each contact point).
+- ``POSE_FLOOR_CAMERA_PX`` is the same kind of floor in *camera* pixels: the rendered or imaged
+  soil edge and rim are located to a fraction of a camera pixel at best (rasterisation, the
+  rim's and the soil line's small offsets from the calibrated face plane), and one camera pixel
+  spans ``g = view_px_per_camera_px`` view pixels across the boundary. g grows with the camera
+  distance and with the foreshortening of the face (elevation, azimuth): 2.4 at 0.25 m and 15 deg
+  elevation, 3.3 at the default 0.30 m / 25 deg, 4.9 at 0.40 m / 35 deg for the probe camera
+  (640x480, 45 deg field of view, view 4750 px/m). The residuals do not show this term: it is
+  nearly constant over many frames (a bias that moves slowly with the scene).
+- z in metres is z_px R / r_px. Both contact points lie on one chord, so a shift of the line
+  along its normal moves each of them by ``s_px / (r sin(phi))`` radians, phi = (theta1 +
+  theta2) / 2 the chord's half angle (the angle at either point between the radius and the
+  line's normal). A tilt error of the line (its slope error, of which ``SLOPE_GAIN`` reaches
+  each contact point, plus ``POSE_TILT_CAMERA_PX`` camera px over a lever of r) adds to both.
 
-The constants were set on the 220 generated frames of the test suite (tests/wheelsink/conftest.py
-``accuracy_set``) so that the normalised errors e / sigma have an RMS near 1: z 0.89 (79 % within
-1 sigma, 95 % within 2), entry angle 0.96, departure angle 1.06 (81 % / 96-97 %). The tails
-are heavier than Gaussian (98 % within 3 sigma), which the filter's gate is there for.
+Calibration. ``FLOOR_PX``, ``LINE_CORRELATION_COLUMNS`` and ``SLOPE_GAIN`` were set on the 220
+generated frames of the test suite (tests/wheelsink/conftest.py ``accuracy_set``: RMS of e /
+sigma 0.89 / 0.96 / 1.06 for z / theta1 / theta2 with the per-angle lever sin(theta) used
+before). The two camera-pixel floors were fitted on eight 15 s PyBullet closed loops (the
+closed-loop study's pose ranges, corners included: elevation 15-35 deg, azimuth +-10 deg,
+distance 0.25-0.40 m, roll +-3 deg, nine library soils) by minimising the squared log-RMS of
+e / sigma over poses and channels. Errors there are strongly correlated from frame to frame
+(lag-1 autocorrelation 0.4-0.8, see :data:`FRAME_CORRELATION_LAG1`): sigma is the per-frame
+1-sigma, not the error of a mean over frames.
 """
 from __future__ import annotations
 
 import math
 
-__all__ = ["measurement_std", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD", "SLOPE_GAIN"]
+__all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
+           "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "FRAME_CORRELATION_LAG1"]
 
 LINE_CORRELATION_COLUMNS = 4
 FLOOR_PX = 0.1
 ANGLE_FLOOR_RAD = math.radians(0.02)
 SLOPE_GAIN = 0.5
+#: camera px: floor of the boundary's and rim's location (times g in view px)
+POSE_FLOOR_CAMERA_PX = 0.067
+#: camera px over a lever of the rim radius: floor of the boundary line's tilt
+POSE_TILT_CAMERA_PX = 0.15
+#: lag-1 autocorrelation of e / sigma measured on the closed loops (median over the eight runs and
+#: three channels; 0.3-0.9 by run); a consumer that averages frames must not count them as independent
+FRAME_CORRELATION_LAG1 = 0.6
+
+
+def view_px_per_camera_px(mapping, point_view_px, line_slope: float = 0.0, step_px: float = 0.5) -> float:
+    """View pixels per camera pixel across a boundary line at a view point (the local scale g).
+
+    A camera pixel's displacement normal to the imaged line, mapped into the view: for the local
+    Jacobian J = d(u, v) / d(x, y) of the view -> camera mapping and the line's unit direction t
+    in the view, g = |J t| / |det J| (the view-normal displacement that moves the imaged line by
+    one camera pixel along its own normal).
+
+    Parameters
+    ----------
+    mapping : wheelsink.calibration.ViewMapping
+        Anything with ``view_to_camera(x, y)`` (lens model included).
+    point_view_px : (float, float)
+        Where on the line, view px (the chord's midpoint).
+    line_slope : float
+        Slope a of the view line y = a x + b.
+    step_px : float
+        Central-difference step, view px.
+
+    Returns
+    -------
+    float, view px per camera px; 1.0 where the mapping is degenerate there.
+    """
+    x, y = float(point_view_px[0]), float(point_view_px[1])
+    import numpy as np
+
+    xs = np.array([x + step_px, x - step_px, x, x])
+    ys = np.array([y, y, y + step_px, y - step_px])
+    u, v = mapping.view_to_camera(xs, ys)
+    jx = np.array([u[0] - u[1], v[0] - v[1]]) / (2 * step_px)
+    jy = np.array([u[2] - u[3], v[2] - v[3]]) / (2 * step_px)
+    det = abs(jx[0] * jy[1] - jx[1] * jy[0])
+    t = np.array([1.0, line_slope]) / math.hypot(1.0, line_slope)
+    jt = math.hypot(*(jx * t[0] + jy * t[1]))
+    g = jt / det if det > 1e-12 else float("nan")
+    return g if math.isfinite(g) and g > 0 else 1.0
 
 
 def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residual_px, rim_points,
-                    entry_angle_rad, departure_angle_rad, wheel_radius_m):
+                    entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0):
     """1-sigma of (sinkage m, entry angle rad, departure angle rad) of one measured frame.
 
     Parameters
@@ -50,22 +113,24 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         Measured contact angles, rad.
     wheel_radius_m : float
         Wheel radius R, m.
+    view_px_per_camera_px : float
+        g at the boundary (:func:`view_px_per_camera_px`); 1 when the frame is the view.
 
     Returns
     -------
     (sinkage_std_m, entry_angle_std_rad, departure_angle_std_rad); NaN where an input is not
     finite.
     """
+    g = view_px_per_camera_px
     n_eff = max(boundary_points / LINE_CORRELATION_COLUMNS, 1.0)
     s_line = line_residual_px / math.sqrt(n_eff)
     s_circle = rim_residual_px / math.sqrt(max(rim_points, 5.0))
-    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + FLOOR_PX ** 2)
+    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + FLOOR_PX ** 2 + (POSE_FLOOR_CAMERA_PX * g) ** 2)
     r = radius_px
     # the line's slope error: its offset error spread over the chord's horizontal extent
     chord_px = max(r * (math.sin(abs(entry_angle_rad)) + math.sin(abs(departure_angle_rad))), 10.0)
-    s_slope = SLOPE_GAIN * s_line / (chord_px / math.sqrt(12.0))
-
-    def angle_std(theta):
-        return math.sqrt((s_px / (r * max(math.sin(abs(theta)), 0.05))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)
-
-    return s_px * wheel_radius_m / r, angle_std(entry_angle_rad), angle_std(departure_angle_rad)
+    s_slope = math.hypot(SLOPE_GAIN * s_line / (chord_px / math.sqrt(12.0)), POSE_TILT_CAMERA_PX * g / r)
+    # a shift along the line's normal turns both contact points by the same angle (chord half angle)
+    half_angle = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
+    s_angle = math.sqrt((s_px / (r * max(math.sin(half_angle), 0.05))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)
+    return s_px * wheel_radius_m / r, s_angle, s_angle

@@ -1,9 +1,13 @@
 """The per-frame uncertainty model against its closed form."""
 import math
 
+import numpy as np
 import pytest
 
-from wheelsink.uncertainty import ANGLE_FLOOR_RAD, FLOOR_PX, LINE_CORRELATION_COLUMNS, SLOPE_GAIN, measurement_std
+from wheelsink import synth
+from wheelsink.calibration import ViewMapping
+from wheelsink.uncertainty import (ANGLE_FLOOR_RAD, FLOOR_PX, LINE_CORRELATION_COLUMNS, POSE_FLOOR_CAMERA_PX,
+                                   POSE_TILT_CAMERA_PX, SLOPE_GAIN, measurement_std, view_px_per_camera_px)
 
 
 def _std(**kw):
@@ -14,16 +18,36 @@ def _std(**kw):
     return measurement_std(**args)
 
 
-def test_closed_form():
-    s_z, s_1, s_2 = _std()
+@pytest.mark.parametrize("g", [1.0, 3.3])
+def test_closed_form(g):
+    s_z, s_1, s_2 = _std(view_px_per_camera_px=g)
     s_line = 0.8 / math.sqrt(144 / LINE_CORRELATION_COLUMNS)
-    s_px = math.sqrt(s_line ** 2 + 2 * (0.1 / math.sqrt(170)) ** 2 + FLOOR_PX ** 2)
+    s_px = math.sqrt(s_line ** 2 + 2 * (0.1 / math.sqrt(170)) ** 2 + FLOOR_PX ** 2 + (POSE_FLOOR_CAMERA_PX * g) ** 2)
     assert s_z == pytest.approx(s_px * 0.08 / 380.0, rel=1e-12)
     chord = 380.0 * (math.sin(math.radians(35)) + math.sin(math.radians(20)))
-    s_slope = SLOPE_GAIN * s_line / (chord / math.sqrt(12))
-    expect_1 = math.sqrt((s_px / (380 * math.sin(math.radians(35)))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)
-    assert s_1 == pytest.approx(expect_1, rel=1e-12)
-    assert s_2 > s_1  # the shallower contact point moves more per pixel of line offset
+    s_slope = math.hypot(SLOPE_GAIN * s_line / (chord / math.sqrt(12)), POSE_TILT_CAMERA_PX * g / 380.0)
+    expect = math.sqrt((s_px / (380 * math.sin(math.radians(27.5)))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)
+    assert s_1 == pytest.approx(expect, rel=1e-12)
+    # both contact points lie on one chord: a shift along its normal turns both by the same angle
+    assert s_2 == pytest.approx(s_1, rel=1e-12)
+
+
+def test_contact_angles_move_with_the_chord_half_angle():
+    # independent check of the lever with the detector's own geometry: shift a tilted chord along
+    # its normal by dl; both angles move by dl / (r sin(phi)), phi = (theta1 + theta2) / 2
+    from wheelsink.geometry import contact_angles
+
+    c, r, dl = (430.0, 400.0), 380.0, 0.05
+    for th1_deg, th2_deg in ((40.0, 10.0), (30.0, 25.0), (55.0, 2.0)):
+        th1, th2 = math.radians(th1_deg), math.radians(th2_deg)
+        pe = (c[0] + r * math.sin(th1), c[1] + r * math.cos(th1))
+        pd = (c[0] - r * math.sin(th2), c[1] + r * math.cos(th2))
+        a = (pe[1] - pd[1]) / (pe[0] - pd[0])
+        b = pe[1] - a * pe[0]
+        m1, m2 = contact_angles(c, r, (a, b + dl * math.hypot(1.0, a)), "right")[:2]
+        lever = dl / (r * math.sin((th1 + th2) / 2))
+        assert abs(m1 - th1) == pytest.approx(lever, rel=2e-3)
+        assert abs(m2 - th2) == pytest.approx(lever, rel=2e-3)
 
 
 def test_worse_quality_means_larger_sigma():
@@ -31,5 +55,19 @@ def test_worse_quality_means_larger_sigma():
     assert all(a > b for a, b in zip(_std(line_residual_px=2.0), base))
     assert all(a > b for a, b in zip(_std(boundary_points=30), base))
     assert _std(rim_residual_px=0.8)[0] > base[0]
-    # the floor holds for a perfect fit
-    assert _std(line_residual_px=0.0, rim_residual_px=0.0)[0] == pytest.approx(FLOOR_PX * 0.08 / 380.0)
+    assert all(a > b for a, b in zip(_std(view_px_per_camera_px=4.0), base))  # a coarser camera pixel
+    # the floors hold for a perfect fit
+    floor = math.hypot(FLOOR_PX, POSE_FLOOR_CAMERA_PX)
+    assert _std(line_residual_px=0.0, rim_residual_px=0.0)[0] == pytest.approx(floor * 0.08 / 380.0)
+
+
+def test_view_scale_of_a_homography():
+    # identity: one camera px is one view px; a pure scale k: k view px per camera px
+    ident = synth.identity_camera()
+    assert view_px_per_camera_px(ViewMapping(ident.H_cam_to_view, ident.view_size_px), (430, 700)) == pytest.approx(1.0)
+    k = 2.5
+    m = ViewMapping(np.diag([k, k, 1.0]), (860, 860))
+    assert view_px_per_camera_px(m, (430, 700), line_slope=0.3) == pytest.approx(k, rel=1e-9)
+    # anisotropic: a horizontal line's normal is the view's y axis, so only the y scale counts
+    m = ViewMapping(np.diag([1.5, 4.0, 1.0]), (860, 860))
+    assert view_px_per_camera_px(m, (430, 700), line_slope=0.0) == pytest.approx(4.0, rel=1e-9)
