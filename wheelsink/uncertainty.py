@@ -31,16 +31,22 @@ sigma 0.89 / 0.96 / 1.06 for z / theta1 / theta2 with the per-angle lever sin(th
 before). The two camera-pixel floors were fitted on eight 15 s PyBullet closed loops (the
 closed-loop study's pose ranges, corners included: elevation 15-35 deg, azimuth +-10 deg,
 distance 0.25-0.40 m, roll +-3 deg, nine library soils) by minimising the squared log-RMS of
-e / sigma over poses and channels. Errors there are strongly correlated from frame to frame
-(lag-1 autocorrelation 0.4-0.8, see :data:`FRAME_CORRELATION_LAG1`): sigma is the per-frame
-1-sigma, not the error of a mean over frames.
+e / sigma over poses and channels (RMS 0.48-2.06 by pose and channel, 0.51-7.2 before).
+
+Frame-to-frame correlation. sigma is the 1-sigma of one frame's error, not of a mean over
+frames. On those loops (10 Hz, 2.5-3.3 cm/s) a median 30 % of a run's mean square e / sigma is a
+bias constant over the run (up to 84 % at 0.40 m), and the rest has an integrated
+autocorrelation time of 7 frames (2-21; lag-1 autocorrelation 0.4-0.9): the soil edge and the
+rut change slowly as the wheel rolls, and the pose's systematic part not at all. A consumer that
+averages frames must not count them as independent: :func:`window_std`.
 """
 from __future__ import annotations
 
 import math
 
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
-           "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "FRAME_CORRELATION_LAG1"]
+           "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
+           "window_std"]
 
 LINE_CORRELATION_COLUMNS = 4
 FLOOR_PX = 0.1
@@ -50,9 +56,45 @@ SLOPE_GAIN = 0.5
 POSE_FLOOR_CAMERA_PX = 0.067
 #: camera px over a lever of the rim radius: floor of the boundary line's tilt
 POSE_TILT_CAMERA_PX = 0.15
-#: lag-1 autocorrelation of e / sigma measured on the closed loops (median over the eight runs and
-#: three channels; 0.3-0.9 by run); a consumer that averages frames must not count them as independent
-FRAME_CORRELATION_LAG1 = 0.6
+#: share of a frame's error variance that is constant over a run (median of the closed loops)
+BIAS_SHARE = 0.3
+#: integrated autocorrelation time of the rest, frames at 10 Hz (median of the closed loops)
+CORRELATION_FRAMES = 7.0
+
+
+def window_std(frame_std, n_frames: int, *, bias_share: float = BIAS_SHARE,
+               correlation_frames: float = CORRELATION_FRAMES):
+    """1-sigma of the mean error of ``n_frames`` consecutive frames of 1-sigma ``frame_std``.
+
+    The error model: a part constant over the frames (variance share ``bias_share``) plus a
+    stationary part whose integrated autocorrelation time is ``correlation_frames``; the mean of
+    n frames has the variance sigma^2 (b + (1 - b) min(tau / n, 1)): the variance of the mean of an
+    autocorrelated series is sigma^2 tau / n for n >> tau, tau = 1 + 2 sum_k rho_k (Sokal 1997,
+    "Monte Carlo methods in statistical mechanics", whose tau_int is half this tau), capped at
+    sigma^2 for windows shorter than tau.
+
+    Parameters
+    ----------
+    frame_std : float or ndarray
+        Per-frame 1-sigma (any unit).
+    n_frames : int
+        Frames averaged, >= 1.
+    bias_share, correlation_frames : float
+        The model's constants (defaults: measured, :data:`BIAS_SHARE`, :data:`CORRELATION_FRAMES`).
+
+    Returns
+    -------
+    float or ndarray, same unit as ``frame_std``. For 100 frames: 0.59 frame_std (the
+    estimator, counting them independent, would say 0.10).
+    """
+    if n_frames < 1:
+        raise ValueError(f"n_frames: expected >= 1, got {n_frames}")
+    if not 0.0 <= bias_share <= 1.0:
+        raise ValueError(f"bias_share: expected a value in [0, 1], got {bias_share}")
+    if correlation_frames < 1.0:
+        raise ValueError(f"correlation_frames: expected >= 1, got {correlation_frames}")
+    share = bias_share + (1.0 - bias_share) * min(correlation_frames / n_frames, 1.0)
+    return frame_std * math.sqrt(share)
 
 
 def view_px_per_camera_px(mapping, point_view_px, line_slope: float = 0.0, step_px: float = 0.5) -> float:

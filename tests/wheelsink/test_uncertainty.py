@@ -7,7 +7,8 @@ import pytest
 from wheelsink import synth
 from wheelsink.calibration import ViewMapping
 from wheelsink.uncertainty import (ANGLE_FLOOR_RAD, FLOOR_PX, LINE_CORRELATION_COLUMNS, POSE_FLOOR_CAMERA_PX,
-                                   POSE_TILT_CAMERA_PX, SLOPE_GAIN, measurement_std, view_px_per_camera_px)
+                                   POSE_TILT_CAMERA_PX, SLOPE_GAIN, measurement_std, view_px_per_camera_px,
+                                   window_std)
 
 
 def _std(**kw):
@@ -71,3 +72,21 @@ def test_view_scale_of_a_homography():
     # anisotropic: a horizontal line's normal is the view's y axis, so only the y scale counts
     m = ViewMapping(np.diag([1.5, 4.0, 1.0]), (860, 860))
     assert view_px_per_camera_px(m, (430, 700), line_slope=0.0) == pytest.approx(4.0, rel=1e-9)
+
+
+def test_window_std_against_a_simulated_series():
+    # independent truth: a seeded series = constant bias (share b) + AR(1) (rho -> tau = (1+rho)/(1-rho))
+    rng = np.random.default_rng(5)
+    b, rho, n, runs = 0.3, 0.6, 100, 4000
+    tau = (1 + rho) / (1 - rho)
+    white = np.empty((runs, n))
+    white[:, 0] = rng.standard_normal(runs)
+    for k in range(1, n):
+        white[:, k] = rho * white[:, k - 1] + np.sqrt(1 - rho ** 2) * rng.standard_normal(runs)
+    e = np.sqrt(b) * rng.standard_normal((runs, 1)) + np.sqrt(1 - b) * white
+    measured = e.mean(axis=1).std()
+    # the AR(1) mean's exact variance differs from tau / n by O(1 / n): 3 % here
+    assert window_std(1.0, n, bias_share=b, correlation_frames=tau) == pytest.approx(measured, rel=0.05)
+    assert window_std(2.0, 1) == pytest.approx(2.0)  # one frame: its own sigma
+    with pytest.raises(ValueError, match="n_frames"):
+        window_std(1.0, 0)
