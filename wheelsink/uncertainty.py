@@ -26,12 +26,14 @@ first order:
   each contact point, plus ``POSE_TILT_CAMERA_PX`` camera px over a lever of r) adds to both.
 
 Calibration. ``FLOOR_PX``, ``LINE_CORRELATION_COLUMNS`` and ``SLOPE_GAIN`` were set on the 220
-generated frames of the test suite (tests/wheelsink/conftest.py ``accuracy_set``: RMS of e /
-sigma 0.89 / 0.96 / 1.06 for z / theta1 / theta2 with the per-angle lever sin(theta) used
-before). The two camera-pixel floors were fitted on eight 15 s PyBullet closed loops (the
-closed-loop study's pose ranges, corners included: elevation 15-35 deg, azimuth +-10 deg,
-distance 0.25-0.40 m, roll +-3 deg, nine library soils) by minimising the squared log-RMS of
-e / sigma over poses and channels (RMS 0.48-2.06 by pose and channel, 0.51-7.2 before).
+generated frames of the test suite (tests/wheelsink/conftest.py ``accuracy_set``, identity and
+oblique cameras with g 1.0-1.2): RMS of e / sigma now 0.81 / 0.88 / 0.80 for z / theta1 / theta2
+(84 % within 1 sigma, 96-97 % within 2, 98-99 % within 3), 0.89 / 0.96 / 1.06 with the per-angle
+lever sin(theta) used before. The two camera-pixel floors were fitted on eight 15 s PyBullet
+closed loops (the closed-loop study's pose ranges, corners included: elevation 15-35 deg,
+azimuth +-10 deg, distance 0.25-0.40 m, roll +-3 deg, twelve library soils) by minimising the
+squared log-RMS of e / sigma over poses and channels (RMS 0.48-2.06 by pose and channel,
+0.51-7.2 before).
 
 Frame-to-frame correlation. sigma is the 1-sigma of one frame's error, not of a mean over
 frames. On those loops (10 Hz, 2.5-3.3 cm/s) a median 30 % of a run's mean square e / sigma is a
@@ -43,6 +45,8 @@ averages frames must not count them as independent: :func:`window_std`.
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
@@ -121,8 +125,6 @@ def view_px_per_camera_px(mapping, point_view_px, line_slope: float = 0.0, step_
     float, view px per camera px; 1.0 where the mapping is degenerate there.
     """
     x, y = float(point_view_px[0]), float(point_view_px[1])
-    import numpy as np
-
     xs = np.array([x + step_px, x - step_px, x, x])
     ys = np.array([y, y, y + step_px, y - step_px])
     u, v = mapping.view_to_camera(xs, ys)
