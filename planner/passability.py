@@ -42,15 +42,35 @@ against 17 % by the exponent prior.
 
 P(go)
 -----
-``method="unscented"`` (default): the (7 + 1)-dimensional Gaussian (estimate's ``est_covariance``
-in estimation coordinates, plus e) is pushed through the model at 2d + 1 sigma points (kappa = 1,
-positive weights); the margin vector (traction, sinkage, torque) gets an unscented mean and
-covariance and P(go) = P(all three margins > 0) under that Gaussian, evaluated with a fixed
-scrambled-Sobol set of 4096 normal draws (deterministic). ``method="sampling"``: seeded Monte
-Carlo draws of the parameters through the model, P(go) = share of draws that are GO (the
-reference; about 60 times the cost). Sigma points and draws are clipped to the estimator's
-physical box (c >= 0, phi in [2, 60] deg, n in [0.1, 2], K in [1 mm, 0.2 m], c1, c2 in [0, 0.95]
-with c1 + c2 <= 0.99).
+``method="unscented"`` (default) works in two stages.
+
+1. Screen: the (8 + 1)-dimensional Gaussian (estimate's ``est_covariance`` in estimation
+   coordinates, plus e) is pushed through the model at 2d + 1 sigma points (kappa = 1, positive
+   weights; Julier & Uhlmann 2004, eq. 12); the margin vector (traction, sinkage, torque) gets an
+   unscented mean and covariance and P(go) = P(all three margins > 0) under that Gaussian,
+   evaluated with a fixed scrambled-Sobol set of 4096 normal draws (deterministic).
+2. Refine: where the screen's P(go) lies in ``[refine_band, 1 - refine_band]`` (default 1e-4,
+   margins within about 3.7 sigma of a limit), P(go) is the GO share of ``refine_draws`` (256)
+   quasi-random draws of the parameters themselves (scrambled Sobol, Owen 1998, one fixed set for
+   every belief and slope: common random numbers, so P(go) is deterministic and smooth across
+   slopes and beliefs).
+
+Why the second stage: the traction margin ``(max DP - DP_req) / W`` is a maximum over the slip
+grid of a soil-dependent curve clipped by the estimator's box, and on uncertain beliefs it is
+right-skewed (sample skewness 0.5-1.4 on the stream study's undecided cohesive and sandy-loam
+beliefs). A Gaussian on the margins then overstates P(go): on a WES lean clay belief a Gaussian
+with the exact Monte Carlo mean and standard deviation gives 0.34 against the draws' 0.27, and
+the sigma points' +-3 sigma reach into the box's clipped tails (15-21 % of draws are clipped),
+which inflates the unscented standard deviation by 3-19 %. A smaller sigma-point spread does not
+cure it (scaled spread sqrt(3) or 1 with first-order covariances: largest error against 4096
+Monte Carlo draws 0.076 and 0.125 against 0.110 for kappa = 1), because the error is in the
+Gaussian shape, not the moments; 256 quasi-random draws cut the largest error to 0.025 (mean
+0.008) on the same 65 beliefs. Decisive beliefs (most map cells) keep the 17-point cost.
+
+``method="sampling"``: seeded pseudo-random Monte Carlo draws of the parameters through the
+model, P(go) = share of draws that are GO (the reference). Sigma points and draws are clipped to
+the estimator's physical box (c >= 0, phi in [2, 60] deg, n in [0.1, 2], K in [1 mm, 0.2 m],
+c1, c2 in [0, 0.95] with c1 + c2 <= 0.99).
 
 Verdict: GO if P(go) >= ``Thresholds.go`` (0.95), NO_GO if P(go) <= ``Thresholds.no_go`` (0.05),
 UNKNOWN otherwise and wherever nothing is known.
@@ -621,6 +641,17 @@ def _expand_soil(soil):
     return Soil(form=soil.form, name=soil.name, citation=soil.citation, **kw)
 
 
+@lru_cache(maxsize=4)
+def _qmc_normals(dim: int, n: int) -> np.ndarray:
+    """``n`` scrambled-Sobol standard normal draws in ``dim`` dimensions (Owen 1998), fixed seed."""
+    from scipy.stats import qmc
+
+    u = qmc.Sobol(d=dim, scramble=True, seed=20240502).random(n)
+    z = ndtri(np.clip(u, 1e-12, 1.0 - 1e-12))
+    z.flags.writeable = False
+    return z
+
+
 @lru_cache(maxsize=1)
 def _normal_draws() -> np.ndarray:
     from scipy.stats import qmc
@@ -664,13 +695,19 @@ class PassabilityModel:
         Draws and seed of ``method="sampling"``.
     kappa : float
         Unscented spread: sigma points at +-sqrt(d + kappa) sigma, centre weight kappa / (d + kappa).
+    refine_draws : int
+        Quasi-random draws of the refinement stage (a power of two, Sobol balance); 0 turns the
+        stage off (the pure unscented Gaussian, about 0.1 too high on skewed margins).
+    refine_band : float
+        The screen's P(go) in [refine_band, 1 - refine_band] is refined, in (0, 0.5).
     nodes : int
         Gauss-Legendre nodes per contact region of the terramech model (8: about 1e-5 of the forces).
     """
 
     def __init__(self, rover: RoverConfig, *, thresholds: Thresholds = Thresholds(),
                  width_transfer: WidthTransfer = WidthTransfer(), method: str = "unscented",
-                 n_samples: int = 1024, seed: int = 0, kappa: float = 1.0, nodes: int = 8):
+                 n_samples: int = 1024, seed: int = 0, kappa: float = 1.0, refine_draws: int = 256,
+                 refine_band: float = 1e-4, nodes: int = 8):
         if not isinstance(rover, RoverConfig):
             raise PlannerError(f"rover must be a planner RoverConfig, got {type(rover).__name__}")
         if method not in ("unscented", "sampling"):
@@ -679,6 +716,11 @@ class PassabilityModel:
             raise PlannerError(f"n_samples = {n_samples!r} must be an integer >= 16")
         if not (math.isfinite(kappa) and kappa > 0.0):
             raise PlannerError(f"kappa = {kappa!r} must be positive")
+        if (isinstance(refine_draws, bool) or not isinstance(refine_draws, (int, np.integer))
+                or not (refine_draws == 0 or (refine_draws >= 16 and refine_draws & (refine_draws - 1) == 0))):
+            raise PlannerError(f"refine_draws = {refine_draws!r} must be 0 or a power of two >= 16")
+        if not (isinstance(refine_band, (int, float)) and 0.0 < refine_band < 0.5):
+            raise PlannerError(f"refine_band = {refine_band!r} must be in (0, 0.5)")
         if not isinstance(thresholds, Thresholds):
             raise PlannerError(f"thresholds must be a planner Thresholds, got {type(thresholds).__name__}")
         self.rover = rover
@@ -688,6 +730,8 @@ class PassabilityModel:
         self.n_samples = int(n_samples)
         self.seed = int(seed)
         self.kappa = float(kappa)
+        self.refine_draws = int(refine_draws)
+        self.refine_band = float(refine_band)
         self.nodes = int(nodes)
 
     # ----------------------------------------------------------------- inputs
@@ -775,7 +819,31 @@ class PassabilityModel:
             sl = slice(start, start + chunk)
             mu, cov, *_ = self._unscented(means[sl], covs[sl], ln_ratio, slopes)
             out[sl] = _gaussian_all_positive(mu, cov)
+        self._refine(out, means, covs, ln_ratio, slopes)
         return out
+
+    def _undecided(self, p: np.ndarray) -> np.ndarray:
+        """Where the screen's P(go) is not decisive enough to trust its Gaussian tail."""
+        return (p >= self.refine_band) & (p <= 1.0 - self.refine_band)
+
+    def _refine(self, p: np.ndarray, means: np.ndarray, covs: np.ndarray, ln_ratio: float,
+                slopes: np.ndarray) -> None:
+        """Replace undecided entries of ``p`` (U, NB) in place by the GO share of quasi-random draws."""
+        if self.refine_draws == 0:
+            return
+        todo = np.flatnonzero(self._undecided(p).any(axis=1))
+        if todo.size == 0:
+            return
+        Z = _qmc_normals(means.shape[1], self.refine_draws)  # (n, d), one set for all: common random numbers
+        per_call = max(1, 2048 // self.refine_draws)
+        for start in range(0, todo.size, per_call):
+            u = todo[start:start + per_call]
+            L = np.linalg.cholesky(covs[u])  # (k, d, d)
+            x = means[u, None, :] + np.einsum("kij,nj->kni", L, Z)
+            go = _performance(_soil_from_coords(x[:, :, None, :], ln_ratio), self.rover, slopes, self.nodes).go
+            share = go.mean(axis=1)  # (k, NB)
+            sel = self._undecided(p[u])
+            p[u] = np.where(sel, share, p[u])
 
     def _sample_p(self, belief: SoilBelief, slopes: np.ndarray) -> np.ndarray:
         mean, cov, ln_ratio = self._augmented(belief)
@@ -811,10 +879,17 @@ class PassabilityModel:
         margin_mean: dict = {}
         margin_std: dict = {}
         shares: dict = {}
+        refined: tuple = ()
         if self.method == "unscented":
             mean, cov, ln_ratio = self._augmented(belief)
             mu, mcov, g, offsets, w = self._unscented(mean[None], cov[None], ln_ratio, np.array([slope]))
-            p = float(_gaussian_all_positive(mu, mcov)[0, 0])
+            p_screen = _gaussian_all_positive(mu, mcov)
+            p_table = p_screen.copy()
+            self._refine(p_table, mean[None], cov[None], ln_ratio, np.array([slope]))
+            p = float(p_table[0, 0])
+            if self.refine_draws and bool(self._undecided(p_screen)[0, 0]):
+                refined = (f"P(go) from {self.refine_draws} quasi-random draws of the soil (the unscented "
+                           f"Gaussian on the margins gave {float(p_screen[0, 0]):.3f})",)
             names = ("traction", "sinkage", "torque")
             sd = np.sqrt(np.clip(np.diag(mcov[0, 0]), 0.0, None))
             margin_mean = {k: float(v) for k, v in zip(names, mu[0, 0])}
@@ -840,7 +915,7 @@ class PassabilityModel:
             else:
                 held = (f"model mismatch flagged by the estimator; {verdict.name} kept: margin {worst:+.0%} and "
                         f"P(go) {p:.3f} are clear of it",)
-        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares) + held
+        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares) + refined + held
         return Assessment(verdict=verdict, p_go=p, slope_rad=slope, binding=binding, margins=margins,
                           margin_mean=margin_mean, margin_std=margin_std, prediction=nominal,
                           variance_shares=shares, reasons=reasons, method=self.method)
