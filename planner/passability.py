@@ -828,22 +828,24 @@ class PassabilityModel:
 
     def _refine(self, p: np.ndarray, means: np.ndarray, covs: np.ndarray, ln_ratio: float,
                 slopes: np.ndarray) -> None:
-        """Replace undecided entries of ``p`` (U, NB) in place by the GO share of quasi-random draws."""
+        """Replace undecided entries of ``p`` (U, NB) in place by the GO share of quasi-random draws.
+
+        Only the undecided (belief, slope) pairs are evaluated: a belief is undecided over a few
+        slopes around its limit, so a table pays for its transition band, not for every slope.
+        """
         if self.refine_draws == 0:
             return
-        todo = np.flatnonzero(self._undecided(p).any(axis=1))
-        if todo.size == 0:
+        ub, sb = np.nonzero(self._undecided(p))
+        if ub.size == 0:
             return
         Z = _qmc_normals(means.shape[1], self.refine_draws)  # (n, d), one set for all: common random numbers
-        per_call = max(1, 2048 // self.refine_draws)
-        for start in range(0, todo.size, per_call):
-            u = todo[start:start + per_call]
-            L = np.linalg.cholesky(covs[u])  # (k, d, d)
-            x = means[u, None, :] + np.einsum("kij,nj->kni", L, Z)
-            go = _performance(_soil_from_coords(x[:, :, None, :], ln_ratio), self.rover, slopes, self.nodes).go
-            share = go.mean(axis=1)  # (k, NB)
-            sel = self._undecided(p[u])
-            p[u] = np.where(sel, share, p[u])
+        L = np.linalg.cholesky(covs)  # (U, d, d)
+        per_call = max(1, 4096 // self.refine_draws)
+        for start in range(0, ub.size, per_call):
+            u, k = ub[start:start + per_call], sb[start:start + per_call]
+            x = means[u, None, :] + np.einsum("mij,nj->mni", L[u], Z)  # (m, n, d)
+            pred = _performance(_soil_from_coords(x, ln_ratio), self.rover, slopes[k][:, None], self.nodes)
+            p[u, k] = pred.go.mean(axis=1)
 
     def _sample_p(self, belief: SoilBelief, slopes: np.ndarray) -> np.ndarray:
         mean, cov, ln_ratio = self._augmented(belief)
