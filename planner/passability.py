@@ -46,14 +46,14 @@ P(go)
 
 1. Screen: the (8 + 1)-dimensional Gaussian (estimate's ``est_covariance`` in estimation
    coordinates, plus e) is pushed through the model at 2d + 1 sigma points (kappa = 1, positive
-   weights; Julier & Uhlmann 2004, eq. 12); the margin vector (traction, sinkage, torque) gets an
-   unscented mean and covariance and P(go) = P(all three margins > 0) under that Gaussian,
-   evaluated with a fixed scrambled-Sobol set of 4096 normal draws (deterministic).
+   weights; Julier & Uhlmann 2004, Proc. IEEE 92(3)); the margin vector (traction, sinkage,
+   torque) gets an unscented mean and covariance and P(go) = P(all three margins > 0) under that
+   Gaussian, evaluated with a fixed scrambled-Sobol set of 4096 normal draws (deterministic).
 2. Refine: where the screen's P(go) lies in ``[refine_band, 1 - refine_band]`` (default 1e-4,
    margins within about 3.7 sigma of a limit), P(go) is the GO share of ``refine_draws`` (256)
-   quasi-random draws of the parameters themselves (scrambled Sobol, Owen 1998, one fixed set for
-   every belief and slope: common random numbers, so P(go) is deterministic and smooth across
-   slopes and beliefs).
+   quasi-random draws of the parameters themselves (scrambled Sobol, Owen 1998, J. Complexity
+   14; one fixed set for every belief and slope: common random numbers, so P(go) is
+   deterministic and smooth across slopes and beliefs).
 
 Why the second stage: the traction margin ``(max DP - DP_req) / W`` is a maximum over the slip
 grid of a soil-dependent curve clipped by the estimator's box, and on uncertain beliefs it is
@@ -65,7 +65,11 @@ which inflates the unscented standard deviation by 3-19 %. A smaller sigma-point
 cure it (scaled spread sqrt(3) or 1 with first-order covariances: largest error against 4096
 Monte Carlo draws 0.076 and 0.125 against 0.110 for kappa = 1), because the error is in the
 Gaussian shape, not the moments; 256 quasi-random draws cut the largest error to 0.025 (mean
-0.008) on the same 65 beliefs. Decisive beliefs (most map cells) keep the 17-point cost.
+0.008) on the same 65 beliefs. Decisive (belief, slope) pairs (most map cells) keep the 17-point
+cost; only undecided pairs pay the 256 draws, about 15 times as much (``python -m
+planner.passability_bench``: assess of an undecided belief 0.13 s against 0.03 s, a 64-belief x
+21-slope table with half the beliefs undecided over 13 slopes 44 s against 7 s on one shared core).
+``refine_draws=0`` gives the pure unscented screen where that cost cannot be borne.
 
 ``method="sampling"``: seeded pseudo-random Monte Carlo draws of the parameters through the
 model, P(go) = share of draws that are GO (the reference). Sigma points and draws are clipped to
