@@ -87,6 +87,8 @@ def format_bench(seed: int = 0) -> str:
     import os
     import platform
 
+    from .passability_bench import format_passability_bench
+
     q = time_queries(seed=seed)
     c = time_controller_step(seed=seed)
     rows = [
@@ -102,4 +104,4 @@ def format_bench(seed: int = 0) -> str:
              f"Python {platform.python_version()}", "",
              "| step | result | target |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {t} |" for a, b, t in rows]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + format_passability_bench()
