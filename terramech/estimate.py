@@ -931,6 +931,50 @@ def estimator_inputs(wheel, prior, noise):
             SoilPrior.generic("sand") if prior is None else prior, MeasurementNoise() if noise is None else noise)
 
 
+#: Distance (posterior sigmas, Mahalanobis in the posterior information of x) the estimate may move
+#: from the arrival cost's linearisation point before the whole arrival cost is re-linearised at
+#: it. The linearisation error of a Gauss-Newton quadratic grows with the square of that
+#: distance, so at 0.2 sigma the arrival cost's pull on the estimate is off by a few hundredths
+#: of a sigma; on a stream the estimate moves that far every few per cent of growth of the
+#: segment, so the re-linearisations become rarer as it grows (see the module docstring).
+RELINEARISE_SIGMA = 0.2
+#: Re-linearisations (each followed by a solve) one :meth:`WindowEstimator.estimate` may add to its
+#: ``max_passes``; the solve after one moves the estimate far less than the one before it.
+MAX_RELINEARISE_PASSES = 2
+#: Gauss-Newton steps on all samples at most per re-linearisation (:meth:`WindowEstimator._relinearise`).
+BATCH_GN_STEPS = 4
+
+
+class _RetiredSamples:
+    """Growing store of the samples that left the window: data column (see ``_DATA``), latent
+    angles (xi, eta) and Huber weight of each, in retirement order (amortised O(1) appends)."""
+
+    def __init__(self):
+        self._data = np.empty((_ND, 64))
+        self._lat = np.empty((64, 2))
+        self._w = np.empty(64)
+        self._n = 0
+        self.folded = 0  # samples already in the arrival cost
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, column, lat, weight) -> None:
+        if self._n == self._w.size:
+            grow = 2 * self._w.size
+            self._data = np.concatenate([self._data, np.empty((_ND, grow - self._n))], axis=1)
+            self._lat = np.concatenate([self._lat, np.empty((grow - self._n, 2))])
+            self._w = np.concatenate([self._w, np.empty(grow - self._n)])
+        self._data[:, self._n] = column
+        self._lat[self._n] = lat
+        self._w[self._n] = weight
+        self._n += 1
+
+    def view(self):
+        """(data (ND, n), latents (n, 2), weights (n,)): views, the latents writable in place."""
+        return self._data[:, :self._n], self._lat[:self._n], self._w[:self._n]
+
+
 class WindowEstimator:
     """Sliding-window soil estimator (casadi + IPOPT), warm-started, with an arrival cost.
 
@@ -1020,7 +1064,11 @@ class WindowEstimator:
         self._lam_g = np.zeros(1)
         self._m = np.zeros(_DIM)  # arrival cost centre (scaled)
         self._U = np.eye(_DIM)  # arrival cost square root: |U (x - m)|^2
-        self._x_fej: np.ndarray | None = None  # linearisation point of the arrival cost
+        self._retired = _RetiredSamples()  # the arrival cost's samples, kept to re-linearise it
+        self._H, self._g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)  # their quadratic at _x_lin
+        self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
+        self._info_post = np.eye(_DIM)  # posterior information of x at the last solve (metric of the re-linearisation test)
+        self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
         self._solved_once = False
         self._pending = 0
@@ -1092,33 +1140,130 @@ class WindowEstimator:
         return True
 
     def _retire(self) -> None:
-        """Drop the oldest window sample, keeping its information in the arrival cost."""
+        """Drop the oldest window sample; a used one joins the arrival cost at the next solve."""
         self._rows.popleft()
         self._lat.popleft()
         lin = self._lin.popleft()
         if not self.arrival_cost or lin is None:
             return
         column, lat, weight = lin
-        if weight <= 0.0:
+        if weight > 0.0:  # gated samples (weight 0) carry no information
+            self._retired.append(column, lat, weight)
+
+    def _gauss_newton_terms(self, x, data, lat, weight):
+        """Gauss-Newton information H and gradient g at ``x`` of the samples with data columns
+        ``data`` (ND, N), latents ``lat`` (N, 2) and Huber weights ``weight`` (N,), their latents
+        eliminated (Schur complement), and per sample (L'L)^-1 L' e (N, 2) and (L'L)^-1 L' Jx
+        (N, 2, 8): a step dx of x takes the latents by -(those) applied to (1, dx).
+
+        Evaluated in blocks of the window's mapped model (one casadi call per ``window`` samples).
+        """
+        H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
+        N = weight.size
+        lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
+        size = self.window
+        for a in range(0, N, size):
+            b = min(a + size, N)
+            cols = np.repeat(_PAD[:, None], size, axis=1)
+            cols[:, :b - a] = data[:, a:b]
+            e, Jx, Jl = self._linear(x, lat[a:b], cols, b - a)
+            LtL = np.einsum("nri,nrj->nij", Jl, Jl)
+            JlJx = np.einsum("nri,nrj->nij", Jl, Jx)  # L' Jx (n, 2, 8)
+            Lte = np.einsum("nri,nr->ni", Jl, e)
+            lat_e[a:b] = np.linalg.solve(LtL, Lte[:, :, None])[:, :, 0]
+            lat_x[a:b] = np.linalg.solve(LtL, JlJx)
+            w = weight[a:b]
+            # Schur complement: Jx' (I - P) Jx and Jx' (I - P) e, P the latent hat matrix
+            H += np.einsum("n,nri,nrj->ij", w, Jx, Jx) - np.einsum("n,nki,nkj->ij", w, JlJx, lat_x[a:b])
+            g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
+        return H, g, lat_e, lat_x
+
+    @staticmethod
+    def _step_latents(data, lat, lat_e, lat_x, dx) -> None:
+        """Latents (in place) by their Gauss-Newton step for the step ``dx`` of x, kept inside the
+        angles' box (theta1 in [1e-3, pi/2], theta2 in [0, pi/2])."""
+        lat -= lat_e + lat_x @ dx
+        t1ref, s1, t2m, s2 = data[0], data[1], data[3], data[4]
+        lat[:, 0] = np.clip(lat[:, 0], (1e-3 - t1ref) / s1, (math.pi / 2 - t1ref) / s1)
+        lat[:, 1] = np.clip(lat[:, 1], -t2m / s2, (math.pi / 2 - t2m) / s2)
+
+    def _linearise_retired(self, x, start: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Information and gradient at ``x`` of the retired samples from ``start`` on (latents
+        eliminated); their latents take their Gauss-Newton step at ``x``.
+
+        Each sample keeps the data column (whitening, Huber threshold) and the Huber weight of its
+        last solve in the window: re-evaluating the weight at the arrival cost's point would need
+        the window's gate and noise context the sample no longer has.
+        """
+        data, lat, weight = self._retired.view()
+        data, lat, weight = data[:, start:], lat[start:], weight[start:]
+        H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight)
+        self._step_latents(data, lat, lat_e, lat_x, np.zeros(_DIM))
+        return H, g
+
+    def _set_arrival_cost(self, H, g) -> None:
+        """(m, U) of 1/2 |x|^2 + 1/2 (x - x_a)' H (x - x_a) + g' (x - x_a): the original prior
+        (N(0, I) in scaled coordinates) times the retired samples' quadratic at x_a."""
+        self._H, self._g = H, g
+        lam = np.eye(_DIM) + H
+        self._m = np.linalg.solve(lam, H @ self._x_lin - g)
+        self._U = np.linalg.cholesky(0.5 * (lam + lam.T)).T
+
+    def _fold_retired(self) -> None:
+        """Add the samples retired since the last solve to the arrival cost, at its point x_a."""
+        start = self._retired.folded
+        if start == len(self._retired):
             return
-        if self._x_fej is None:
-            self._x_fej = self._x.copy()
-        # First-estimate Jacobians (as in consistent sliding-window filters): every retired sample
-        # is linearised at the same point, so the arrival cost keeps the null directions of the
-        # model (a c-phi ridge at constant load) instead of gaining spurious information along
-        # them from linearisations at different points of a curved ridge.
-        x_a = self._x_fej
-        e, Jx, Jl = (np.array(v) for v in self._nlp["linear_one"](x_a, self.prior.mean, self.prior.std, lat,
-                                                                 column))
-        e = e.ravel()
-        resid = np.eye(6) - Jl @ np.linalg.solve(Jl.T @ Jl, Jl.T)  # latents eliminated (Schur)
-        info = weight * (Jx.T @ resid @ Jx)
-        grad_a = weight * (Jx.T @ resid @ e)  # gradient of the sample's cost at x_a
-        lam = self._U.T @ self._U
-        lam_new = lam + info
-        # Product of the two quadratics: 1/2 |U (x - m)|^2 + 1/2 (x - x_a)' H (x - x_a) + g' (x - x_a)
-        self._m = np.linalg.solve(lam_new, lam @ self._m + info @ x_a - grad_a)
-        self._U = np.linalg.cholesky(0.5 * (lam_new + lam_new.T)).T
+        H, g = self._linearise_retired(self._x_lin, start)
+        self._retired.folded = len(self._retired)
+        if start == 0:
+            self._set_arrival_cost(H, g)
+        else:
+            self._set_arrival_cost(self._H + H, self._g + g)
+
+    def _arrival_stale(self, x, info) -> bool:
+        """The estimate ``x`` has moved from the arrival cost's point by more than
+        :data:`RELINEARISE_SIGMA` in the posterior metric ``info``."""
+        if not len(self._retired):
+            return False
+        d = x - self._x_lin
+        return float(d @ info @ d) > RELINEARISE_SIGMA**2
+
+    def _relinearise(self, x, window=None) -> np.ndarray:
+        """Re-linearise the whole arrival cost; returns its new point.
+
+        Without ``window`` the point is ``x``. With ``window`` = (data columns, latents (n, 2),
+        Huber weights) of the window at the solution ``x``, first up to :data:`BATCH_GN_STEPS`
+        Gauss-Newton steps on all samples (window and retired, each at one point), latents
+        included: a window solve against a quadratic arrival cost moves along a curved ridge
+        only as far as the ridge stays straight (about 0.2 sigma per solve on dry sand with
+        a 100-sample window), where the batch step follows it; the window solve that follows
+        starts at the result (the window latents are stepped in place).
+        """
+        x = np.array(x, float)
+        if window is not None:
+            data_w, lat_w, w_w = window
+            r_data, r_lat, r_w = self._retired.view()
+            data = np.concatenate([r_data, data_w], axis=1)
+            lat = np.concatenate([r_lat, lat_w])
+            weight = np.concatenate([r_w, w_w])
+            lo, hi = (_LOWER - self.prior.mean) / self.prior.std, (_UPPER - self.prior.mean) / self.prior.std
+            for _ in range(BATCH_GN_STEPS):
+                H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight)
+                lam = np.eye(_DIM) + H
+                dx = -np.linalg.solve(lam, x + g)  # prior 1/2 |x|^2 plus the samples' quadratic
+                self._step_latents(data, lat, lat_e, lat_x, dx)
+                x = np.clip(x + dx, lo, hi)
+                if float(dx @ lam @ dx) < (0.25 * RELINEARISE_SIGMA) ** 2:
+                    break
+            r_lat[:] = lat[:len(r_w)]
+            lat_w[:] = lat[len(r_w):]
+        self._x_lin = x
+        H, g = self._linearise_retired(self._x_lin)
+        self._retired.folded = len(self._retired)
+        self._set_arrival_cost(H, g)
+        self.relinearisations += 1
+        return x
 
     # ----------------------------------------------------------------- solve
     def estimate(self) -> SoilEstimate:
@@ -1132,6 +1277,9 @@ class WindowEstimator:
         t0 = time.perf_counter()
         self._pending = 0
         self.solves += 1
+        self._fold_retired()
+        if self._arrival_stale(self._x, self._info_post):
+            self._relinearise(self._x)
         n = len(self._rows)
         if n == 0:
             self._gated_last = 0
@@ -1153,7 +1301,8 @@ class WindowEstimator:
         settled = True
         status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
         A = lin = None
-        for it in range(self.max_passes + 1):
+        relinearised = 0  # passes added for a re-linearised arrival cost
+        for it in range(self.max_passes + MAX_RELINEARISE_PASSES + 1):
             A_it, L_it, d2, x_slip = self._weights(x, rows, present, basis, vc)
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
             if it == 0 and gate.mean() > MAX_GATED_SHARE:
@@ -1164,7 +1313,7 @@ class WindowEstimator:
                 gate = np.zeros(n, bool)
             if gate_prev is not None and settled and np.array_equal(gate, gate_prev):
                 break
-            if it == self.max_passes:
+            if it == self.max_passes + relinearised:
                 break
             A = A_it
             data = self._data(rows, present, A, kh, ~gate)
@@ -1180,13 +1329,23 @@ class WindowEstimator:
             gate_prev = gate
             L_used = L_it
             lin = (data, *self._linear(x, lat, data, n))
+            # the solution left the arrival cost's linearisation point: re-linearise it there and
+            # solve again (a pass of its own), so the window and the retired samples share a point
+            settled = True
+            if relinearised < MAX_RELINEARISE_PASSES:
+                info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
+                if self._arrival_stale(x, info_it):
+                    lat = lat.copy()
+                    x = self._relinearise(x, (data[:, :n], lat, w_it))
+                    relinearised += 1
+                    settled = False
             if self.noise.learn_scale:
                 new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, dof)
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
                 # settled when no sample's force 1-sigma moves by more than tol
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
-                settled = bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
+                settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
                 vc = new
         stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
         if not success:
@@ -1201,14 +1360,10 @@ class WindowEstimator:
         # Posterior at the solution: Gauss-Newton information, latents eliminated per sample.
         data, e, Jx, Jl = lin
         d2_prof = np.einsum("ni,ni->n", e, e)
-        dist = np.sqrt(d2_prof)
-        weight = np.where(gate_prev, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
-        # Schur complement of the 2 x 2 latent block: Jx' (I - L (L'L)^-1 L') Jx per sample.
-        resid = np.eye(6)[None] - self._latent_projector(Jl)
-        info_i = weight[:, None, None] * np.einsum("nri,nrs,nsj->nij", Jx, resid, Jx)
+        info, weight, resid = self._posterior_info(lat, lin, kh, gate_prev)
         for i in range(n):
             self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
-        info = self._U.T @ self._U + info_i.sum(axis=0)
+        self._info_post = info
         used = ~gate_prev
         rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
         self._gated_last = int(gate_prev.sum())
@@ -1234,6 +1389,30 @@ class WindowEstimator:
                                          noise_scale=noise_scale, log_evidence=log_evidence)
         self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
         return self._last
+
+    def _posterior_info(self, lat, lin, kh, gate):
+        """Gauss-Newton information of x: U' U plus per window sample w_i Jx' (I - P) Jx (the
+        Schur complement of its 2 x 2 latent block, P the latent hat matrix), w_i the Huber weight
+        at the solution (0 where gated).
+
+        With retired samples the window's Jacobians are taken at the arrival cost's point x_a,
+        where U' U has its retired samples' ones: information from two linearisation points
+        is spurious where a ridge is nearly flat and curved (one stream's k_eq 1-sigma came out
+        3 times too small with x 0.2 sigma from x_a; at one point it is the batch posterior's
+        within 4 %). Returns (information, w, I - P at the solution).
+        """
+        data, e, Jx, Jl = lin
+        n = e.shape[0]
+        dist = np.sqrt(np.einsum("ni,ni->n", e, e))
+        weight = np.where(gate, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
+        resid = np.eye(6)[None] - self._latent_projector(Jl)
+        if len(self._retired):
+            _, Jx_a, Jl_a = self._linear(self._x_lin, lat, data, n)
+            resid_a = np.eye(6)[None] - self._latent_projector(Jl_a)
+        else:
+            Jx_a, resid_a = Jx, resid
+        info = self._U.T @ self._U + np.einsum("n,nri,nrs,nsj->ij", weight, Jx_a, resid_a, Jx_a)
+        return info, weight, resid
 
     def _mismatch_tests(self, rows, present, e, resid, L, used, dof) -> dict:
         """Is the window consistent with the noise model? (:attr:`SoilEstimate.mismatch`).
