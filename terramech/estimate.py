@@ -61,11 +61,18 @@ Gauss-Legendre nodes in the graph):
   Gauss-Newton Hessian (sum w_i psi_i J_i' J_i + U' U, psi the Huber weight; arrow-shaped through
   the latent angles): positive semi-definite and a fraction of the cost of the exact Hessian.
 * Arrival cost (moving-horizon estimation): a sample leaving the window is folded into the
-  quadratic prior term (U, m) with its Gauss-Newton linearisation, latents eliminated. All
-  retired samples are linearised at one point (first-estimate Jacobians, the consistency fix of
-  sliding-window filters): linearising each at the then-current estimate gave spurious
-  information along the curved ridges at constant load (2-sigma coverage of k_eq and n fell
-  from 88 % to 75 % over 32 constant-load runs).
+  quadratic prior term (U, m) with its Gauss-Newton linearisation, latents eliminated, at the
+  arrival cost's one linearisation point x_a. The retired samples' data columns, latents and
+  Huber weights are kept (26 numbers each), so when the estimate moves from x_a by more than
+  :data:`RELINEARISE_SIGMA` (0.2) posterior sigmas the whole arrival cost is re-linearised
+  there, after up to :data:`BATCH_GN_STEPS` Gauss-Newton steps on all samples (window and
+  retired), and the window is solved again; the posterior information takes the window's
+  Jacobians at x_a too. Information from two linearisation points is spurious on the curved
+  ridges at constant load: the first-estimate-Jacobian scheme this replaced (every retired
+  sample at the estimate of the first retirement) gave ln k_eq 13.89 +- 0.078 on a dry-sand
+  stream whose one-batch estimate is 13.88 +- 0.24 (truth 14.25), and 2-sigma coverage of
+  k_eq of 79 % over the 300-run stream study; with re-linearisation the windowed estimate is
+  the batch one (``tests/terramech/test_arrival_cost.py``).
   ``arrival_cost=False`` gives a plain sliding window over the original prior.
 
 * Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
@@ -92,7 +99,7 @@ Janosi & Hanamoto (1961) shear, as implemented in :mod:`terramech.equations`; Hu
 Foerstner (1979) and Koch (1999) variance components; Carroll et al. (2006) regression
 calibration; Wald & Wolfowitz (1940) runs test; Laplace evidence as in MacKay (2003, ch. 27);
 Rao, Rawlings & Mayne (2003) for the arrival cost of moving-horizon estimation; Huang, Mourikis &
-Roumeliotis (2008) for first-estimate Jacobians.
+Roumeliotis (2008) on the inconsistency of estimators linearised at several points.
 """
 from __future__ import annotations
 

@@ -288,12 +288,10 @@ class SegmentedEstimator:
         Extra solves for a sparse ``solve_every`` (the offline ``solve_every = window``), so that
         it gives what solving at every sample gives:
 
-        * when a segment's window first fills: the estimator's arrival cost linearises every
-          retired sample at the estimate of its first retirement (first-estimate Jacobians),
-          so that estimate must come from a full window; otherwise the last solve before the
-          first retirement is the one on the first sample, near the prior, and the final
-          estimate moved by up to 2 posterior sigmas (shibly2005 dry sand, 400 samples; with
-          the solve, 0.004 sigma from solving at every sample);
+        * when a segment's window first fills: the samples then retire with the latents, Huber
+          weights and gate of a full-window solve rather than of the solve on the first
+          sample, near the prior (the estimator re-linearises its arrival cost, but a weight
+          or gate from near the prior stays with a retired sample);
         * every ``min_samples // 3`` accepted samples until the segment's estimate has used the
           change detector's ``min_samples``: the detector trusts an estimate from then on, as
           online, instead of from the first full window (a soil shorter than a window would
