@@ -940,11 +940,13 @@ def estimator_inputs(wheel, prior, noise):
 
 #: Distance (posterior sigmas, Mahalanobis in the posterior information of x) the estimate may move
 #: from the arrival cost's linearisation point before the whole arrival cost is re-linearised at
-#: it. The linearisation error of a Gauss-Newton quadratic grows with the square of that
-#: distance, so at 0.2 sigma the arrival cost's pull on the estimate is off by a few hundredths
-#: of a sigma; on a stream the estimate moves that far every few per cent of growth of the
-#: segment, so the re-linearisations become rarer as it grows (see the module docstring).
-RELINEARISE_SIGMA = 0.2
+#: it, whatever the predicted error (:meth:`WindowEstimator._arrival_stale`): the posterior
+#: information is taken at that point, and beyond a sigma it is no longer the estimate's.
+RELINEARISE_SIGMA = 1.0
+#: Predicted shift of the estimate (posterior sigmas) from the arrival cost's linearisation error
+#: above which it is re-linearised: a tenth of a sigma is the agreement asked of the offline
+#: against the online path, and well inside the 2-sigma intervals.
+RELINEARISE_BIAS_SIGMA = 0.1
 #: Re-linearisations (each followed by a solve) one :meth:`WindowEstimator.estimate` may add to its
 #: ``max_passes``; the solve after one moves the estimate far less than the one before it.
 MAX_RELINEARISE_PASSES = 2
@@ -1074,7 +1076,6 @@ class WindowEstimator:
         self._retired = _RetiredSamples()  # the arrival cost's samples, kept to re-linearise it
         self._H, self._g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)  # their quadratic at _x_lin
         self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
-        self._info_post = np.eye(_DIM)  # posterior information of x at the last solve (metric of the re-linearisation test)
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
         self._solved_once = False
@@ -1221,6 +1222,8 @@ class WindowEstimator:
         start = self._retired.folded
         if start == len(self._retired):
             return
+        if start == 0:  # the first retired samples: linearised at the estimate of their last solve
+            self._x_lin = self._x.copy()
         H, g = self._linearise_retired(self._x_lin, start)
         self._retired.folded = len(self._retired)
         if start == 0:
@@ -1228,13 +1231,30 @@ class WindowEstimator:
         else:
             self._set_arrival_cost(self._H + H, self._g + g)
 
-    def _arrival_stale(self, x, info) -> bool:
-        """The estimate ``x`` has moved from the arrival cost's point by more than
-        :data:`RELINEARISE_SIGMA` in the posterior metric ``info``."""
+    def _arrival_stale(self, x, lat, data, weight, info) -> bool:
+        """Should the arrival cost be re-linearised at the solution ``x``?
+
+        Yes when ``x`` is more than :data:`RELINEARISE_SIGMA` posterior sigmas (Mahalanobis in
+        ``info``) from its point x_a, or when the arrival cost's linearisation error is predicted
+        to move the estimate by more than :data:`RELINEARISE_BIAS_SIGMA`: the window's own
+        samples (``data`` columns, latents ``lat`` at ``x``, Huber weights) show the error, the
+        change of their gradient from x_a to x that their quadratic at x_a does not predict,
+        g(x) - g(x_a) - H(x_a) (x - x_a), scaled by the retired samples' share of the weight.
+        It is zero for a model linear in x, so on a long, well-determined segment (the model
+        nearly linear over a posterior sigma) re-linearisations become rare, where a distance
+        threshold alone would re-linearise every few hundred samples at a cost that grows with
+        the segment.
+        """
         if not len(self._retired):
             return False
         d = x - self._x_lin
-        return float(d @ info @ d) > RELINEARISE_SIGMA**2
+        if float(d @ info @ d) > RELINEARISE_SIGMA**2:
+            return True
+        H_a, g_a, _, _ = self._gauss_newton_terms(self._x_lin, data, lat, weight)
+        _, g_x, _, _ = self._gauss_newton_terms(x, data, lat, weight)
+        share = float(self._retired.view()[2].sum()) / max(float(weight.sum()), 1e-12)
+        miss = share * (g_x - g_a - H_a @ d)
+        return float(miss @ np.linalg.solve(info, miss)) > RELINEARISE_BIAS_SIGMA**2
 
     def _relinearise(self, x, window=None) -> np.ndarray:
         """Re-linearise the whole arrival cost; returns its new point.
@@ -1261,7 +1281,7 @@ class WindowEstimator:
                 dx = -np.linalg.solve(lam, x + g)  # prior 1/2 |x|^2 plus the samples' quadratic
                 self._step_latents(data, lat, lat_e, lat_x, dx)
                 x = np.clip(x + dx, lo, hi)
-                if float(dx @ lam @ dx) < (0.25 * RELINEARISE_SIGMA) ** 2:
+                if float(dx @ lam @ dx) < (0.5 * RELINEARISE_BIAS_SIGMA) ** 2:
                     break
             r_lat[:] = lat[:len(r_w)]
             lat_w[:] = lat[len(r_w):]
@@ -1285,8 +1305,6 @@ class WindowEstimator:
         self._pending = 0
         self.solves += 1
         self._fold_retired()
-        if self._arrival_stale(self._x, self._info_post):
-            self._relinearise(self._x)
         n = len(self._rows)
         if n == 0:
             self._gated_last = 0
@@ -1341,7 +1359,7 @@ class WindowEstimator:
             settled = True
             if relinearised < MAX_RELINEARISE_PASSES:
                 info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
-                if self._arrival_stale(x, info_it):
+                if self._arrival_stale(x, lat, data[:, :n], w_it, info_it):
                     lat = lat.copy()
                     x = self._relinearise(x, (data[:, :n], lat, w_it))
                     relinearised += 1
@@ -1370,7 +1388,6 @@ class WindowEstimator:
         info, weight, resid = self._posterior_info(lat, lin, kh, gate_prev)
         for i in range(n):
             self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
-        self._info_post = info
         used = ~gate_prev
         rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
         self._gated_last = int(gate_prev.sum())
