@@ -63,11 +63,14 @@ Gauss-Legendre nodes in the graph):
 * Arrival cost (moving-horizon estimation): a sample leaving the window is folded into the
   quadratic prior term (U, m) with its Gauss-Newton linearisation, latents eliminated, at the
   arrival cost's one linearisation point x_a. The retired samples' data columns, latents and
-  Huber weights are kept (26 numbers each), so when the estimate moves from x_a by more than
-  :data:`RELINEARISE_SIGMA` (0.2) posterior sigmas the whole arrival cost is re-linearised
-  there, after up to :data:`BATCH_GN_STEPS` Gauss-Newton steps on all samples (window and
-  retired), and the window is solved again; the posterior information takes the window's
-  Jacobians at x_a too. Information from two linearisation points is spurious on the curved
+  Huber weights are kept (26 numbers each; weights as at their last solve in the window), so
+  when the arrival cost's linearisation error is predicted (from the window's own samples) to
+  move the estimate by more than :data:`RELINEARISE_BIAS_SIGMA` (0.1) posterior sigmas, or the
+  estimate is more than :data:`RELINEARISE_SIGMA` (1) from x_a, the whole arrival cost is
+  re-linearised, after up to :data:`BATCH_GN_STEPS` Gauss-Newton steps on all samples (window
+  and retired, latents included), and the window is solved again
+  (:meth:`WindowEstimator._arrival_stale`); the posterior information takes the window's
+  Jacobians at x_a too, so it comes from one point. Information from two linearisation points is spurious on the curved
   ridges at constant load: the first-estimate-Jacobian scheme this replaced (every retired
   sample at the estimate of the first retirement) gave ln k_eq 13.89 +- 0.078 on a dry-sand
   stream whose one-batch estimate is 13.88 +- 0.24 (truth 14.25), and 2-sigma coverage of
@@ -1167,6 +1170,7 @@ class WindowEstimator:
         Evaluated in blocks of the window's mapped model (one casadi call per ``window`` samples).
         """
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
+        self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
         N = weight.size
         lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
         size = self.window
@@ -1184,6 +1188,7 @@ class WindowEstimator:
             # Schur complement: Jx' (I - P) Jx and Jx' (I - P) e, P the latent hat matrix
             H += np.einsum("n,nri,nrj->ij", w, Jx, Jx) - np.einsum("n,nki,nkj->ij", w, JlJx, lat_x[a:b])
             g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
+            self._gn_cost += 0.5 * float(np.einsum("n,nr,nr->", w, e, e))
         return H, g, lat_e, lat_x
 
     @staticmethod
@@ -1256,6 +1261,15 @@ class WindowEstimator:
         miss = share * (g_x - g_a - H_a @ d)
         return float(miss @ np.linalg.solve(info, miss)) > RELINEARISE_BIAS_SIGMA**2
 
+    def _arrival_state(self) -> tuple:
+        """A copy of the arrival cost (point, quadratic, retired latents) for :meth:`_set_arrival_state`."""
+        return (self._x_lin.copy(), self._H.copy(), self._g.copy(), self._m.copy(), self._U.copy(),
+                self._retired.view()[1].copy(), self._retired.folded)
+
+    def _set_arrival_state(self, state: tuple) -> None:
+        self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded = state
+        self._retired.view()[1][:] = lat
+
     def _relinearise(self, x, window=None) -> np.ndarray:
         """Re-linearise the whole arrival cost; returns its new point.
 
@@ -1265,7 +1279,7 @@ class WindowEstimator:
         included: a window solve against a quadratic arrival cost moves along a curved ridge
         only as far as the ridge stays straight (about 0.2 sigma per solve on dry sand with
         a 100-sample window), where the batch step follows it; the window solve that follows
-        starts at the result (the window latents are stepped in place).
+        starts at the result.
         """
         x = np.array(x, float)
         if window is not None:
@@ -1275,16 +1289,31 @@ class WindowEstimator:
             lat = np.concatenate([r_lat, lat_w])
             weight = np.concatenate([r_w, w_w])
             lo, hi = (_LOWER - self.prior.mean) / self.prior.std, (_UPPER - self.prior.mean) / self.prior.std
+            H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight)
+            cost = self._gn_cost + 0.5 * float(x @ x)
             for _ in range(BATCH_GN_STEPS):
-                H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight)
                 lam = np.eye(_DIM) + H
                 dx = -np.linalg.solve(lam, x + g)  # prior 1/2 |x|^2 plus the samples' quadratic
-                self._step_latents(data, lat, lat_e, lat_x, dx)
-                x = np.clip(x + dx, lo, hi)
                 if float(dx @ lam @ dx) < (0.5 * RELINEARISE_BIAS_SIGMA) ** 2:
                     break
+                # backtracking on the batch cost: a full step along a flat, curved ridge can
+                # overshoot it (a c-phi ridge at constant load went round in a 2-cycle)
+                for t in (1.0, 0.5, 0.25):
+                    x_t = np.clip(x + t * dx, lo, hi)
+                    lat_t = lat.copy()
+                    self._step_latents(data, lat_t, t * lat_e, lat_x, t * dx)
+                    terms = self._gauss_newton_terms(x_t, data, lat_t, weight)
+                    cost_t = self._gn_cost + 0.5 * float(x_t @ x_t)
+                    if cost_t <= cost:
+                        break
+                if cost_t > cost:
+                    break
+                x, lat[:], cost = x_t, lat_t, cost_t
+                H, g, lat_e, lat_x = terms
+            # the retired latents keep their step; the window's keep the solve's (interior) values
+            # as the warm start: a stepped latent clipped onto its bound (theta2 = 0) left IPOPT's
+            # barrier crawling (350 iterations for a 0.05 move of x)
             r_lat[:] = lat[:len(r_w)]
-            lat_w[:] = lat[len(r_w):]
         self._x_lin = x
         H, g = self._linearise_retired(self._x_lin)
         self._retired.folded = len(self._retired)
@@ -1327,6 +1356,7 @@ class WindowEstimator:
         status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
         A = lin = None
         relinearised = 0  # passes added for a re-linearised arrival cost
+        undo = None  # the state before the last re-linearisation, until a solve succeeds after it
         for it in range(self.max_passes + MAX_RELINEARISE_PASSES + 1):
             A_it, L_it, d2, x_slip = self._weights(x, rows, present, basis, vc)
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
@@ -1347,8 +1377,16 @@ class WindowEstimator:
             solve_ms += (time.perf_counter() - t_solve) * 1e3
             passes += 1
             status, success, iterations = sol["status"], sol["success"], iterations + sol["iterations"]
+            if not success and undo is not None:
+                # the solve after a re-linearisation failed (a flat ridge can leave IPOPT crawling):
+                # keep the solution before it, with the arrival cost it was solved against
+                arrival, x, lat, cost, lin, gate_prev, L_used, status = undo
+                self._set_arrival_state(arrival)
+                success = True
+                break
             if not success:
                 break
+            undo = None
             x, lat, cost = sol["x"], sol["lat"], sol["f"]
             self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
             gate_prev = gate
@@ -1360,8 +1398,8 @@ class WindowEstimator:
             if relinearised < MAX_RELINEARISE_PASSES:
                 info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
                 if self._arrival_stale(x, lat, data[:, :n], w_it, info_it):
-                    lat = lat.copy()
-                    x = self._relinearise(x, (data[:, :n], lat, w_it))
+                    undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status)
+                    x = self._relinearise(x, (data[:, :n], lat.copy(), w_it))
                     relinearised += 1
                     settled = False
             if self.noise.learn_scale:
