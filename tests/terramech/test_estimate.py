@@ -159,9 +159,9 @@ def test_without_drawbar_pull_the_shear_parameters_are_not_identified():
     assert errors(result, truth)["n"] <= max(0.05, 2.5 * result.std()[1])
 
 
-@pytest.mark.xfail(strict=True, reason="W alone: c1 and c2 come back 6-9 sigma off yet marked identified "
-                                       "(measured on dry sand seed 0); the GN covariance is not honest there")
 def test_without_drawbar_pull_the_intervals_are_honest():
+    # W alone: c1 and c2 came back 6-9 sigma off yet marked identified while the arrival cost was
+    # linearised at the first retirement's estimate; with it re-linearised they are within 3 sigma
     result, truth = run("shibly2005_dry_sand", 0, with_drawbar_pull=False)
     assert np.all(np.abs(z_scores(result, truth)) <= 3.0)
 
