@@ -1078,6 +1078,7 @@ class WindowEstimator:
         self._U = np.eye(_DIM)  # arrival cost square root: |U (x - m)|^2
         self._retired = _RetiredSamples()  # the arrival cost's samples, kept to re-linearise it
         self._H, self._g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)  # their quadratic at _x_lin
+        self._window_at_a = None  # (e, Jx, Jl) of the window at _x_lin (_posterior_info)
         self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
@@ -1161,13 +1162,15 @@ class WindowEstimator:
         if weight > 0.0:  # gated samples (weight 0) carry no information
             self._retired.append(column, lat, weight)
 
-    def _gauss_newton_terms(self, x, data, lat, weight):
+    def _gauss_newton_terms(self, x, data, lat, weight, evaluated=None):
         """Gauss-Newton information H and gradient g at ``x`` of the samples with data columns
         ``data`` (ND, N), latents ``lat`` (N, 2) and Huber weights ``weight`` (N,), their latents
         eliminated (Schur complement), and per sample (L'L)^-1 L' e (N, 2) and (L'L)^-1 L' Jx
         (N, 2, 8): a step dx of x takes the latents by -(those) applied to (1, dx).
 
-        Evaluated in blocks of the window's mapped model (one casadi call per ``window`` samples).
+        Evaluated in blocks of the window's mapped model (one casadi call per ``window`` samples),
+        or taken from ``evaluated`` = (e, Jx, Jl) of the samples at (x, lat) when given (at most
+        ``window`` samples).
         """
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
         self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
@@ -1176,9 +1179,12 @@ class WindowEstimator:
         size = self.window
         for a in range(0, N, size):
             b = min(a + size, N)
-            cols = np.repeat(_PAD[:, None], size, axis=1)
-            cols[:, :b - a] = data[:, a:b]
-            e, Jx, Jl = self._linear(x, lat[a:b], cols, b - a)
+            if evaluated is not None:
+                e, Jx, Jl = evaluated
+            else:
+                cols = np.repeat(_PAD[:, None], size, axis=1)
+                cols[:, :b - a] = data[:, a:b]
+                e, Jx, Jl = self._linear(x, lat[a:b], cols, b - a)
             LtL = np.einsum("nri,nrj->nij", Jl, Jl)
             JlJx = np.einsum("nri,nrj->nij", Jl, Jx)  # L' Jx (n, 2, 8)
             Lte = np.einsum("nri,nr->ni", Jl, e)
@@ -1236,7 +1242,7 @@ class WindowEstimator:
         else:
             self._set_arrival_cost(self._H + H, self._g + g)
 
-    def _arrival_stale(self, x, lat, data, weight, info) -> bool:
+    def _arrival_stale(self, x, lat, data, weight, info, at_x, at_a) -> bool:
         """Should the arrival cost be re-linearised at the solution ``x``?
 
         Yes when ``x`` is more than :data:`RELINEARISE_SIGMA` posterior sigmas (Mahalanobis in
@@ -1248,15 +1254,15 @@ class WindowEstimator:
         It is zero for a model linear in x, so on a long, well-determined segment (the model
         nearly linear over a posterior sigma) re-linearisations become rare, where a distance
         threshold alone would re-linearise every few hundred samples at a cost that grows with
-        the segment.
+        the segment. ``at_x``, ``at_a``: (e, Jx, Jl) of the window at ``x`` and at x_a.
         """
         if not len(self._retired):
             return False
         d = x - self._x_lin
         if float(d @ info @ d) > RELINEARISE_SIGMA**2:
             return True
-        H_a, g_a, _, _ = self._gauss_newton_terms(self._x_lin, data, lat, weight)
-        _, g_x, _, _ = self._gauss_newton_terms(x, data, lat, weight)
+        H_a, g_a, _, _ = self._gauss_newton_terms(self._x_lin, data, lat, weight, at_a)
+        _, g_x, _, _ = self._gauss_newton_terms(x, data, lat, weight, at_x)
         share = float(self._retired.view()[2].sum()) / max(float(weight.sum()), 1e-12)
         miss = share * (g_x - g_a - H_a @ d)
         return float(miss @ np.linalg.solve(info, miss)) > RELINEARISE_BIAS_SIGMA**2
@@ -1397,7 +1403,7 @@ class WindowEstimator:
             settled = True
             if relinearised < MAX_RELINEARISE_PASSES:
                 info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
-                if self._arrival_stale(x, lat, data[:, :n], w_it, info_it):
+                if self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a):
                     undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status)
                     x = self._relinearise(x, (data[:, :n], lat.copy(), w_it))
                     relinearised += 1
@@ -1469,7 +1475,8 @@ class WindowEstimator:
         weight = np.where(gate, 0.0, np.where(dist <= kh, 1.0, kh / np.maximum(dist, 1e-300)))
         resid = np.eye(6)[None] - self._latent_projector(Jl)
         if len(self._retired):
-            _, Jx_a, Jl_a = self._linear(self._x_lin, lat, data, n)
+            self._window_at_a = self._linear(self._x_lin, lat, data, n)  # also for _arrival_stale
+            _, Jx_a, Jl_a = self._window_at_a
             resid_a = np.eye(6)[None] - self._latent_projector(Jl_a)
         else:
             Jx_a, resid_a = Jx, resid
