@@ -107,9 +107,10 @@ def test_empty_stream_gives_the_prior(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="with the force noise learned from the residuals the offline schedule "
-                   "lands 0.11-0.26 sigma from solving at every sample on this stream (dry sand seed 8; the "
-                   "learned DP scale is 1.15 offline, 1.58 online); with the noise fixed, 0.018 sigma")
+@pytest.mark.xfail(strict=True, reason="with the force noise learned from each window's residuals the offline "
+                   "schedule lands 0.10-0.22 sigma from solving at every sample on this stream (dry sand seed 8; "
+                   "the learned DP scale is 1.16 offline, 1.60 online; a 300-sample window: 0.03-0.21 sigma, "
+                   "DP 0.63): the noise is learned per window, not per segment")
 def test_offline_schedule_matches_solving_at_every_sample():
     """The offline default (a solve per window of new samples, and one when the window first
     fills) against the online path solving at every sample: within 0.1 posterior sigma."""
