@@ -74,8 +74,11 @@ Gauss-Legendre nodes in the graph):
   ridges at constant load: the first-estimate-Jacobian scheme this replaced (every retired
   sample at the estimate of the first retirement) gave ln k_eq 13.89 +- 0.078 on a dry-sand
   stream whose one-batch estimate is 13.88 +- 0.24 (truth 14.25), and 2-sigma coverage of
-  k_eq of 79 % over the 300-run stream study; with re-linearisation the windowed estimate is
-  the batch one (``tests/terramech/test_arrival_cost.py``).
+  k_eq of 79 % over the 300-run stream study. Re-linearised, the windowed estimate is the
+  batch one (``tests/terramech/test_arrival_cost.py``: within 0.03 sigma, 1-sigma within 1 %);
+  on 40 streams of that study (window 100, 200 samples) 2-sigma coverage of k_eq went from
+  88 % to 95 % (the one-batch estimate's 95 %), RMS z of ln k_eq from 1.31 to 1.04 (batch
+  1.00). It costs about a third more CPU on a long offline log (3000 rows, window 100).
   ``arrival_cost=False`` gives a plain sliding window over the original prior.
 
 * Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
