@@ -39,10 +39,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CameraPose", "LimbCamera", "TINY_RENDERER_OFFSET_PX", "apply_homography"]
+__all__ = ["CameraPose", "LimbCamera", "SINKAGE_SEARCH_FRAC", "TINY_RENDERER_OFFSET_PX", "apply_homography"]
 
 #: ER_TINY_RENDERER at the image centre: rendered minus ideal-OpenGL pixel position, px (see above).
 TINY_RENDERER_OFFSET_PX = (0.5, -0.5)
+
+#: Deepest sinkage the simulated rig's cold search looks for, fraction of the wheel radius R.
+#: The probe setpoint caps the sinkage at 0.55 R (``probe_sinkage_limit_m`` in sim/loop.py) and
+#: backs the load off there, so the closed loop does not go much deeper; 0.62 R leaves 0.07 R for
+#: the overshoot before the setpoint reacts. Searching deeper only buys gross errors: the
+#: wheelsink default (0.75 R) reaches the lower edge of the wheel face's 0.35 R texture ring
+#: (read as a 0.65 R sinkage), which shallow-soil cold searches took for the soil boundary. The
+#: face's outer rings (0.5, 0.65, 0.8 R) stay inside any useful window; the detector's
+#: plausibility check (status ``implausible``) is what refuses those.
+SINKAGE_SEARCH_FRAC = 0.62
 
 
 def apply_homography(H, pts) -> np.ndarray:
@@ -247,15 +257,30 @@ class LimbCamera:
         return {"matrix": [[float(v) for v in row] for row in self.homography_camera_to_view()],
                 "view_size_px": list(self.view_size_px), "view_px_per_m": self.view_px_per_m}
 
-    def vision_config(self, *, radius_window_frac: float = 0.05, travel: str = "right", **detection):
-        """A :class:`wheelsink.config.Config` for this camera (radius window R s (1 +- frac))."""
+    def vision_config(self, *, radius_window_frac: float = 0.05, travel: str = "right",
+                      max_sinkage_frac: float = SINKAGE_SEARCH_FRAC, **detection):
+        """A :class:`wheelsink.config.Config` for this camera.
+
+        Parameters
+        ----------
+        radius_window_frac : float
+            Rim radius window R s (1 +- frac), R s the rim radius in view px.
+        travel : str
+            Travel direction in the view, "right" or "left".
+        max_sinkage_frac : float
+            Deepest sinkage the cold search looks for, fraction of R (see
+            :data:`SINKAGE_SEARCH_FRAC` for the default and why).
+        **detection
+            Further ``detection`` keys of the config.
+        """
         from wheelsink.config import config_from_dict
 
         r = self.radius_view_px
         return config_from_dict({
             "wheel": {"radius_m": self.wheel_radius_m, "travel_direction": travel},
             "camera": {"homography": self.homography_config()},
-            "detection": {"radius_px": [r * (1 - radius_window_frac), r * (1 + radius_window_frac)], **detection},
+            "detection": {"radius_px": [r * (1 - radius_window_frac), r * (1 + radius_window_frac)],
+                          "max_sinkage_frac": max_sinkage_frac, **detection},
         }, source="<sim camera>")
 
 

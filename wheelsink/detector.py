@@ -384,7 +384,7 @@ class Detector:
         Returns
         -------
         Measurement with ``status`` one of ok, not_in_contact, no_wheel, no_boundary,
-        bad_frame and a ``reason`` for every status but ok. Never raises on bad pixels.
+        implausible, bad_frame and a ``reason`` for every status but ok. Never raises on bad pixels.
         """
         t0 = time.perf_counter()
         reason = check_frame(frame_bgr)
@@ -526,7 +526,54 @@ class Detector:
             return Measurement(status="no_boundary", reason=line.reason, center_px=circle.center_px,
                                radius_px=circle.radius_px, rim_inlier_fraction=circle.inlier_fraction,
                                rim_residual_px=circle.residual_px)
+        why = self._implausible_soil(frame, circle, line)
+        if why:
+            return Measurement(status="implausible", reason=why, center_px=circle.center_px,
+                               radius_px=circle.radius_px, line=(line.a, line.b),
+                               rim_inlier_fraction=circle.inlier_fraction, rim_residual_px=circle.residual_px,
+                               line_residual_px=line.residual_px, boundary_points=line.n_inliers)
         return self._finish(circle, line, model, tracking=False)
+
+    def _implausible_soil(self, frame, circle, line, min_samples=40, max_wheel_share=0.5) -> str:
+        """Why the region the boundary calls soil is not soil ('' when it may be).
+
+        A gross-error check independent of the boundary itself: the wheel face below ``line``
+        (inside the rim) is classified against a colour model whose soil part comes from the
+        strip below the wheel (soil whatever the sinkage) and whose wheel part comes from the
+        upper face. A line locked onto an inner ring of the face texture (a 0.35 R ring reads as
+        a 0.65 R sinkage) leaves wheel face below it: most of those pixels then lie within a
+        wheel mode and nearer to it than to the soil. A true boundary leaves soil there. Where
+        the region is too thin to sample (shallow sinkage), or the strip is out of view, the
+        check cannot refute the line and passes it.
+
+        Parameters
+        ----------
+        min_samples : int
+            Fewest pixels below the line (and in the strip) for a verdict.
+        max_wheel_share : float
+            Largest share of wheel-like pixels below the line that a soil region may have
+            (a half: the region must look more like soil than like the wheel).
+
+        Returns
+        -------
+        str, the reason for status ``implausible``, or ''.
+        """
+        c, r = circle.center_px, circle.radius_px
+        below = self._soil_samples(frame, c, r, (line.a, line.b), fallback=False)
+        below = below[np.all(np.isfinite(below), axis=1)]
+        if len(below) < min_samples:
+            return ""
+        strip = self._soil_samples(frame, c, r, None, fallback=True)
+        if len(strip) < min_samples:
+            return ""
+        model = colour_model(strip, self._wheel_samples(frame, c, r))
+        if model is None:
+            return ""
+        share = float(np.mean(_wheel_like(below, model)))
+        if share > max_wheel_share:
+            return (f"{100 * share:.0f} % of the region below the boundary looks like the wheel face, "
+                    "not the soil below the wheel: the line is a wheel-face edge")
+        return ""
 
     def _not_in_contact(self, circle, line, reason):
         return Measurement(status="not_in_contact", reason=reason, center_px=circle.center_px,
@@ -566,6 +613,20 @@ def _refresh_soil(model: ColourModel, soil_samples) -> ColourModel | None:
         return None
     mean, W, logdet = _soil_gaussian(soil_samples, prior=model)
     return replace(model, soil_mean=mean, soil_whitener=W, soil_logdet=logdet)
+
+
+def _wheel_like(colours: np.ndarray, model: ColourModel, max_d2: float = 16.0) -> np.ndarray:
+    """Which BGR colours (N, 3) lie within a wheel mode (squared Mahalanobis distance at most
+    ``max_d2``: 16 is the 0.999 quantile of chi-square with 3 degrees of freedom) and are more
+    likely under it than under the soil Gaussian. Unlike :func:`wheelsink.wtb.soil_log_ratio`,
+    a colour far from every model (another soil past a seam) does not count as wheel."""
+    c = np.asarray(colours, dtype=np.float64)
+    zs = (c - model.soil_mean) @ model.soil_whitener.T
+    ll_soil = -0.5 * ((zs * zs).sum(axis=1) + model.soil_logdet)
+    zw = np.einsum("kij,knj->kni", model.wheel_whiteners, c[None, :, :] - model.wheel_means[:, None, :])
+    d2w = (zw * zw).sum(axis=2)  # (K, N)
+    ll_wheel = -0.5 * (d2w + model.wheel_logdets[:, None]).min(axis=0)
+    return (d2w.min(axis=0) <= max_d2) & (ll_wheel > ll_soil)
 
 
 def _ms(t0):

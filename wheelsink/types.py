@@ -12,8 +12,9 @@ import numpy as np
 
 __all__ = ["CircleFit", "LineFit", "Measurement", "STATUSES"]
 
-#: Per-frame statuses, in the order a consumer should read them.
-STATUSES = ("ok", "not_in_contact", "no_wheel", "no_boundary", "bad_frame")
+#: Per-frame statuses, in the order a consumer should read them. ``implausible``: a boundary was
+#: found but a gross-error check refutes it (the reason says which); not a measurement.
+STATUSES = ("ok", "not_in_contact", "no_wheel", "no_boundary", "implausible", "bad_frame")
 
 
 @dataclass(frozen=True)
