@@ -8,6 +8,8 @@ cold search (first frame, or when tracking fails its check)
                            WTB: coarse column scan inside the Hough circle -> coarse line
     stage 2, in parallel:  WCP: narrow rim rays on the visible arc -> sub-pixel circle
                            WTB: fine column scan around the coarse line -> boundary line
+    plausibility: the region below the line must not look like the wheel face (else the
+                  frame is ``implausible``: a face ring or outline taken for the soil)
 tracking (the camera is fixed to the limb, so the circle barely moves)
     stage 2 only, seeded by the previous frame's circle and line; the circle must stay put
     and pass the rim checks (support, residual, in view) and the boundary must stay in its
