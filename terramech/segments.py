@@ -18,12 +18,13 @@ filter, :class:`SegmentStep` out of :meth:`SegmentedEstimator.push`, :class:`Seg
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
-from .estimate import MeasurementNoise, SoilEstimate, SoilPrior, WindowEstimator
+from .estimate import PARAMETER_NAMES, MeasurementNoise, SoilEstimate, SoilPrior, WindowEstimator, prepare_sample
 from .filter import FilteredSample, FilteredStream
 from .params import Wheel
 from .stream import OwnRutGate
@@ -34,129 +35,275 @@ NAN = float("nan")
 
 
 class SoilChangeDetector:
-    """Flags a change of soil under the probe from the load the current estimate predicts.
+    """Flags a change of soil under the probe: a windowed GLR test on the innovations of every
+    measured force channel against what the current estimate predicts.
 
-    At the measured (theta1, theta2, slip) the estimate's soil must carry the measured load. Its
-    relative miss ``W_meas / W_pred - 1`` stays within a few per cent inside one soil (2 % load
-    noise, the theta1 noise propagated through dW/dtheta1, the estimate's own error) and jumps
-    by tens of per cent where the soil changes. ``run`` consecutive frames beyond
-    ``max(rel_threshold, k_sigma x the theta1-propagated spread)`` make a change. The frames
-    are tested against the estimate of the run's first frame (:attr:`reference`), not the
-    latest one, which already starts to follow the new soil.
+    Innovation (one frame k)
+        r_k = y_k - h(theta_hat; u_k), y = (W, DP, T) as measured (channels not measured drop
+        out), u_k = (theta1_k, s_k, theta2_k) the measured geometry and slip read as the
+        estimator reads them (:func:`terramech.estimate.prepare_sample`: theta1 fused with the
+        sinkage), h the estimator's own Wong-Reece model (:mod:`terramech.estimate`, Bekker
+        with k_eq at the probe width and n = n0 + n1 s), theta_hat the reference estimate in
+        estimation coordinates. Within one soil, to first order,
+
+            r_k ~ N(0, R_k + G_k P G_k'),   R_k = Sigma_y,k + H_k Sigma_u,k H_k',
+
+        Sigma_y the estimate's learned force noise (:attr:`SoilEstimate.noise_scale`: a_c times
+        the nominal variance plus b_c (f W)^2, as :class:`~terramech.estimate.MeasurementNoise`),
+        H = dh/du with Sigma_u the geometry and slip variances, G = dh/dtheta and P the
+        estimate's covariance (``est_covariance``). The parameter error theta - theta_hat is
+        one draw shared by every frame, so it is not white noise: it is kept as a shared
+        Gaussian nuisance, marginalised in the window sums below. An early, uncertain estimate
+        (large P) therefore needs a larger miss, and P alone bounds how far any persistent
+        miss can drive the statistic: |sum r|^2 grows as L^2, and so does (sum G) P (sum G)'.
+
+    Robustness (Huber 1964, on isolated misses)
+        Each r_k is shrunk to norm c_m in its own whitened metric (C_k = R_k + G_k P G_k'),
+        c_m^2 the 99 % quantile of chi2(m) for the frame's m channels, unless the
+        :data:`SHRINK_RUN` (4) frames up to it all miss by more (then to the smallest of their
+        norms): a gross geometry outlier counts as a 2.6-3.4 sigma frame, no more, while a soil
+        change, which misses on every frame, counts in full from its fourth frame. Shrinking
+        every frame would cap a persistent miss too: with the shared P term the statistic of a
+        clipped miss tends to c_m^2 C / (G P G'), below h when P is not small.
+
+    Statistic (Basseville & Nikiforov 1993, sec. 2.4.3 and 7.2: GLR for a change of unknown
+    magnitude and direction in the mean of a Gaussian vector; windowed as in Willsky & Jones 1976)
+        The change is a mean shift nu of the innovations from the change time j on. Over the
+        last L = k - j + 1 frames, S_L = sum_{i=j..k} r_i and
+
+            V_L = sum_i R_i + (sum_i G_i) P (sum_i G_i)',
+            T_L = S_L' V_L^-1 S_L  (twice the log GLR of nu != 0 against nu = 0),
+            g_k = max_{1 <= L <= M} T_L,   alarm when g_k >= h_m.
+
+        Under no change T_L ~ chi2(m) for each L. By the union bound over the M windows the
+        per-frame false-alarm probability is at most alpha = M chi2_m.sf(h_m), so with
+        h_m = chi2_m.isf(alpha / M) and alpha = 1 / ``false_alarm_frames``, P(false alarm
+        within N frames) <= N alpha, and the average run length to a false alarm is at least
+        about 1 / alpha frames (Lorden 1971 relates ARL and per-frame rate for such tests).
+
+    Operating point
+        ``false_alarm_frames`` = 1e5 (2.8 h at 10 Hz; a 1000-frame closed-loop run then has at
+        most 1 % false-alarm probability under the noise model, leaving the rest of the 5 % budget
+        to model error) and M = 20 frames: h = 23.9 / 27.6 / 30.7 for 1 / 2 / 3 channels.
+        A sustained shift of noncentrality lambda = nu' R^-1 nu per frame is found after about
+        h / lambda frames (ignoring P), so within 10 frames for a shift of 1.5-1.75 sigma per
+        frame (a 3-4 % load miss at the nominal 2 % noise, W alone); a single clipped outlier
+        (at most c_m^2 = 6.6-11.3) and two of them in a row cannot alarm (at most 2 c_m^2 < h
+        where G P G' << R). A clear change
+        (tens of sigmas) alarms on its fourth frame (:data:`SHRINK_RUN`). Lowering the rate
+        to 1e4 frames would cut h by 13-16 %, so the delay by the same share only: a rare false
+        alarm is cheap in delay, which is why it is set low.
+
+    A change of shear strength that leaves the load alike still shows in DP and T where they
+    are measured; with W only, it is invisible to any test (the load does not see it).
+
+    The frames are tested against :attr:`reference`, the estimate at the start of the current
+    run of evidence (the latest estimate already starts to follow the new soil): the reference
+    follows the latest estimate while g_k stays below the warning level chi2_m.ppf(0.99)
+    (:attr:`run_length` 0), and is held while it is above. After an alarm the window is emptied
+    (the new segment starts with a new estimator).
 
     Parameters
     ----------
     wheel : terramech.Wheel
-    rel_threshold : float
-        Smallest relative load miss that counts, -.
-    k_sigma : float
-        ... and at least this many sigmas of the miss from the entry angle's noise.
-    run : int
-        Consecutive frames needed.
+    noise : MeasurementNoise, optional
+        Nominal noise of the readings (the estimator's; default ``MeasurementNoise()``), scaled by
+        the estimate's learned ``noise_scale``.
+    window : int
+        M, longest window of the GLR, frames.
+    false_alarm_frames : float
+        1 / alpha, the bound on the per-frame false-alarm rate above, frames.
     min_samples : int
-        Samples the estimate must have used before it is trusted for this test.
+        Samples the estimate must have used before it is tested against (its covariance carries
+        its uncertainty; this only keeps the first few Gauss-Newton covariances out).
+    nodes : int
+        Gauss-Legendre nodes of the model (the estimator's default 8).
     """
 
-    def __init__(self, wheel, *, rel_threshold=0.15, k_sigma=4.0, run=6, min_samples=30):
-        self.wheel, self.rel_threshold, self.k_sigma = wheel, rel_threshold, k_sigma
-        self.run, self.min_samples = run, min_samples
+    def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, min_samples=20, nodes=8):
+        from scipy.stats import chi2
+
+        if not (isinstance(window, int) and window >= 2):
+            raise ValueError(f"window = {window!r} must be a whole number of frames >= 2")
+        if not (math.isfinite(false_alarm_frames) and false_alarm_frames > window):
+            raise ValueError(f"false_alarm_frames = {false_alarm_frames!r} must be finite and > window")
+        self.wheel = wheel
+        self.noise = noise if noise is not None else MeasurementNoise()
+        self.window, self.false_alarm_frames = window, float(false_alarm_frames)
+        self.min_samples, self.nodes = min_samples, nodes
+        alpha = 1.0 / self.false_alarm_frames
+        #: alarm threshold h_m and warning level per number of channels m (index m)
+        self.thresholds = np.array([math.inf] + [float(chi2.isf(alpha / window, m)) for m in (1, 2, 3)])
+        self.warn_levels = np.array([math.inf] + [float(chi2.ppf(0.99, m)) for m in (1, 2, 3)])
+        self._clip2 = self.warn_levels.copy()  # c_m^2, the Huber radius of one frame
+        self._radius = float(wheel.radius_m)
+        self._rows: deque = deque(maxlen=window)
+        self._frames: deque = deque(maxlen=window)  # (r, R, G, present) per row against _evaluated
+        self._evaluated = None
         self._count = 0
-        self._soil_of = (None, None)
-        self.reference = None  #: the estimate the current run of misses is tested against
+        self.reference = None  #: the estimate the current run of evidence is tested against
+        self.statistic = 0.0  #: g_k of the last tested frame
+        self.threshold = math.inf  #: h_m of the last tested frame
+        self.change_frames = 0  #: L at the maximum of the last tested frame (frames since the change, estimated)
 
     @property
     def run_length(self) -> int:
-        """Consecutive frames of the current run of misses (0: none)."""
+        """Consecutive tested frames with g_k above the warning level (0: none)."""
         return self._count
 
+    def reset(self) -> None:
+        """Empty the window and the run (a new segment)."""
+        self._rows.clear()
+        self._frames.clear()
+        self._evaluated = None
+        self._count = 0
+        self.statistic, self.threshold, self.change_frames = 0.0, math.inf, 0
+
     def update(self, estimate, record) -> bool:
-        """True when this record completes a run of frames the estimate's soil does not explain.
+        """True when the window's innovations reject the reference estimate's soil (an alarm).
 
         Parameters
         ----------
         estimate : SoilEstimate or None
             The latest estimate of the current segment.
         record : FilteredSample
-            The frame's filter record (its raw geometry and readings are tested).
+            The frame's filter record (its raw geometry and readings are tested, whatever the
+            filter's own gate said: that gate also rejects the informative frames of load ramps).
+
+        Returns
+        -------
+        bool
+            An alarm on this frame; the window is then emptied and :attr:`reference` is the
+            estimate of the soil before the change.
         """
         if self._count == 0:
             self.reference = estimate
-        estimate = self.reference
-        if estimate is None or not estimate.success or estimate.samples_used < self.min_samples:
-            self._count = 0
-            return False
-        th1, th2 = record.raw_theta1_rad, record.raw_theta2_rad
-        s1 = record.raw_theta1_std_rad
-        W, slip = record.load_n, record.slip
-        # raw values, not the filter's verdict: its gate also rejects the frames of load ramps,
-        # and a run of six frames is this test's own guard against single outliers
-        if not (record.status == "ok" and all(map(math.isfinite, (th1, th2, s1, W, slip))) and W > 0
-                and 0.0 < th1 < math.pi / 2 and 0.0 <= th2 <= math.pi / 2 and 0.0 <= slip < 1.0):
+        row, _ = prepare_sample(_RawRecord(record), self.noise, self._radius)
+        if row is None:
             return False  # nothing to test on this frame; the run is neither broken nor extended
-        if self._soil_of[0] is not estimate:
-            self._soil_of = (estimate, _soil_inputs(estimate.to_soil()))
-        form, params = self._soil_of[1]
-        radius, width, th2 = float(self.wheel.radius_m), float(self.wheel.width_m), min(th2, th1)
-        w0 = _load_at(form, np.array([th1]), slip, th2, params, radius, width)[0]
-        # a negative load is no physical contact state (terramech.wheel_forces raises on it)
-        if not math.isfinite(w0) or w0 <= 0:
+        self._rows.append(row)
+        ref = self.reference
+        if ref is None or not ref.success or ref.samples_used < self.min_samples:
+            self._count = 0
             return False
-        miss = W / w0 - 1.0
-        # the threshold is at least rel_threshold: a smaller miss breaks the run whatever the
-        # spread, so the two angles of the spread are evaluated only beyond it (most frames
-        # are inside; the detector runs on every frame of a long log)
-        beyond = abs(miss) > self.rel_threshold
-        if beyond:
-            th = np.array([max(th1 - s1, 1e-3), min(th1 + s1, math.pi / 2)])
-            w = _load_at(form, th, slip, th2, params, radius, width)
-            if not np.all(np.isfinite(w)) or np.any(w < 0.0):
-                return False
-            spread = 0.5 * abs(w[1] - w[0]) / w0
-            beyond = abs(miss) > max(self.rel_threshold, self.k_sigma * math.hypot(spread, 0.02))
-        if beyond:
-            self._count += 1
+        if self._evaluated is not ref:
+            self._frames.clear()
+            self._frames.extend(_innovations(ref, np.array(self._rows), self.noise, self.wheel, self.nodes))
+            self._evaluated = ref
         else:
-            self._count = 0
-        if self._count >= self.run:
-            self._count = 0
+            self._frames.extend(_innovations(ref, row[None, :], self.noise, self.wheel, self.nodes))
+        g, m, length = _window_glr(list(self._frames), ref.est_covariance, self._clip2, self.thresholds)
+        self.statistic, self.threshold, self.change_frames = g, float(self.thresholds[m]), length
+        if g >= self.threshold:
+            self.reset()
             return True
+        self._count = self._count + 1 if g >= self.warn_levels[m] else 0
         return False
 
 
-_LOAD_FUNCTIONS: dict = {}
+#: consecutive frames that must all miss beyond the Huber radius before a frame's innovation
+#: counts in full (:func:`_window_glr`): at a 10 % outlier rate four outliers in a row occur on
+#: 1e-4 of the frames, and a change of soil is then found on its fourth frame at the latest
+SHRINK_RUN = 4
 
 
-def _soil_inputs(soil) -> tuple[str, list[float]]:
-    """A scalar Soil as (form, parameter values in the order of :func:`terramech.symbolic.forces_function`)."""
-    from .symbolic import SymbolicSoil
+class _RawRecord:
+    """A filter record read by :func:`terramech.estimate.prepare_sample` as its raw measurement,
+    also where the filter's gate did not update on it."""
 
-    symbols = SymbolicSoil.bekker_symbols() if soil.form == "bekker" else SymbolicSoil.reece_symbols()
-    return soil.form, [float(getattr(soil, p.name())) for p in symbols.parameters()]
+    __slots__ = ("_record",)
+    updated = True
+
+    def __init__(self, record):
+        self._record = record
+
+    def __getattr__(self, name):
+        return getattr(self._record, name)
 
 
-def _load_at(form: str, theta1_rad: np.ndarray, slip: float, theta2_rad: float, params: list, radius_m: float,
-             width_m: float) -> np.ndarray:
-    """Normal load W (N) at three entry angles: the Wong-Reece model through its casadi form
-    (:func:`terramech.symbolic.forces_function`, the same equations as
-    :func:`terramech.wheel_forces`, at its default 16 nodes). Per frame this costs tens of
-    microseconds where the vectorised numpy path, built for large batches, costs about a
-    millisecond of call overhead: the detector runs on every frame of a 100 000-row log."""
-    key = (form, theta1_rad.size, len(params))
-    f = _LOAD_FUNCTIONS.get(key)
-    if f is None:
-        import casadi
+@lru_cache(maxsize=8)
+def _predictor(radius_m: float, width_m: float, nodes: int):
+    """casadi Function (theta (8), u = (theta1, s, theta2)) -> (h = (W, DP, T), dh/du, dh/dtheta):
+    the window estimator's model (:class:`terramech.estimate._SymbolicParameters`), theta in its
+    estimation coordinates; called with u of n columns it maps over them."""
+    import casadi
 
-        from .symbolic import forces_function
+    from .equations import contact_forces
+    from .estimate import _SymbolicParameters
 
-        # one vector of inputs, so a call converts two arrays instead of a dozen scalars
-        one = forces_function(form)
-        th, x = casadi.SX.sym("theta1", theta1_rad.size), casadi.SX.sym("x", 4 + len(params))
-        rest = [x[i] for i in range(2, 2 + len(params))]
-        load = [one(th[i], x[0], x[1], *rest, x[2 + len(params)], x[3 + len(params)])[0]
-                for i in range(theta1_rad.size)]
-        f = _LOAD_FUNCTIONS[key] = casadi.Function("detector_load", [th, x], [casadi.vertcat(*load)])
-    out = f(theta1_rad, np.array([slip, theta2_rad, *params, radius_m, width_m]))
-    return np.asarray(out).ravel()
+    th, u = casadi.SX.sym("theta", len(PARAMETER_NAMES)), casadi.SX.sym("u", 3)
+    h = casadi.vertcat(*contact_forces(u[0], u[1], u[2], _SymbolicParameters(th, u[1], casadi), radius_m, width_m,
+                                       casadi, nodes))
+    return casadi.Function("detector_predict", [th, u], [h, casadi.jacobian(h, u), casadi.jacobian(h, th)])
+
+
+def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
+    """Per prepared sample row (:data:`terramech.estimate._ROW`): (r (3), R (3, 3), G (3, 8),
+    present (3,)) against ``estimate``, zero rows and columns for the channels not measured.
+
+    R = Sigma_y + H Sigma_u H' with Sigma_y from the nominal variances of the row scaled by the
+    estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`)."""
+    f = _predictor(float(wheel.radius_m), float(wheel.width_m), nodes)
+    n = rows.shape[0]
+    h, H, G = f(estimate.est_values, rows[:, 0:3].T)
+    h = np.asarray(h).reshape(3, n).T
+    H = np.asarray(H).reshape(3, n, 3).transpose(1, 0, 2)
+    G = np.asarray(G).reshape(3, n, len(PARAMETER_NAMES)).transpose(1, 0, 2)
+    y = rows[:, 6:9]
+    present = np.isfinite(y)
+    ns = estimate.noise_scale
+    a = np.array([ns.get("W", 1.0), ns.get("DP", 1.0), ns.get("T", 1.0)]) ** 2
+    b = np.array([0.0, ns.get("DP_load", 0.0), ns.get("T_load", 0.0)]) ** 2
+    load_var = (noise.force_frac * rows[:, 6]) ** 2
+    var_y = a * np.nan_to_num(rows[:, 9:12]) + b * load_var[:, None] * np.array([0.0, 1.0, wheel.radius_m**2])
+    var_u = rows[:, 3:6]
+    R = np.einsum("nij,nj,nkj->nik", H, var_u, H) + var_y[:, :, None] * np.eye(3)[None]
+    mask = present[:, :, None] & present[:, None, :]
+    R = np.where(mask, R, 0.0)
+    r = np.where(present, y - h, 0.0)
+    G = np.where(present[:, :, None], G, 0.0)
+    ok = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(R), axis=(1, 2)) & np.all(np.isfinite(G), axis=(1, 2))
+    return [(r[i], R[i], G[i], present[i]) for i in range(n) if ok[i]]
+
+
+def _window_glr(frames: list, P: np.ndarray, clip2: np.ndarray, thresholds: np.ndarray) -> tuple[float, int, int]:
+    """max over L of T_L = S_L' V_L^-1 S_L over the last L frames (see :class:`SoilChangeDetector`),
+    P the estimate's covariance, ``clip2`` and ``thresholds`` c_m^2 and h_m indexed by m.
+
+    Returns (g, m, L): T_L at the window nearest its own threshold, its number of channels m,
+    and its L."""
+    if not frames:
+        return 0.0, 0, 0
+    r = np.array([f[0] for f in frames])
+    R = np.array([f[1] for f in frames])
+    G = np.array([f[2] for f in frames])
+    present = np.array([f[3] for f in frames])
+    eye = np.eye(3)[None]
+    # Huber on isolated misses: a frame's innovation is shrunk to norm c_m in its own predictive
+    # metric unless the SHRINK_RUN frames up to it all miss by more (frames before the window
+    # count as no miss); a change of soil misses on every frame, an outlier on one
+    C = R + np.einsum("nip,pq,njq->nij", G, P, G)
+    mask = present[:, :, None] & present[:, None, :]
+    C = np.where(mask, C, eye)
+    d2 = np.einsum("ni,ni->n", r, np.linalg.solve(C, r[:, :, None])[:, :, 0])
+    d2 = np.where(np.isfinite(d2), d2, 0.0)
+    c2 = clip2[present.sum(axis=1)]
+    padded = np.concatenate([np.zeros(SHRINK_RUN - 1), d2])
+    radius2 = np.maximum(c2, np.lib.stride_tricks.sliding_window_view(padded, SHRINK_RUN).min(axis=1))
+    r = r * np.sqrt(np.minimum(1.0, radius2 / np.maximum(d2, 1e-300)))[:, None]
+    # newest first: cumulative sums are the windows ending now
+    r, R, G, present = r[::-1], R[::-1], G[::-1], present[::-1]
+    S, sR, sG = np.cumsum(r, axis=0), np.cumsum(R, axis=0), np.cumsum(G, axis=0)
+    seen = np.logical_or.accumulate(present, axis=0)  # channels measured in each window
+    V = sR + np.einsum("nip,pq,njq->nij", sG, P, sG)
+    V = np.where(seen[:, :, None] & seen[:, None, :], V, eye)
+    T = np.einsum("ni,ni->n", S, np.linalg.solve(V, S[:, :, None])[:, :, 0])
+    T = np.where(np.isfinite(T), T, 0.0)
+    m = seen.sum(axis=1)
+    # windows with different channels (m) compare by the share of their own threshold
+    score = T / thresholds[np.maximum(m, 1)]
+    best = int(np.argmax(score))
+    return float(T[best]), int(m[best]), best + 1
 
 
 @dataclass(frozen=True, eq=False)

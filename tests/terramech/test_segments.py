@@ -3,13 +3,12 @@ at each change, against streams generated from two known soils with a known seam
 import dataclasses
 import math
 
-import numpy as np
 import pytest
 
-from terramech import load_soil, load_wheel, wheel_forces
+from terramech import load_soil, load_wheel
 from terramech.estimate import SoilPrior
 from terramech.offline import estimate_stream
-from terramech.segments import SegmentedEstimator, SoilChangeDetector, _load_at, _soil_inputs
+from terramech.segments import SegmentedEstimator, SoilChangeDetector
 from terramech.stream import load_schedule, simulate_stream, slip_schedule
 
 FIRM, SOFT = "hit_lss1_ding2015", "dlr_mars_simulant"
@@ -40,19 +39,6 @@ def crossing():
     steps = [seg.push(s) for s in samples]
     seg.close()
     return samples, truths, seam_s, seg, steps
-
-
-def test_detector_load_matches_the_numpy_model():
-    # the detector's casadi evaluation against terramech.wheel_forces (the vectorised numpy path)
-    wheel = load_wheel("probe_wheel")
-    th1 = np.array([0.12, 0.35, 0.8])
-    for name in (FIRM, SOFT, "wong2008_lete_sand", "mars_simulant_zhou2023"):
-        soil = load_soil(name)
-        form, params = _soil_inputs(soil)
-        for slip, th2 in ((0.05, 0.02), (0.4, 0.1)):
-            ref = wheel_forces(theta1_rad=th1, slip=slip, soil=soil, wheel=wheel, theta2_rad=th2).load_n
-            got = _load_at(form, th1, slip, th2, params, float(wheel.radius_m), float(wheel.width_m))
-            np.testing.assert_allclose(got, ref, rtol=1e-12)
 
 
 def test_a_soil_change_makes_a_second_segment_near_the_seam(crossing):
