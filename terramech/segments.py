@@ -84,15 +84,15 @@ class SoilChangeDetector:
     Operating point
         ``false_alarm_frames`` = 1e5 (2.8 h at 10 Hz; a 1000-frame closed-loop run then has at
         most 1 % false-alarm probability under the noise model, leaving the rest of the 5 % budget
-        to model error) and M = 20 frames: h = 23.9 / 27.6 / 30.7 for 1 / 2 / 3 channels.
+        to model error) and M = 20 frames: h = 25.3 / 29.0 / 32.1 for 1 / 2 / 3 channels.
         A sustained shift of noncentrality lambda = nu' R^-1 nu per frame is found after about
-        h / lambda frames (ignoring P), so within 10 frames for a shift of 1.5-1.75 sigma per
+        h / lambda frames (ignoring P), so within 10 frames for a shift of 1.6-1.8 sigma per
         frame (a 3-4 % load miss at the nominal 2 % noise, W alone); a single clipped outlier
         (at most c_m^2 = 6.6-11.3) and two of them in a row cannot alarm (at most 2 c_m^2 < h
         where G P G' << R). A clear change
-        (tens of sigmas) alarms on its fourth frame (:data:`SHRINK_RUN`). Lowering the rate
-        to 1e4 frames would cut h by 13-16 %, so the delay by the same share only: a rare false
-        alarm is cheap in delay, which is why it is set low.
+        (tens of sigmas) alarms on its fourth frame (:data:`SHRINK_RUN`). Ten times more false
+        alarms (one per 1e4 frames) would cut h by 15-18 % (20.8 / 24.4 / 27.3), so the delay
+        by the same share only: a rare false alarm is cheap in delay, which is why it is set rare.
 
     A change of shear strength that leaves the load alike still shows in DP and T where they
     are measured; with W only, it is invisible to any test (the load does not see it).
