@@ -9,7 +9,7 @@ the same object a rover runs:
 1. :class:`wheelsink.Detector` measures z, theta1, theta2 (tracking mode after the first frame);
 2. :class:`terramech.FilteredStream` filters the geometry, :class:`terramech.OwnRutGate` flags
    frames on the probe's own rut, :class:`terramech.segments.SoilChangeDetector` finds soil
-   changes and :class:`terramech.WindowEstimator` (restarted from its prior at each change)
+   changes (a sequential test on the force innovations) and :class:`terramech.WindowEstimator` (restarted from its prior at each change)
    updates the soil estimate every few samples;
 3. :class:`planner.PassabilityModel` gives P(go) from the estimate; :class:`planner.ForceSetpoint`
    the next normal-force command (baseline, sinkage guard, excitation steps while unresolved).

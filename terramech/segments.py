@@ -6,8 +6,9 @@ One :class:`SegmentedEstimator` is the estimation half of the onboard chain
 same object on a recorded log, so a log that crosses a soil change gets one estimate per soil
 instead of a blend that keeps the first soil.
 
-A change of soil under the probe is not told to the estimator: it shows as a load the current
-estimate's soil does not carry at the measured geometry (:class:`SoilChangeDetector`). The
+A change of soil under the probe is not told to the estimator: it shows as forces (load, and
+drawbar pull and torque where measured) the current estimate's soil does not produce at the
+measured geometry, found by a sequential test on those innovations (:class:`SoilChangeDetector`). The
 estimate of the closed segment is the detector's :attr:`~SoilChangeDetector.reference`, the one
 from before the first frame that did not fit (the latest one already starts to follow the new
 soil).
@@ -468,7 +469,9 @@ class SegmentedEstimator:
         self.offline_schedule = bool(offline_schedule)
         self.stream = FilteredStream(keep=False)
         self.rut_gate = OwnRutGate(float(wheel.radius_m))
-        self.change = SoilChangeDetector(wheel, **(detector_options or {})) if detect_changes else None
+        self.change = (SoilChangeDetector(wheel, **{"noise": noise, **(detector_options or {})}) if detect_changes
+                       else None)
+        self._refreshed = False  # the offline schedule re-solved for the current run of warnings
         # the offline schedule's cadence until the detector trusts a segment's estimate
         self._early_every = max(1, self.change.min_samples // 3) if self.change is not None else 1
         self._closed: list[Segment] = []
@@ -515,13 +518,17 @@ class SegmentedEstimator:
                 self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
                 self._last = before = None
                 new = True
-            elif self.offline_schedule and self.change.run_length == 2:
-                # two misses in a row (one is an outlier's doing): test the rest of the run
-                # against, and close a segment on, the segment's samples so far, not a solve
-                # up to a window old
+            elif (self.offline_schedule and not self._refreshed and self.change.run_length >= 2
+                  and self.change.statistic >= 0.5 * self.change.threshold):
+                # a run of warnings half-way to an alarm (one warning is an outlier's doing):
+                # test the rest of the run against, and close a segment on, the segment's
+                # samples so far, not a solve up to a window old
+                self._refreshed = True
                 fresh = self._solve_pending()
                 if fresh is not None:
                     self.change.reference = fresh
+            if self.change.run_length == 0:
+                self._refreshed = False
         estimator = self._open.estimator
         est = estimator.push(replace(sample, status="own_rut") if own_rut else sample)
         if est.samples_used and est is not self._last:
