@@ -109,12 +109,19 @@ def belief_from_json(path, segment: int | None = None):
         level, which is the last segment's estimate. A file without ``segments`` (one estimate
         for the whole log) has segment 0 only.
 
+    Coordinates. The ``estimation`` block's ``coordinates`` list names the Gaussian's
+    coordinates. Files written before cohesion moved to u = asinh(c / c_ref)
+    (:mod:`terramech.coordinates`) list ``c`` (Pa): they still load, their c carried into u by
+    :func:`terramech.coordinates.convert_legacy_c` (exact for the mean, first order for the
+    covariance and the prior std). Any other coordinate list, or a ``c_ref_pa`` other than this
+    version's, is a one-line error.
+
     Raises
     ------
     PlannerError
         The file cannot be read, is not JSON, lacks the ``estimation`` block (the full
-        Gaussian; older files have only per-parameter intervals), or has no segment
-        ``segment``, naming the file and key.
+        Gaussian; older files have only per-parameter intervals), has coordinates this version
+        cannot read, or has no segment ``segment``, naming the file and key.
     """
     from types import SimpleNamespace
 
@@ -144,15 +151,48 @@ def belief_from_json(path, segment: int | None = None):
                            "of wheelsink estimate --out is expected; rerun it to get the full covariance)")
     if not isinstance(data.get("width_m"), (int, float)):
         raise PlannerError(f"{path}: 'width_m' (the probe width, m) is missing or not a number")
-    estimate = SimpleNamespace(est_values=est["values"], est_covariance=est["covariance"], width_m=data["width_m"],
+    values, cov, prior_mean, prior_std = _current_coordinates(path, est)
+    estimate = SimpleNamespace(est_values=values, est_covariance=cov, width_m=data["width_m"],
                                solver_status=data.get("solver_status", ""),
                                identifiable=[bool(v) for v in (data.get("identifiable") or {}).values()] or None,
                                model_mismatch=bool(data.get("model_mismatch", False)))
     belief = SoilBelief.from_estimate(estimate, name=str(path))
     prior = None
-    if est.get("prior_mean") is not None and est.get("prior_std") is not None:
-        prior = SimpleNamespace(mean=est["prior_mean"], std=est["prior_std"])
+    if prior_mean is not None and prior_std is not None:
+        prior = SimpleNamespace(mean=prior_mean, std=prior_std)
     return belief, prior
+
+
+def _current_coordinates(path, est: dict):
+    """(values, covariance, prior_mean, prior_std) of an ``estimation`` block in this version's
+    coordinates (see :func:`belief_from_json`); a legacy c-in-Pa block is converted."""
+    from terramech.coordinates import C_REF_PA, COORDINATE_NAMES, LEGACY_COORDINATE_NAMES, convert_legacy_c
+
+    from .errors import PlannerError
+
+    values, cov = est["values"], est["covariance"]
+    prior_mean, prior_std = est.get("prior_mean"), est.get("prior_std")
+    names = est.get("coordinates")
+    if names is None:  # a hand-written block: taken to be in this version's coordinates
+        return values, cov, prior_mean, prior_std
+    names = list(names) if isinstance(names, list) else names
+    size = len(values) if isinstance(values, list) else -1
+    if names == list(COORDINATE_NAMES[:size]):
+        c_ref = est.get("c_ref_pa", C_REF_PA)
+        if c_ref != C_REF_PA:
+            raise PlannerError(f"{path}: estimation.c_ref_pa = {c_ref!r}: this version reads asinh_c with c_ref "
+                               f"{C_REF_PA:g} Pa only; rerun wheelsink estimate")
+        return values, cov, prior_mean, prior_std
+    if names != list(LEGACY_COORDINATE_NAMES[:size]):
+        raise PlannerError(f"{path}: estimation.coordinates = {names!r}: expected {list(COORDINATE_NAMES[:size])} "
+                           f"(or the older {list(LEGACY_COORDINATE_NAMES[:size])})")
+    try:
+        values, cov, _ = convert_legacy_c(values, cov=cov)
+        if prior_mean is not None and prior_std is not None:
+            prior_mean, _, prior_std = convert_legacy_c(prior_mean, std=prior_std)
+    except (TypeError, ValueError, IndexError) as exc:
+        raise PlannerError(f"{path}: estimation block is not numeric ({exc})") from None
+    return values, cov, prior_mean, prior_std
 
 
 def run_assess(args) -> int:

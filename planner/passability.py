@@ -66,6 +66,12 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+# the estimator's coordinate map and box, single-sourced (terramech.coordinates: numpy only)
+from terramech.coordinates import LOWER as _LOWER
+from terramech.coordinates import PARAMETER_NAMES
+from terramech.coordinates import UPPER as _UPPER
+from terramech.coordinates import c_from_coordinate, c_to_coordinate
+
 from .errors import PlannerError
 from .rover import RoverConfig
 
@@ -85,14 +91,9 @@ __all__ = [
     "verdict_codes",
 ]
 
-#: Order of the estimate's parameters (terramech.estimate.PARAMETER_NAMES).
-PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
 #: Limits whose margins the verdict checks, in margin-vector order.
 LIMITS = ("slip", "sinkage", "torque")
-_DIM = 8
-# The estimator's physical box in estimation coordinates (terramech.estimate._LOWER/_UPPER).
-_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0, -0.5])
-_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95, 1.5])
+_DIM = len(PARAMETER_NAMES)
 #: 1-sigma given to n1 when a belief comes from a seven-parameter estimate (estimators and
 #: estimate.json files before n1 was estimated held n1 fixed, at 0 or a template's value): n1 is
 #: then taken as known, as those estimates assumed.
@@ -187,7 +188,8 @@ class SoilBelief:
     Attributes
     ----------
     mean : ndarray, shape (8,)
-        (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1), k_eq at ``width_m``, n = n0 + n1 s.
+        (ln k_eq, n, asinh(c / c_ref), phi rad, ln K, c1, c2, n1) (:mod:`terramech.coordinates`),
+        k_eq at ``width_m``, n = n0 + n1 s.
     cov : ndarray, shape (8, 8)
         Covariance of ``mean`` (positive definite).
     width_m : float
@@ -290,7 +292,8 @@ class SoilBelief:
         std = np.asarray(std, dtype=float).reshape(-1)
         if std.size == _DIM - 1:
             std = np.append(std, LEGACY_N1_STD)
-        mean = np.array([math.log(k_eq), n, c, phi_rad, math.log(K), c1, c2, n1], dtype=float)
+        mean = np.array([math.log(k_eq), n, float(c_to_coordinate(c)), phi_rad, math.log(K), c1, c2, n1],
+                        dtype=float)
         if corr is None:
             corr = np.eye(_DIM)
         else:
@@ -608,7 +611,8 @@ def _soil_from_coords(x: np.ndarray, ln_ratio: float):
     def e(v):
         return np.asarray(v, dtype=float)[..., None]
 
-    return Soil(form="bekker", kc=e(np.zeros_like(ln_k)), kphi=e(np.exp(ln_k)), n0=e(n), n1=e(n1), c=e(t[..., 2]),
+    c = c_from_coordinate(t[..., PARAMETER_NAMES.index("c")])
+    return Soil(form="bekker", kc=e(np.zeros_like(ln_k)), kphi=e(np.exp(ln_k)), n0=e(n), n1=e(n1), c=e(c),
                 phi_rad=e(t[..., 3]), K=e(np.exp(t[..., 4])), c1=e(c1 * scale), c2=e(c2 * scale))
 
 

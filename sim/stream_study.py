@@ -296,6 +296,7 @@ def information_bound(truth, spec: dict) -> dict:
     """
     from scipy.stats import norm
 
+    from terramech.coordinates import c_to_coordinate
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import ProbeSample
 
@@ -332,8 +333,16 @@ def information_bound(truth, spec: dict) -> dict:
         tol = _tolerance(name, true[name]) if name in true else None
         if tol is None:
             continue
+        i = result.names.index(name)
+        if name == "c":
+            # c's sigma is on u = asinh(c / c_ref) (terramech.coordinates), where the posterior is
+            # Gaussian: the probability of the tolerance band [c - tol, c + tol] mapped to u
+            u = float(c_to_coordinate(true[name]))
+            lo, hi = (float(c_to_coordinate(true[name] + d)) for d in (-tol, tol))
+            out[name] = float(norm.cdf((hi - u) / sd[i]) - norm.cdf((lo - u) / sd[i]))
+            continue
         half = math.log1p(tol) if name == "k_eq" else tol  # k_eq's sigma is on the log scale
-        out["phi_deg" if name == "phi" else name] = float(2.0 * norm.cdf(half / sd[result.names.index(name)]) - 1.0)
+        out["phi_deg" if name == "phi" else name] = float(2.0 * norm.cdf(half / sd[i]) - 1.0)
     return out
 
 

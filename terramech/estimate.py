@@ -11,13 +11,16 @@ name   meaning                                          estimation coordinate
 =====  ===============================================  ================================
 k_eq   pressure modulus at the probe width, N/m^(n+2)    ln k_eq
 n      sinkage exponent at zero slip (n0)                n
-c      cohesion, Pa                                      c
+c      cohesion, Pa                                      asinh(c / 200 Pa)
 phi    internal friction angle, rad                      phi
 K      Janosi-Hanamoto shear modulus, m                  ln K
 c1     Wong-Reece theta_m coefficient                    c1
 c2     Wong-Reece theta_m slip coefficient               c2
 n1     slip-sinkage coefficient, n = n0 + n1 s           n1
 =====  ===============================================  ================================
+
+The map is :mod:`terramech.coordinates` (one source for the whole chain; why asinh for c and why
+200 Pa: its docstring).
 
 n1 (slip-sinkage, Lyasko 2010 / Ding et al. 2011; Zhou et al. 2023 for the Mars simulant of
 ``configs/soils``) is appended last, so the indices of the first seven stay. It shows only through
@@ -109,6 +112,10 @@ from scipy.special import ndtr
 from scipy.stats import chi2
 
 from .equations import contact_forces, pressure_modulus, sinkage_exponent
+from .coordinates import COORDINATE_NAMES, C_INDEX, C_REF_PA, LOG_SCALE, PARAMETER_NAMES
+from .coordinates import LOWER as _LOWER
+from .coordinates import UPPER as _UPPER
+from .coordinates import c_from_coordinate, from_estimation, jacobian, to_estimation
 from .errors import TerramechError
 from .params import Soil, Wheel
 # optional per-sample 1-sigma fields of the limb channels (NaN or absent: the nominal model)
@@ -117,6 +124,7 @@ from .stream import LIMB_STD_FIELDS as _LIMB_STD
 __all__ = [
     "PARAMETER_NAMES",
     "LOG_SCALE",
+    "C_REF_PA",
     "UNITS",
     "DEFAULT_PRIOR_STD",
     "REJECT_REASONS",
@@ -131,20 +139,19 @@ __all__ = [
     "time_window_solve",
 ]
 
-#: Estimated parameters, in the order of every array of a :class:`SoilEstimate`.
-PARAMETER_NAMES = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
-#: True where the estimation coordinate is the natural log of the value.
-LOG_SCALE = (True, False, False, False, True, False, False, False)
+# PARAMETER_NAMES, LOG_SCALE and C_REF_PA (terramech.coordinates): the estimation coordinates are
+# theta = (ln k_eq, n0, asinh(c / C_REF_PA), phi rad, ln K, c1, c2, n1), one map for the whole chain.
 #: SI units of :attr:`SoilEstimate.values`.
 UNITS = ("N/m^(n+2)", "-", "Pa", "rad", "m", "-", "-", "-")
 _DIM = len(PARAMETER_NAMES)
-_LOG = np.array(LOG_SCALE)
 
-#: Prior 1-sigma in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1): soils.md's
-#: prior spread (phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2), broad ones on the moduli
-#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65) and n1 0.3 around 0 (the library's
-#: slip-sinkage soils have n1 0 to 0.5: most published sets give none, Zhou et al. 2023 0.5).
-DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 400.0, math.radians(3.0), 0.5, 0.2, 0.2, 0.3])
+#: Prior 1-sigma in estimation coordinates (ln k_eq, n, asinh(c / 200 Pa), phi rad, ln K, c1, c2,
+#: n1): soils.md's prior spread (phi 3 deg, n 0.14, c1 and c2 0.2), broad ones on the moduli
+#: (ln k_eq 1.2, a factor 3.3; ln K 0.5, a factor 1.65), n1 0.3 around 0 (the library's
+#: slip-sinkage soils have n1 0 to 0.5: most published sets give none, Zhou et al. 2023 0.5), and
+#: 0.5 on the asinh coordinate of c: soils.md's 0.4 kPa at a sand's 800 Pa
+#: (du = dc / sqrt(c_ref^2 + c^2) = 400 / 825 = 0.49), a factor 1.65 on c above a kPa.
+DEFAULT_PRIOR_STD = np.array([1.2, 0.14, 0.5, math.radians(3.0), 0.5, 0.2, 0.2, 0.3])
 
 #: The estimation issue's tolerances on the identifiable parameters: |estimate / truth - 1| <= 5 %
 #: for k_eq, |error| <= 0.05 for n, 1 deg for phi, max(20 %, 150 Pa) for c. Each entry maps
@@ -160,9 +167,7 @@ def within_tolerance(name: str, estimate: float, truth: float) -> bool:
     return abs(err) <= tol
 
 
-# Physical bounds in estimation coordinates (the NLP's box).
-_LOWER = np.array([math.log(1e4), 0.1, 0.0, math.radians(2.0), math.log(1e-3), 0.0, 0.0, -0.5])
-_UPPER = np.array([math.log(1e9), 2.0, 1e5, math.radians(60.0), math.log(0.2), 0.95, 0.95, 1.5])
+# The physical bounds in estimation coordinates (the NLP's box): _LOWER, _UPPER of terramech.coordinates.
 _C1_PLUS_C2_MAX = 0.99  # theta_m = (c1 + c2 s) theta1 stays inside the contact (Soil needs <= 1)
 _N_MIN = 0.05  # smallest sinkage exponent n0 + n1 s the model is evaluated at (Soil needs > 0)
 
@@ -189,14 +194,9 @@ REJECT_REASONS = {
 
 # --------------------------------------------------------------------------- coordinates and prior
 
-def _to_estimation(values: np.ndarray) -> np.ndarray:
-    values = np.asarray(values, float)
-    return np.where(_LOG, np.log(np.where(_LOG, values, 1.0)), values)
-
-
-def _from_estimation(theta: np.ndarray) -> np.ndarray:
-    theta = np.asarray(theta, float)
-    return np.where(_LOG, np.exp(np.where(_LOG, theta, 0.0)), theta)
+# the one coordinate map (terramech.coordinates), under the names the estimator's modules use
+_to_estimation = to_estimation
+_from_estimation = from_estimation
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,7 +206,8 @@ class SoilPrior:
     Attributes
     ----------
     mean : ndarray, shape (8,)
-        Centre in estimation coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+        Centre in estimation coordinates (ln k_eq, n, asinh(c / C_REF_PA), phi rad, ln K, c1, c2,
+        n1; :mod:`terramech.coordinates`).
     std : ndarray, shape (8,)
         1-sigma in the same coordinates (default :data:`DEFAULT_PRIOR_STD`).
     name : str
@@ -255,17 +256,19 @@ class SoilPrior:
         """A generic prior for a soil category, not fitted to any one library set.
 
         ``"sand"``: k_eq 2e6 N/m^(n+2) (broad, ln-sigma 1.2), n 0.9, c 800 Pa, phi 31 deg, K 18 mm,
-        c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads.
-        ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 1.5 kPa), phi 15 deg (sigma 5 deg), K 10 mm,
-        c1 0.3, c2 0.3: clays scatter more than soils.md's sand-based spreads.
-        Both centre n1 on 0 (no slip-sinkage) with sigma 0.3.
+        c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads
+        (:data:`DEFAULT_PRIOR_STD`; c's 0.5 on asinh(c / 200 Pa) is 0.4 kPa at 800 Pa).
+        ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 0.5 on asinh(c / 200 Pa): 1.5 kPa at 3 kPa),
+        phi 15 deg (sigma 5 deg), K 10 mm, c1 0.3, c2 0.3: clays scatter more than soils.md's
+        sand-based spreads. Both centre n1 on 0 (no slip-sinkage) with sigma 0.3.
         """
         if category == "sand":
             return cls.from_values(k_eq=2e6, n=0.9, c=800.0, phi_rad=math.radians(31.0), K=0.018, c1=0.3,
                                    c2=0.3, name="generic sand")
         if category == "clay":
             std = DEFAULT_PRIOR_STD.copy()
-            std[2], std[3] = 1500.0, math.radians(5.0)
+            # c: 1.5 kPa at 3 kPa, du = dc / sqrt(c_ref^2 + c^2) = 1500 / 3007 = 0.50
+            std[C_INDEX], std[3] = 0.5, math.radians(5.0)
             return cls.from_values(k_eq=1e6, n=0.6, c=3000.0, phi_rad=math.radians(15.0), K=0.01, c1=0.3,
                                    c2=0.3, std=std, name="generic clay")
         raise TerramechError(f"category = {category!r} is not one of ['clay', 'sand']")
@@ -514,7 +517,7 @@ class _SymbolicParameters:
         # n0 + n1 s >= _N_MIN at this sample's slip: the box allows n0 = 0.1 with n1 = -0.5, and an
         # IPOPT iterate may go there; a non-positive exponent has no pressure law
         self.n1 = xp.fmax(theta[7], (_N_MIN - theta[1]) / xp.fmax(slip, 1e-6))
-        self.c = theta[2]
+        self.c = c_from_coordinate(theta[C_INDEX], xp)  # c = c_ref sinh(u)
         self.phi_rad = theta[3]
         self.K = xp.exp(theta[4])
         self.c1 = xp.fmin(theta[5], _C1_PLUS_C2_MAX - theta[6] * slip)
@@ -673,12 +676,14 @@ class SoilEstimate:
     values : ndarray, shape (8,)
         k_eq (N/m^(n+2), at the probe width), n (n0), c (Pa), phi (rad), K (m), c1, c2, n1.
     covariance : ndarray, shape (8, 8)
-        Posterior covariance of ``values`` (Gauss-Newton, linearised through the log scale of k_eq
-        and K; :meth:`interval` uses the log scale itself).
+        Posterior covariance of ``values`` (Gauss-Newton, linearised through the coordinate map:
+        the log scale of k_eq and K, the asinh scale of c; :meth:`interval` uses the coordinates
+        themselves).
     identifiable : ndarray of bool, shape (8,)
         Posterior std below ``identifiable_ratio`` times the prior std (estimation coordinates).
     prior_std : ndarray, shape (8,)
-        Prior 1-sigma in estimation coordinates (ln for k_eq and K, SI otherwise).
+        Prior 1-sigma in estimation coordinates (ln for k_eq and K, asinh(c / C_REF_PA) for c, SI
+        otherwise).
     residual_rms : float
         RMS of the whitened residuals of the used samples per force channel (about 1 when the
         noise model holds); NaN without samples.
@@ -692,7 +697,8 @@ class SoilEstimate:
     success : bool
         True when the solve succeeded and the values come from it.
     est_values, est_covariance : ndarray
-        Values and covariance in estimation coordinates (ln k_eq, n, c, phi, ln K, c1, c2, n1).
+        Values and covariance in estimation coordinates (ln k_eq, n, asinh(c / C_REF_PA), phi,
+        ln K, c1, c2, n1; :mod:`terramech.coordinates`).
     std_ratio : ndarray, shape (8,)
         Posterior std over prior std per parameter (estimation coordinates).
     weak_directions : tuple of str
@@ -769,7 +775,7 @@ class SoilEstimate:
         return self.names.index(name)
 
     def std(self) -> np.ndarray:
-        """Posterior 1-sigma of :attr:`values` (SI; linearised for k_eq and K)."""
+        """Posterior 1-sigma of :attr:`values` (SI; linearised for k_eq, K and c)."""
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
 
     def value(self, name: str) -> float:
@@ -777,25 +783,30 @@ class SoilEstimate:
         return float(self.values[self._index(name)])
 
     def interval(self, name: str, sigmas: float = 2.0) -> tuple[float, float]:
-        """``sigmas``-sigma interval of one parameter, SI; from the log scale for k_eq and K.
+        """``sigmas``-sigma interval of one parameter, SI, taken in the estimation coordinate and
+        mapped back (log scale for k_eq and K, asinh scale for c: the map is monotonic).
 
         Clipped to the estimator's physical bounds (c >= 0, ...), which the truth satisfies.
         """
         i = self._index(name)
         half = sigmas * math.sqrt(max(float(self.est_covariance[i, i]), 0.0))
-        lo = max(float(self.est_values[i]) - half, float(_LOWER[i]))
-        hi = min(float(self.est_values[i]) + half, float(_UPPER[i]))
-        if LOG_SCALE[i]:
-            return math.exp(lo), math.exp(hi)
-        return lo, hi
+        ends = np.tile(np.asarray(self.est_values, float), (2, 1))
+        ends[0, i] = max(float(self.est_values[i]) - half, float(_LOWER[i]))
+        ends[1, i] = min(float(self.est_values[i]) + half, float(_UPPER[i]))
+        lo, hi = from_estimation(ends)[:, i]
+        return float(lo), float(hi)
 
     def resolved(self, name: str, sigmas: float = 2.0) -> bool:
         """Is the ``sigmas``-sigma half-width of ``name`` within its :data:`TOLERANCES` (at the
-        estimate)? For k_eq the half-width is taken on the log scale (a relative error)."""
+        estimate)? For k_eq the half-width is taken on the log scale (a relative error); for c
+        it is the larger side of the interval mapped from the asinh coordinate, in Pa."""
         i = self._index(name)
         half = sigmas * math.sqrt(max(float(self.est_covariance[i, i]), 0.0))
         if name == "k_eq":
             half = math.expm1(half)
+        elif i == C_INDEX:
+            lo, hi = self.interval(name, sigmas)
+            half = max(hi - self.value(name), self.value(name) - lo)
         return bool(self.identifiable[i]) and half <= TOLERANCES[name](self.value(name))
 
     @property
@@ -833,7 +844,8 @@ class SoilEstimate:
             "log_evidence": None if not math.isfinite(self.log_evidence) else float(self.log_evidence),
             # what `wheelsink assess` and planner.SoilBelief need: the full Gaussian
             "estimation": {
-                "coordinates": ["ln_k_eq", "n", "c", "phi_rad", "ln_K", "c1", "c2", "n1"],
+                "coordinates": list(COORDINATE_NAMES),
+                "c_ref_pa": C_REF_PA,  # asinh_c = asinh(c / c_ref_pa)
                 "values": [float(v) for v in self.est_values],
                 "covariance": [[float(v) for v in row] for row in self.est_covariance],
                 "prior_mean": None if self.prior_mean is None else [float(v) for v in self.prior_mean],
@@ -1490,7 +1502,7 @@ class WindowEstimator:
         theta = self.prior.mean + scale * x
         cov_theta = cov_x * np.outer(scale, scale)
         values = _from_estimation(theta)
-        jac = np.where(_LOG, values, 1.0)  # d value / d theta
+        jac = jacobian(theta)  # d value / d theta
         identified, ratio, weak = identifiability(info, self.identifiable_ratio)
         return SoilEstimate(
             names=PARAMETER_NAMES, values=values, covariance=cov_theta * np.outer(jac, jac),

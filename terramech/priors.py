@@ -1,12 +1,19 @@
 """Class priors on the soil parameters: sand, loam, clay, lunar / Mars simulant and a broad default.
 
-Each class prior is a Gaussian in the estimator's coordinates (:data:`terramech.estimate.PARAMETER_NAMES`:
-ln k_eq at the probe width, n, c in Pa, phi in rad, ln K, c1, c2 and, where the estimator has it,
-the slip-sinkage n1), read from ``configs/priors/<class>.yaml``. The files give the members (the
-library sets the class is built from), the sources, and the rule that turned the members into a
-centre and a spread: per parameter the middle of the members' range, with a 1-sigma of half the
-range over 1.9 (every member within 1.9 sigma) and never below a floor taken from a published
-uncertainty study (soils.md: phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2).
+Each class prior is a Gaussian in the estimator's coordinates (:mod:`terramech.coordinates`:
+ln k_eq at the probe width, n, u = asinh(c / 200 Pa), phi in rad, ln K, c1, c2 and, where the
+estimator has it, the slip-sinkage n1), read from ``configs/priors/<class>.yaml``. The files give
+the members (the library sets the class is built from), the sources, and the rule that turned the
+members into a centre and a spread: per parameter the middle of the members' range, with a
+1-sigma of half the range over 1.9 (every member within 1.9 sigma) and never below a floor taken
+from a published uncertainty study (soils.md: phi 3 deg, n 0.14, c1 and c2 0.2; c 0.4 kPa at a
+sand's 0.8 kPa, 0.5 on u).
+
+Cohesion is given as ``c: {median, asinh_std}``: the Gaussian on u has its centre at
+asinh(median / c_ref) (the median of c, since the map is monotonic) and 1-sigma ``asinh_std`` on u
+(a factor e^asinh_std on c well above c_ref, an absolute c_ref asinh_std near c = 0). The
+frictional classes (sand, simulant) and the default take c = 0 into their range: a cohesionless
+sand is their limit, and the probe cannot tell c below a few hundred Pa from 0.
 
 Width. One wheel identifies k_eq = kc / b + kphi at its own width b (Bekker 1969; Wong 2008,
 eq. 2.32), which moves with b as far as kc / b matters. The prior's ln k_eq centre is therefore a
@@ -38,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .coordinates import c_to_coordinate
 from .equations import pressure_modulus, sinkage_exponent
 from .errors import SoilConfigError, TerramechError
 from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
@@ -53,7 +61,7 @@ _CATEGORY_CLASS = {"sand": "sand", "loam": "loam", "clay": "clay", "snow": "defa
 #: Words of a soil's name or description that mark lunar / Mars regolith or a simulant of it.
 _SIMULANT_WORDS = ("simulant", "lunar", "mars", "regolith")
 
-_PARAMETER_KEYS = {"k_eq": ("kc", "kphi", "ln_std"), "K": ("mean", "ln_std")}
+_PARAMETER_KEYS = {"k_eq": ("kc", "kphi", "ln_std"), "K": ("mean", "ln_std"), "c": ("median", "asinh_std")}
 _FILE_KEYS = {"description", "citation", "derivation", "members", "units", "k_eq", "n", "c", "phi", "K", "c1",
               "c2", "n1"}
 _UNIT_KEYS = ("kc", "kphi", "c", "phi", "K")
@@ -104,14 +112,12 @@ def _table(name: str) -> dict:
         expected = _PARAMETER_KEYS.get(key, ("mean", "std"))
         if not isinstance(block, dict) or set(block) != set(expected):
             _fail(path, key, f"expected a mapping with exactly {', '.join(expected)}, got {block!r}")
-        entries[key] = {k: _positive(path, f"{key}.{k}", block[k], zero_ok=k in ("mean", "kc"))
+        entries[key] = {k: _positive(path, f"{key}.{k}", block[k], zero_ok=k in ("mean", "kc", "median"))
                         for k in expected}
     entries["k_eq"]["kc"] *= factor["kc"]
     entries["k_eq"]["kphi"] *= factor["kphi"]
-    for key in ("c", "K"):
-        for k in entries[key]:
-            if k != "ln_std":
-                entries[key][k] *= factor[key]
+    entries["c"]["median"] *= factor["c"]
+    entries["K"]["mean"] *= factor["K"]
     entries["K"]["mean"] = _positive(path, "K.mean", entries["K"]["mean"])
     entries["phi"] = {k: math.radians(v * factor["phi"]) for k, v in entries["phi"].items()}
     return {"path": path, "members": tuple(members) if members != "all" else "all", "citation": data["citation"],
@@ -128,13 +134,14 @@ def class_coordinates(name: str, width_m: float) -> tuple[dict, dict]:
     """Centre and 1-sigma of class ``name`` at wheel width ``width_m`` (m), per parameter name.
 
     Every parameter of the table, n1 included whether or not the estimator has it; estimation
-    coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+    coordinates (ln k_eq, n, asinh(c / c_ref), phi rad, ln K, c1, c2, n1).
     """
     width_m = _check_width(width_m)
     e = _table(name)["entries"]
-    mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"])}
-    std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"]}
-    for key in ("n", "c", "phi", "c1", "c2", "n1"):
+    mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"]),
+            "c": float(c_to_coordinate(e["c"]["median"]))}
+    std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"], "c": e["c"]["asinh_std"]}
+    for key in ("n", "phi", "c1", "c2", "n1"):
         mean[key], std[key] = e[key]["mean"], e[key]["std"]
     return mean, std
 
@@ -216,14 +223,15 @@ def soil_coordinates(soil: Soil, width_m: float) -> dict[str, float]:
     """A scalar soil's parameters in estimation coordinates, by parameter name.
 
     ``k_eq`` is ln(k_eq) with k_eq = kc / b + kphi (Reece: its Bekker equivalent) at ``width_m``
-    and the slip-free exponent; ``n`` is n0, ``phi`` in rad, ``K`` is ln K; ``n1`` the
-    slip-sinkage coefficient.
+    and the slip-free exponent; ``n`` is n0, ``c`` is asinh(c / c_ref) (:mod:`terramech.coordinates`),
+    ``phi`` in rad, ``K`` is ln K; ``n1`` the slip-sinkage coefficient.
     """
     if not isinstance(soil, Soil) or soil.shape != ():
         raise TypeError("soil must be a scalar terramech.Soil")
     width = _check_width(width_m)
     k_eq = float(pressure_modulus(soil, width, sinkage_exponent(soil, 0.0)))
-    return {"k_eq": math.log(k_eq), "n": float(soil.n0), "c": float(soil.c), "phi": float(soil.phi_rad),
+    return {"k_eq": math.log(k_eq), "n": float(soil.n0), "c": float(c_to_coordinate(float(soil.c))),
+            "phi": float(soil.phi_rad),
             "K": math.log(float(soil.K)), "c1": float(soil.c1), "c2": float(soil.c2), "n1": float(soil.n1)}
 
 

@@ -1,8 +1,8 @@
 """Recursive alternative to the window estimator: an unscented Kalman filter on the soil parameters.
 
 The state is the eight estimated parameters of :mod:`terramech.estimate` in the same scaled
-estimation coordinates (x = (theta - prior mean) / prior std, theta = (ln k_eq, n, c, phi, ln K,
-c1, c2, n1)), modelled as a random walk, x_k = x_(k-1) + w, w ~ N(0, q^2 I). The measurement is
+estimation coordinates (x = (theta - prior mean) / prior std, theta = (ln k_eq, n, asinh(c / c_ref),
+phi, ln K, c1, c2, n1) of :mod:`terramech.coordinates`), modelled as a random walk, x_k = x_(k-1) + w, w ~ N(0, q^2 I). The measurement is
 z = (W, DP, T) (the channels present in the sample) predicted by the numpy terramech model at
 the sample's measured (theta1, s, theta2):
 
@@ -37,21 +37,17 @@ from filterpy.kalman import unscented_transform
 from scipy.stats import chi2
 
 from ._batch import FlatSoil, evaluate
+from .coordinates import LOWER, UPPER, PARAMETER_NAMES, from_estimation, jacobian
 from .errors import TerramechError
 from .estimate import (
     _C1_PLUS_C2_MAX,
     _DIM,
-    _LOWER,
     _N_MIN,
-    _UPPER,
-    PARAMETER_NAMES,
     MeasurementNoise,
     SoilEstimate,
     SoilPrior,
     estimator_inputs,
     identifiability,
-    _from_estimation,
-    _LOG,
     prepare_sample,
 )
 from .params import Wheel
@@ -99,8 +95,8 @@ class UKFSoilEstimator:
         self.identifiable_ratio = float(identifiable_ratio)
         self._gate = {dof: float(chi2.ppf(gate_prob, dof)) for dof in (1, 2, 3)}
         self._points = MerweScaledSigmaPoints(_DIM, alpha=alpha, beta=beta, kappa=kappa)
-        self._lbx = (_LOWER - self.prior.mean) / self.prior.std
-        self._ubx = (_UPPER - self.prior.mean) / self.prior.std
+        self._lbx = (LOWER - self.prior.mean) / self.prior.std
+        self._ubx = (UPPER - self.prior.mean) / self.prior.std
         self.reset()
 
     def reset(self) -> None:
@@ -130,7 +126,7 @@ class UKFSoilEstimator:
 
     def _forces(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(3, m) forces for m parameter rows ``theta`` at m input rows ``u`` (one numpy call)."""
-        values = np.where(_LOG, np.exp(np.where(_LOG, theta, 0.0)), theta)
+        values = from_estimation(theta)
         soil = FlatSoil("bekker", {"kc": 0.0, "kphi": values[:, 0], "k1": None, "k2": None, "n0": values[:, 1],
                                    "n1": values[:, 7], "c": values[:, 2], "phi_rad": values[:, 3], "K": values[:, 4],
                                    "c1": values[:, 5], "c2": values[:, 6]})
@@ -205,8 +201,8 @@ class UKFSoilEstimator:
         scale = self.prior.std
         theta = self._theta(x)[0]
         cov_theta = P * np.outer(scale, scale)
-        values = _from_estimation(theta)
-        jac = np.where(_LOG, values, 1.0)
+        values = from_estimation(theta)
+        jac = jacobian(theta)
         try:
             identified, ratio, directions = identifiability(np.linalg.inv(P), self.identifiable_ratio)
         except np.linalg.LinAlgError:

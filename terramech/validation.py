@@ -454,12 +454,13 @@ def _posterior_soils(estimate, draws: int, rng: np.random.Generator) -> Soil:
     bounded problem), c1, c2 rescaled to the estimator's c1 + c2 <= 0.99, and a slip-sinkage n1
     (where the estimator has it) kept to 0 < n0 + n1 < 3.
     """
-    from .estimate import _C1_PLUS_C2_MAX, _LOWER, _UPPER, _from_estimation
+    from .coordinates import LOWER, UPPER, from_estimation
+    from .estimate import _C1_PLUS_C2_MAX
 
     x = rng.multivariate_normal(np.asarray(estimate.est_values, float), np.asarray(estimate.est_covariance, float),
                                 size=draws, method="eigh")
-    x = np.clip(x, _LOWER, _UPPER)
-    values = _from_estimation(x)
+    x = np.clip(x, LOWER, UPPER)
+    values = from_estimation(x)
     p = {name: values[:, i:i + 1] for i, name in enumerate(estimate.names)}
     n0 = p["n"]
     # n = n0 + n1 s must stay in the model's (0, 3) over the driving branch (Soil checks s up to 1)

@@ -11,6 +11,7 @@ from planner.passability import (PassabilityModel, SoilBelief, Verdict, WidthTra
                                  _soil_from_coords, _performance)
 
 from planner_helpers import PROBE_WIDTH_M, honest_cov, true_coords
+from terramech.coordinates import C_REF_PA
 
 SLOPES = np.radians(np.arange(0.0, 21.0, 1.0))
 
@@ -125,7 +126,7 @@ def test_belief_at_width_counts_a_shared_prior_once():
     ``shared_prior`` equals the posterior of both data sets and the prior taken once."""
     rng = np.random.default_rng(3)
     m0 = true_coords(tm.load_soil("dlr_mars_simulant")) + 0.01
-    s0 = np.array([1.0, 0.3, 400.0, 0.1, 0.5, 0.1, 0.1])
+    s0 = np.array([1.0, 0.3, 0.5, 0.1, 0.5, 0.1, 0.1])
     prior = SimpleNamespace(mean=m0, std=s0)
 
     def data_info():
@@ -193,10 +194,11 @@ def test_calibration_reliability(model, rover):
     for i in range(n_trials):
         soil = tm.load_soil(names[i % len(names)])
         x = true_coords(soil) + rng.normal(0.0, spread)
-        x[2] = float(soil.c) * math.exp(rng.normal(0.0, 0.2))
+        c_pa = float(soil.c) * math.exp(rng.normal(0.0, 0.2))
+        x[2] = math.asinh(c_pa / C_REF_PA)
         e = rng.normal(model.width_transfer.exponent_mean, model.width_transfer.exponent_std)
         truths.append(np.append(x, [0.0, e]))  # n1 = 0: the seven-parameter beliefs hold it there
-        cov = honest_cov(float(x[2]), c_frac=0.15, scale=2.0)
+        cov = honest_cov(c_pa, c_frac=0.15, scale=2.0)
         beliefs.append(SoilBelief(mean=rng.multivariate_normal(x, cov, method="cholesky"), cov=cov, width_m=PROBE_WIDTH_M))
     truth_soil = _soil_from_coords(np.array(truths)[:, None, :], ln_ratio)
     go = _performance(truth_soil, rover, slopes, model.nodes).go  # (n_trials, n_slopes)
@@ -340,12 +342,16 @@ def test_seven_parameter_estimates_are_padded_with_n1_held_fixed():
     assert belief.n1 == 0.4 and belief.cov[7, 7] == pytest.approx(0.05**2) and belief.model_mismatch
 
 
-def test_the_planner_copies_of_the_estimators_coordinates_match_it():
-    """planner.passability keeps its own copy of the estimator's parameter order and box (so
-    ``import planner`` needs no casadi): both must stay what terramech.estimate has."""
+def test_the_planner_takes_the_estimators_coordinates_from_terramech():
+    """One coordinate map: the planner's parameter order and box are terramech.coordinates' own
+    objects, the ones the estimator uses (no copy to drift), and _soil_from_coords inverts the map."""
     import planner.passability as pp
+    import terramech.coordinates as tc
     import terramech.estimate as te
 
-    assert pp.PARAMETER_NAMES == te.PARAMETER_NAMES and pp._DIM == len(te.PARAMETER_NAMES)
-    np.testing.assert_array_equal(pp._LOWER, te._LOWER)
-    np.testing.assert_array_equal(pp._UPPER, te._UPPER)
+    assert pp.PARAMETER_NAMES is tc.PARAMETER_NAMES is te.PARAMETER_NAMES and pp._DIM == len(tc.PARAMETER_NAMES)
+    assert pp._LOWER is tc.LOWER is te._LOWER and pp._UPPER is tc.UPPER is te._UPPER
+    soil = tm.load_soil("wong2008_grenville_loam")
+    x = np.append(true_coords(soil), 0.0)
+    got = pp._soil_from_coords(x, 0.0)
+    assert float(got.c.ravel()[0]) == pytest.approx(float(soil.c), rel=1e-12)  # 4.14 kPa, through asinh

@@ -395,10 +395,10 @@ def test_an_early_solve_far_from_the_truth_does_not_gate_the_rest_out():
 
 def _estimate_with(std_est, values_si):
     """A SoilEstimate with a diagonal posterior of 1-sigma ``std_est`` (estimation coordinates)."""
-    from terramech.estimate import LOG_SCALE
+    from terramech.coordinates import to_estimation
 
     v = np.asarray(values_si, float)
-    est = np.where(LOG_SCALE, np.log(v), v)
+    est = to_estimation(v)
     cov = np.diag(np.asarray(std_est, float) ** 2)
     return SoilEstimate(names=PARAMETER_NAMES, values=v, covariance=cov, identifiable=np.ones(8, bool),
                         prior_std=DEFAULT_PRIOR_STD, residual_rms=1.0, samples_used=100, rejected={},
@@ -417,10 +417,12 @@ def test_tolerances_and_resolved_to_them():
     assert within_tolerance("c", 249.0, 100.0) and not within_tolerance("c", 251.0, 100.0)  # 150 Pa floor
     assert within_tolerance("c", 2390.0, 2000.0) and not within_tolerance("c", 2410.0, 2000.0)  # 20 %
     values = (1e6, 0.8, 2000.0, math.radians(30.0), 0.02, 0.4, 0.3, 0.0)
-    # 2 sigma = 4.8 % in k_eq (log 0.0235), 0.048 in n, 380 Pa in c, 0.96 deg in phi: all resolved
-    tight = _estimate_with((0.0235, 0.024, 190.0, math.radians(0.48), 0.1, 0.05, 0.05, 0.05), values)
+    # 2 sigma = 4.8 % in k_eq (log 0.0235), 0.048 in n, 0.96 deg in phi: all resolved; c's sigma
+    # is on u = asinh(c / 200 Pa) (u = 2.998 at 2 kPa): 2 x 0.09 maps to +396 / -363 Pa (resolved,
+    # the tolerance is 400 Pa), 2 x 0.095 to +418 Pa (not)
+    tight = _estimate_with((0.0235, 0.024, 0.09, math.radians(0.48), 0.1, 0.05, 0.05, 0.05), values)
     assert all(tight.resolved(n) for n in ("k_eq", "n", "c", "phi"))
-    loose = _estimate_with((0.025, 0.026, 210.0, math.radians(0.52), 0.1, 0.05, 0.05, 0.05), values)
+    loose = _estimate_with((0.025, 0.026, 0.095, math.radians(0.52), 0.1, 0.05, 0.05, 0.05), values)
     assert not any(loose.resolved(n) for n in ("k_eq", "n", "c", "phi"))
 
 

@@ -202,3 +202,14 @@ def test_the_evidence_picks_the_soils_class_or_a_prior_that_covers_it(name, seed
     for p, value in true.items():
         lo, hi = est.interval(p)
         assert lo <= value <= hi, f"{name}: chose {prior.name}, {p} {value:g} outside [{lo:g}, {hi:g}] ({table})"
+
+
+def test_a_cohesionless_soil_is_within_two_sigma_of_the_frictional_classes_and_the_default(probe_wheel):
+    """c = 0 (u = asinh(0) = 0): the frictional classes' and the broad default's range starts there
+    (configs/priors derivation), while the cohesive classes rule it out."""
+    for cls in ("sand", "simulant", "default"):
+        mean, std = class_coordinates(cls, probe_wheel.width_m)
+        assert abs(0.0 - mean["c"]) / std["c"] <= 2.0, cls
+    for cls in ("loam", "clay"):
+        mean, std = class_coordinates(cls, probe_wheel.width_m)
+        assert abs(0.0 - mean["c"]) / std["c"] > 2.0, cls
