@@ -69,7 +69,7 @@ STREAM_DEFAULTS = {
     "vision_std": "reported",   # reported: the samples carry the true geometry 1-sigma; absent: NaN
     "rebound_ratio": 0.2,
     "bound": True,              # compute this stream's information bound (about 1 s more per run)
-    "prior": "estimator",       # the estimator's own default, or a class prior (terramech.priors)
+    "prior": "mix",             # as wheelsink estimate: mix, auto, generic, estimator (its own default) or a class
 }
 
 NOISE_MODELS = ("force", "load")
@@ -152,8 +152,9 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
             _fail(source, key, f"expected true or false, got {spec[key]!r}")
     from terramech.priors import PRIOR_CLASSES
 
-    if spec["prior"] not in ("estimator", *PRIOR_CLASSES):
-        _fail(source, "prior", f"expected estimator or one of {', '.join(PRIOR_CLASSES)}, got {spec['prior']!r}")
+    if spec["prior"] not in ("estimator", "generic", "auto", *PRIOR_CLASSES):
+        _fail(source, "prior", f"expected estimator, generic, auto or one of {', '.join(PRIOR_CLASSES)}, "
+                               f"got {spec['prior']!r}")
     if spec["noise_model"] not in NOISE_MODELS:
         _fail(source, "noise_model", f"expected one of {', '.join(NOISE_MODELS)}, got {spec['noise_model']!r}")
     if spec["vision_std"] not in ("reported", "absent"):
@@ -411,8 +412,14 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
                                rebound_ratio=spec["rebound_ratio"], noise=quiet, seed=spec["seed"])
     samples, outlier = noisy_samples(truth, spec, np.random.default_rng([spec["seed"], 0x57E4]))
     t0 = time.perf_counter()
-    prior = None
-    if spec["prior"] != "estimator":
+    prior = None  # "estimator": the estimator's own default
+    if spec["prior"] == "generic":
+        prior = tm.SoilPrior.generic("sand")
+    elif spec["prior"] == "auto":
+        from terramech.priors import auto_prior
+
+        prior = auto_prior(samples, wheel)[0]
+    elif spec["prior"] != "estimator":
         from terramech.priors import class_prior
 
         prior = class_prior(spec["prior"], float(wheel.width_m))

@@ -257,14 +257,19 @@ class SoilPrior:
 
         ``"sand"``: k_eq 2e6 N/m^(n+2) (broad, ln-sigma 1.2), n 0.9, c 800 Pa, phi 31 deg, K 18 mm,
         c1 0.3, c2 0.3 (between Wong & Reece's loose- and compact-sand fits), soils.md's spreads
-        (:data:`DEFAULT_PRIOR_STD`; c's 0.5 on asinh(c / 200 Pa) is 0.4 kPa at 800 Pa).
+        (:data:`DEFAULT_PRIOR_STD`) but c's: 1.05 on asinh(c / 200 Pa), c = 0 at 2 sigma below
+        the centre as with the linear 800 +- 400 Pa before (2 sigma above: 6.6 kPa).
         ``"clay"``: k_eq 1e6, n 0.6, c 3 kPa (sigma 0.5 on asinh(c / 200 Pa): 1.5 kPa at 3 kPa),
         phi 15 deg (sigma 5 deg), K 10 mm, c1 0.3, c2 0.3: clays scatter more than soils.md's
         sand-based spreads. Both centre n1 on 0 (no slip-sinkage) with sigma 0.3.
         """
         if category == "sand":
+            # c: 1.05 on u = asinh(c / 200 Pa) puts c = 0 (u = 0) at 2 sigma below 800 Pa (u = 2.09), as
+            # the linear 800 +- 400 Pa did: a cohesionless sand or simulant stays inside the prior
+            std = DEFAULT_PRIOR_STD.copy()
+            std[C_INDEX] = 1.05
             return cls.from_values(k_eq=2e6, n=0.9, c=800.0, phi_rad=math.radians(31.0), K=0.018, c1=0.3,
-                                   c2=0.3, name="generic sand")
+                                   c2=0.3, std=std, name="generic sand")
         if category == "clay":
             std = DEFAULT_PRIOR_STD.copy()
             # c: 1.5 kPa at 3 kPa, du = dc / sqrt(c_ref^2 + c^2) = 1500 / 3007 = 0.50

@@ -28,7 +28,9 @@ broad default, which covers it.
 
 :func:`select_prior` runs the window estimator under each candidate class prior and keeps the one
 with the highest evidence p(y | class) (the Laplace approximation the estimator reports as
-``SoilEstimate.log_evidence``).
+``SoilEstimate.log_evidence``); :func:`mixed_prior` mixes the class priors by that evidence instead
+(moment-matched to one Gaussian), :func:`auto_prior` does either on a log's first
+:data:`AUTO_PRIOR_SAMPLES` samples (``wheelsink estimate --prior auto`` / ``mix``, mix the default).
 
 References
 ----------
@@ -36,6 +38,8 @@ Bekker, M. G. (1969), Introduction to Terrain-Vehicle Systems, University of Mic
 Wong, J. Y. (2008), Theory of Ground Vehicles, 4th ed., Wiley, Table 2.3.
 MacKay, D. J. C. (2003), Information Theory, Inference, and Learning Algorithms, CUP, ch. 28
 (evidence, Laplace's method, Occam factor).
+Bishop, C. M. (2006), Pattern Recognition and Machine Learning, Springer, sec. 10.7 (moment
+matching of a Gaussian to a distribution).
 """
 from __future__ import annotations
 
@@ -51,11 +55,15 @@ from .errors import SoilConfigError, TerramechError
 from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
 from .params import Soil, Wheel
 
-__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_coordinates", "class_members", "soil_class",
-           "soil_coordinates", "select_prior", "PriorScore"]
+__all__ = ["PRIOR_CLASSES", "AUTO_PRIOR_SAMPLES", "prior_config_dir", "class_prior", "class_coordinates",
+           "class_members", "soil_class", "soil_coordinates", "select_prior", "auto_prior", "mixed_prior",
+           "PriorScore"]
 
 #: Class names, the broad default last.
 PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")
+#: Samples :func:`auto_prior` compares the class priors on: the start of a log, its first soil
+#: (a log that crosses a soil change is split by the chain's detector; the start is one soil).
+AUTO_PRIOR_SAMPLES = 300
 #: Class of a soil not listed as a member: its library ``category`` (snow -> the broad default).
 _CATEGORY_CLASS = {"sand": "sand", "loam": "loam", "clay": "clay", "snow": "default"}
 #: Words of a soil's name or description that mark lunar / Mars regolith or a simulant of it.
@@ -322,3 +330,60 @@ def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: 
         return class_prior("default", float(wheel.width_m)), table
     best = int(np.nanargmax(scores))
     return runs[best][1], table
+
+
+def mixed_prior(table, width_m: float):
+    """The class priors mixed by their evidence, moment-matched to one Gaussian.
+
+    With equal prior odds on the classes, class k's posterior probability is
+    w_k = exp(L_k) / sum_j exp(L_j) from the log evidences L_k of :func:`select_prior`'s table
+    (MacKay 2003, sec. 28.1: Bayesian model comparison). The mixture sum_k w_k N(m_k, S_k) of the
+    (diagonal) class priors is replaced by the Gaussian with its mean and variance per coordinate,
+    m = sum_k w_k m_k, s^2 = sum_k w_k (s_k^2 + (m_k - m)^2) (moment matching, Bishop 2006,
+    sec. 10.7), so one estimator runs under it. When the evidence is decisive this is the winning
+    class; when two classes fit about equally (a sand and a simulant, a loam and a clay, which
+    the start of a log often cannot tell apart) it spans both, where choosing one would leave a
+    truth of the other outside its prior.
+
+    Parameters
+    ----------
+    table : list of PriorScore
+        :func:`select_prior`'s second return (NaN scores carry no weight).
+    width_m : float
+        Probe width, m (the k_eq centres).
+
+    Returns
+    -------
+    SoilPrior
+        Named with the weights; the broad default when no score is finite.
+    """
+    from .estimate import SoilPrior
+
+    width = _check_width(width_m)
+    scores = np.array([row.log_evidence for row in table], dtype=float)
+    if not np.isfinite(scores).any():
+        return class_prior("default", width)
+    w = np.where(np.isfinite(scores), np.exp(scores - np.nanmax(scores)), 0.0)
+    w /= w.sum()
+    priors = [class_prior(row.prior_class, width) for row in table]
+    means = np.array([p.mean for p in priors])
+    var = np.array([p.std**2 for p in priors])
+    mean = w @ means
+    std = np.sqrt(w @ (var + (means - mean) ** 2))
+    shares = ", ".join(f"{row.prior_class} {wk:.2f}" for row, wk in zip(table, w) if wk >= 0.005)
+    return SoilPrior(mean=mean, std=std, name=f"evidence mixture of class priors ({shares}; b = {width:g} m)")
+
+
+def auto_prior(samples, wheel: Wheel, *, noise=None, mix: bool = False):
+    """``--prior auto`` (``mix=False``: the class with the highest evidence) or ``--prior mix``
+    (:func:`mixed_prior`), from :func:`select_prior` on the first :data:`AUTO_PRIOR_SAMPLES` samples.
+
+    Returns
+    -------
+    prior, table
+        The prior and :func:`select_prior`'s table.
+    """
+    prior, table = select_prior(list(samples)[:AUTO_PRIOR_SAMPLES], wheel, noise=noise)
+    if mix:
+        prior = mixed_prior(table, float(wheel.width_m))
+    return prior, table

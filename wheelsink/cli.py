@@ -53,11 +53,12 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("log", metavar="LOG.csv", help="measurements CSV (or one CSV with both parts)")
     e.add_argument("--forces", metavar="FORCES.csv", help="force / slip CSV, joined on frame or time_s")
     e.add_argument("--wheel", default="probe_wheel", help="probe wheel: library name or YAML (default probe_wheel)")
-    e.add_argument("--prior", default="generic",
-                   help="prior: generic (the estimator's default, a generic sand prior), a class prior "
-                        "(sand, loam, clay, simulant, or default: the broad one that covers every library "
-                        "soil; configs/priors), auto (the class with the highest evidence on the log's "
-                        "start), or a soil library name / YAML to centre it on")
+    e.add_argument("--prior", default="mix",
+                   help="prior: mix (default: the class priors mixed by their evidence on the log's first "
+                        "300 samples, moment-matched), auto (the class with the highest evidence there), "
+                        "generic (the estimator's own default, a generic sand prior), a class prior (sand, "
+                        "loam, clay, simulant, or default: the broad one that covers every library soil; "
+                        "configs/priors), or a soil library name / YAML to centre it on")
     e.add_argument("--window", type=int, default=100, help="samples in the estimation window (default 100)")
     e.add_argument("--solve-every", type=int, metavar="N",
                    help="solve every N accepted samples (default: the window; 1 solves at every sample, "
@@ -207,30 +208,28 @@ def _noise_from_args(args):
 
 
 def _prior_from_arg(name: str, wheel, samples=(), noise=None):
-    """The estimator's prior from ``--prior``: ``generic`` (the estimator's own default,
+    """The estimator's prior from ``--prior``: ``mix`` (the CLI's default,
+    :func:`terramech.priors.mixed_prior`: the class priors mixed by their evidence on the log's
+    first ``AUTO_PRIOR_SAMPLES`` samples), ``auto`` (the class with the highest evidence there),
+    both with the evidence table printed; ``generic`` (the estimator's own default,
     :meth:`terramech.SoilPrior.generic` ``("sand")``), a class prior (terramech.priors: sand, loam, clay,
-    simulant, default), ``auto`` (the class with the highest evidence on the log's first
-    ``AUTO_PRIOR_SAMPLES`` samples, its table printed), else a soil library name or YAML the prior
-    is centred on (raises SoilConfigError / TerramechError naming it)."""
+    simulant, default), else a soil library name or YAML the prior is centred on (raises
+    SoilConfigError / TerramechError naming it). Why mix is the default: README, Priors."""
     from terramech import load_soil
     from terramech.estimate import SoilPrior
-    from terramech.priors import PRIOR_CLASSES, class_prior, select_prior
+    from terramech.priors import AUTO_PRIOR_SAMPLES, PRIOR_CLASSES, auto_prior, class_prior
 
     if name == "generic":
         return SoilPrior.generic("sand")
     if name in PRIOR_CLASSES:
         return class_prior(name, float(wheel.width_m))
-    if name == "auto":
-        prior, table = select_prior(list(samples)[:AUTO_PRIOR_SAMPLES], wheel, noise=noise)
+    if name in ("auto", "mix"):
+        prior, table = auto_prior(samples, wheel, noise=noise, mix=name == "mix")
         scores = ", ".join(f"{row.prior_class} {row.log_evidence:.1f}" for row in table)
-        print(f"--prior auto: {prior.name} (log evidence: {scores}"
+        print(f"--prior {name}: {prior.name} (log evidence on the first {AUTO_PRIOR_SAMPLES} samples: {scores}"
               f"{'; residual-cost proxy, no evidence' if any(r.fallback for r in table) else ''})")
         return prior
     return SoilPrior.from_soil(load_soil(name), wheel.width_m)
-
-
-#: samples ``--prior auto`` compares the class priors on (the start of the log, its first soil)
-AUTO_PRIOR_SAMPLES = 300
 
 
 def _prepare_out(out, inputs):

@@ -213,3 +213,27 @@ def test_a_cohesionless_soil_is_within_two_sigma_of_the_frictional_classes_and_t
     for cls in ("loam", "clay"):
         mean, std = class_coordinates(cls, probe_wheel.width_m)
         assert abs(0.0 - mean["c"]) / std["c"] > 2.0, cls
+
+
+def test_the_evidence_mixture_is_the_moment_matched_class_mixture(probe_wheel):
+    from terramech.priors import PriorScore, mixed_prior
+
+    b = probe_wheel.width_m
+    # a decisive evidence (e^-40 against) gives the winning class itself
+    decisive = mixed_prior([PriorScore("sand", -10.0, False), PriorScore("clay", -50.0, False)], b)
+    np.testing.assert_allclose(decisive.mean, class_prior("sand", b).mean, atol=1e-12)
+    np.testing.assert_allclose(decisive.std, class_prior("sand", b).std, rtol=1e-8)
+    # an even split between sand and simulant (a NaN score weighs nothing): the moments of draws
+    # of the two-component mixture
+    table = [PriorScore("sand", -3.0, False), PriorScore("simulant", -3.0, False), PriorScore("clay", math.nan, False)]
+    mix = mixed_prior(table, b)
+    rng = np.random.default_rng(5)
+    a, c = class_prior("sand", b), class_prior("simulant", b)
+    pick = rng.random(400_000) < 0.5
+    draws = np.where(pick[:, None], rng.normal(a.mean, a.std, (pick.size, 8)), rng.normal(c.mean, c.std, (pick.size, 8)))
+    np.testing.assert_allclose(mix.mean, draws.mean(axis=0), atol=5e-3)
+    np.testing.assert_allclose(mix.std, draws.std(axis=0), rtol=5e-3)
+    assert "sand 0.50" in mix.name and "simulant 0.50" in mix.name and "clay" not in mix.name
+    # no finite score: the broad default
+    none = mixed_prior([PriorScore("sand", math.nan, False)], b)
+    np.testing.assert_array_equal(none.mean, class_prior("default", b).mean)
