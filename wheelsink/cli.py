@@ -277,7 +277,9 @@ def _estimate(args) -> int:
         noise = _noise_from_args(args)
         samples = read_probe_log(args.log, args.forces, rate_hz=args.rate_hz)
         wheel = load_wheel(args.wheel)
-        prior = _prior_from_arg(args.prior, wheel, samples, noise)
+        # mix and auto run the estimator on the data: after the input and --out checks (no work before them)
+        by_evidence = args.prior in ("auto", "mix")
+        prior = None if by_evidence else _prior_from_arg(args.prior, wheel, samples, noise)
     except (ValueError, SoilConfigError, TerramechError) as exc:  # ProbeLogError is a ValueError
         return _err(str(exc))
     if not samples:
@@ -290,6 +292,11 @@ def _estimate(args) -> int:
         problem = _prepare_out(out, (args.log, args.forces))
         if problem:
             return _err(problem)
+    if by_evidence:
+        try:
+            prior = _prior_from_arg(args.prior, wheel, samples, noise)
+        except TerramechError as exc:
+            return _err(str(exc))
     from tqdm import tqdm
 
     history = None
