@@ -313,8 +313,14 @@ def test_soil_estimate_helpers():
     lo, hi = result.interval("k_eq")
     k_eq = result.value("k_eq")
     assert lo < k_eq < hi and math.isclose(math.sqrt(lo * hi), k_eq, rel_tol=1e-12)  # log-scale interval
+    # c's interval is taken on u = asinh(c / c_ref) and mapped back (terramech.coordinates)
+    from terramech.coordinates import C_REF_PA
+
     c_lo, c_hi = result.interval("c", sigmas=1.0)
-    assert math.isclose(c_hi - c_lo, 2.0 * result.std()[2], rel_tol=1e-9)
+    u, s = result.est_values[2], math.sqrt(result.est_covariance[2, 2])
+    assert math.isclose(c_lo, max(C_REF_PA * math.sinh(u - s), 0.0), rel_tol=1e-9)
+    assert math.isclose(c_hi, C_REF_PA * math.sinh(u + s), rel_tol=1e-9)
+    assert math.isclose(result.std()[2], C_REF_PA * math.cosh(u) * s, rel_tol=1e-9)  # linearised SI std
     with pytest.raises(KeyError):
         result.interval("kc")
     summary = json.loads(json.dumps(result.as_dict()))
