@@ -152,8 +152,8 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
             _fail(source, key, f"expected true or false, got {spec[key]!r}")
     from terramech.priors import PRIOR_CLASSES
 
-    if spec["prior"] not in ("estimator", "generic", "auto", *PRIOR_CLASSES):
-        _fail(source, "prior", f"expected estimator, generic, auto or one of {', '.join(PRIOR_CLASSES)}, "
+    if spec["prior"] not in ("estimator", "generic", "auto", "mix", *PRIOR_CLASSES):
+        _fail(source, "prior", f"expected estimator, generic, auto, mix or one of {', '.join(PRIOR_CLASSES)}, "
                                f"got {spec['prior']!r}")
     if spec["noise_model"] not in NOISE_MODELS:
         _fail(source, "noise_model", f"expected one of {', '.join(NOISE_MODELS)}, got {spec['noise_model']!r}")
@@ -415,10 +415,10 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
     prior = None  # "estimator": the estimator's own default
     if spec["prior"] == "generic":
         prior = tm.SoilPrior.generic("sand")
-    elif spec["prior"] == "auto":
+    elif spec["prior"] in ("auto", "mix"):
         from terramech.priors import auto_prior
 
-        prior = auto_prior(samples, wheel)[0]
+        prior = auto_prior(samples, wheel, mix=spec["prior"] == "mix")[0]
     elif spec["prior"] != "estimator":
         from terramech.priors import class_prior
 
