@@ -69,7 +69,7 @@ STREAM_DEFAULTS = {
     "vision_std": "reported",   # reported: the samples carry the true geometry 1-sigma; absent: NaN
     "rebound_ratio": 0.2,
     "bound": True,              # compute this stream's information bound (about 1 s more per run)
-    "prior": "estimator",       # the estimator's own default, or a class prior (terramech.priors)
+    "prior": "mix",             # as wheelsink estimate: mix, auto, generic, estimator (its own default) or a class
 }
 
 NOISE_MODELS = ("force", "load")
@@ -152,8 +152,9 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
             _fail(source, key, f"expected true or false, got {spec[key]!r}")
     from terramech.priors import PRIOR_CLASSES
 
-    if spec["prior"] not in ("estimator", *PRIOR_CLASSES):
-        _fail(source, "prior", f"expected estimator or one of {', '.join(PRIOR_CLASSES)}, got {spec['prior']!r}")
+    if spec["prior"] not in ("estimator", "generic", "auto", "mix", *PRIOR_CLASSES):
+        _fail(source, "prior", f"expected estimator, generic, auto, mix or one of {', '.join(PRIOR_CLASSES)}, "
+                               f"got {spec['prior']!r}")
     if spec["noise_model"] not in NOISE_MODELS:
         _fail(source, "noise_model", f"expected one of {', '.join(NOISE_MODELS)}, got {spec['noise_model']!r}")
     if spec["vision_std"] not in ("reported", "absent"):
@@ -296,6 +297,7 @@ def information_bound(truth, spec: dict) -> dict:
     """
     from scipy.stats import norm
 
+    from terramech.coordinates import c_to_coordinate
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import ProbeSample
 
@@ -332,8 +334,16 @@ def information_bound(truth, spec: dict) -> dict:
         tol = _tolerance(name, true[name]) if name in true else None
         if tol is None:
             continue
+        i = result.names.index(name)
+        if name == "c":
+            # c's sigma is on u = asinh(c / c_ref) (terramech.coordinates), where the posterior is
+            # Gaussian: the probability of the tolerance band [c - tol, c + tol] mapped to u
+            u = float(c_to_coordinate(true[name]))
+            lo, hi = (float(c_to_coordinate(true[name] + d)) for d in (-tol, tol))
+            out[name] = float(norm.cdf((hi - u) / sd[i]) - norm.cdf((lo - u) / sd[i]))
+            continue
         half = math.log1p(tol) if name == "k_eq" else tol  # k_eq's sigma is on the log scale
-        out["phi_deg" if name == "phi" else name] = float(2.0 * norm.cdf(half / sd[result.names.index(name)]) - 1.0)
+        out["phi_deg" if name == "phi" else name] = float(2.0 * norm.cdf(half / sd[i]) - 1.0)
     return out
 
 
@@ -402,8 +412,14 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
                                rebound_ratio=spec["rebound_ratio"], noise=quiet, seed=spec["seed"])
     samples, outlier = noisy_samples(truth, spec, np.random.default_rng([spec["seed"], 0x57E4]))
     t0 = time.perf_counter()
-    prior = None
-    if spec["prior"] != "estimator":
+    prior = None  # "estimator": the estimator's own default
+    if spec["prior"] == "generic":
+        prior = tm.SoilPrior.generic("sand")
+    elif spec["prior"] in ("auto", "mix"):
+        from terramech.priors import auto_prior
+
+        prior = auto_prior(samples, wheel, mix=spec["prior"] == "mix")[0]
+    elif spec["prior"] != "estimator":
         from terramech.priors import class_prior
 
         prior = class_prior(spec["prior"], float(wheel.width_m))

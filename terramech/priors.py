@@ -1,12 +1,19 @@
 """Class priors on the soil parameters: sand, loam, clay, lunar / Mars simulant and a broad default.
 
-Each class prior is a Gaussian in the estimator's coordinates (:data:`terramech.estimate.PARAMETER_NAMES`:
-ln k_eq at the probe width, n, c in Pa, phi in rad, ln K, c1, c2 and, where the estimator has it,
-the slip-sinkage n1), read from ``configs/priors/<class>.yaml``. The files give the members (the
-library sets the class is built from), the sources, and the rule that turned the members into a
-centre and a spread: per parameter the middle of the members' range, with a 1-sigma of half the
-range over 1.9 (every member within 1.9 sigma) and never below a floor taken from a published
-uncertainty study (soils.md: phi 3 deg, c 0.4 kPa, n 0.14, c1 and c2 0.2).
+Each class prior is a Gaussian in the estimator's coordinates (:mod:`terramech.coordinates`:
+ln k_eq at the probe width, n, u = asinh(c / 200 Pa), phi in rad, ln K, c1, c2 and, where the
+estimator has it, the slip-sinkage n1), read from ``configs/priors/<class>.yaml``. The files give
+the members (the library sets the class is built from), the sources, and the rule that turned the
+members into a centre and a spread: per parameter the middle of the members' range, with a
+1-sigma of half the range over 1.9 (every member within 1.9 sigma) and never below a floor taken
+from a published uncertainty study (soils.md: phi 3 deg, n 0.14, c1 and c2 0.2; c 0.4 kPa at a
+sand's 0.8 kPa, 0.5 on u).
+
+Cohesion is given as ``c: {median, asinh_std}``: the Gaussian on u has its centre at
+asinh(median / c_ref) (the median of c, since the map is monotonic) and 1-sigma ``asinh_std`` on u
+(a factor e^asinh_std on c well above c_ref, an absolute c_ref asinh_std near c = 0). The
+frictional classes (sand, simulant) and the default take c = 0 into their range: a cohesionless
+sand is their limit, and the probe cannot tell c below a few hundred Pa from 0.
 
 Width. One wheel identifies k_eq = kc / b + kphi at its own width b (Bekker 1969; Wong 2008,
 eq. 2.32), which moves with b as far as kc / b matters. The prior's ln k_eq centre is therefore a
@@ -21,7 +28,9 @@ broad default, which covers it.
 
 :func:`select_prior` runs the window estimator under each candidate class prior and keeps the one
 with the highest evidence p(y | class) (the Laplace approximation the estimator reports as
-``SoilEstimate.log_evidence``).
+``SoilEstimate.log_evidence``); :func:`mixed_prior` mixes the class priors by that evidence instead
+(moment-matched to one Gaussian), :func:`auto_prior` does either on a log's first
+:data:`AUTO_PRIOR_SAMPLES` samples (``wheelsink estimate --prior auto`` / ``mix``, mix the default).
 
 References
 ----------
@@ -29,6 +38,8 @@ Bekker, M. G. (1969), Introduction to Terrain-Vehicle Systems, University of Mic
 Wong, J. Y. (2008), Theory of Ground Vehicles, 4th ed., Wiley, Table 2.3.
 MacKay, D. J. C. (2003), Information Theory, Inference, and Learning Algorithms, CUP, ch. 28
 (evidence, Laplace's method, Occam factor).
+Bishop, C. M. (2006), Pattern Recognition and Machine Learning, Springer, sec. 10.7 (moment
+matching of a Gaussian to a distribution).
 """
 from __future__ import annotations
 
@@ -38,22 +49,27 @@ from pathlib import Path
 
 import numpy as np
 
+from .coordinates import c_to_coordinate
 from .equations import pressure_modulus, sinkage_exponent
 from .errors import SoilConfigError, TerramechError
 from .library import UNIT_FACTORS, list_soils, read_yaml_mapping, soil_config_dir
 from .params import Soil, Wheel
 
-__all__ = ["PRIOR_CLASSES", "prior_config_dir", "class_prior", "class_coordinates", "class_members", "soil_class",
-           "soil_coordinates", "select_prior", "PriorScore"]
+__all__ = ["PRIOR_CLASSES", "AUTO_PRIOR_SAMPLES", "prior_config_dir", "class_prior", "class_coordinates",
+           "class_members", "soil_class", "soil_coordinates", "select_prior", "auto_prior", "mixed_prior",
+           "PriorScore"]
 
 #: Class names, the broad default last.
 PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")
+#: Samples :func:`auto_prior` compares the class priors on: the start of a log, its first soil
+#: (a log that crosses a soil change is split by the chain's detector; the start is one soil).
+AUTO_PRIOR_SAMPLES = 300
 #: Class of a soil not listed as a member: its library ``category`` (snow -> the broad default).
 _CATEGORY_CLASS = {"sand": "sand", "loam": "loam", "clay": "clay", "snow": "default"}
 #: Words of a soil's name or description that mark lunar / Mars regolith or a simulant of it.
 _SIMULANT_WORDS = ("simulant", "lunar", "mars", "regolith")
 
-_PARAMETER_KEYS = {"k_eq": ("kc", "kphi", "ln_std"), "K": ("mean", "ln_std")}
+_PARAMETER_KEYS = {"k_eq": ("kc", "kphi", "ln_std"), "K": ("mean", "ln_std"), "c": ("median", "asinh_std")}
 _FILE_KEYS = {"description", "citation", "derivation", "members", "units", "k_eq", "n", "c", "phi", "K", "c1",
               "c2", "n1"}
 _UNIT_KEYS = ("kc", "kphi", "c", "phi", "K")
@@ -104,14 +120,12 @@ def _table(name: str) -> dict:
         expected = _PARAMETER_KEYS.get(key, ("mean", "std"))
         if not isinstance(block, dict) or set(block) != set(expected):
             _fail(path, key, f"expected a mapping with exactly {', '.join(expected)}, got {block!r}")
-        entries[key] = {k: _positive(path, f"{key}.{k}", block[k], zero_ok=k in ("mean", "kc"))
+        entries[key] = {k: _positive(path, f"{key}.{k}", block[k], zero_ok=k in ("mean", "kc", "median"))
                         for k in expected}
     entries["k_eq"]["kc"] *= factor["kc"]
     entries["k_eq"]["kphi"] *= factor["kphi"]
-    for key in ("c", "K"):
-        for k in entries[key]:
-            if k != "ln_std":
-                entries[key][k] *= factor[key]
+    entries["c"]["median"] *= factor["c"]
+    entries["K"]["mean"] *= factor["K"]
     entries["K"]["mean"] = _positive(path, "K.mean", entries["K"]["mean"])
     entries["phi"] = {k: math.radians(v * factor["phi"]) for k, v in entries["phi"].items()}
     return {"path": path, "members": tuple(members) if members != "all" else "all", "citation": data["citation"],
@@ -128,13 +142,14 @@ def class_coordinates(name: str, width_m: float) -> tuple[dict, dict]:
     """Centre and 1-sigma of class ``name`` at wheel width ``width_m`` (m), per parameter name.
 
     Every parameter of the table, n1 included whether or not the estimator has it; estimation
-    coordinates (ln k_eq, n, c Pa, phi rad, ln K, c1, c2, n1).
+    coordinates (ln k_eq, n, asinh(c / c_ref), phi rad, ln K, c1, c2, n1).
     """
     width_m = _check_width(width_m)
     e = _table(name)["entries"]
-    mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"])}
-    std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"]}
-    for key in ("n", "c", "phi", "c1", "c2", "n1"):
+    mean = {"k_eq": math.log(e["k_eq"]["kc"] / width_m + e["k_eq"]["kphi"]), "K": math.log(e["K"]["mean"]),
+            "c": float(c_to_coordinate(e["c"]["median"]))}
+    std = {"k_eq": e["k_eq"]["ln_std"], "K": e["K"]["ln_std"], "c": e["c"]["asinh_std"]}
+    for key in ("n", "phi", "c1", "c2", "n1"):
         mean[key], std[key] = e[key]["mean"], e[key]["std"]
     return mean, std
 
@@ -216,14 +231,15 @@ def soil_coordinates(soil: Soil, width_m: float) -> dict[str, float]:
     """A scalar soil's parameters in estimation coordinates, by parameter name.
 
     ``k_eq`` is ln(k_eq) with k_eq = kc / b + kphi (Reece: its Bekker equivalent) at ``width_m``
-    and the slip-free exponent; ``n`` is n0, ``phi`` in rad, ``K`` is ln K; ``n1`` the
-    slip-sinkage coefficient.
+    and the slip-free exponent; ``n`` is n0, ``c`` is asinh(c / c_ref) (:mod:`terramech.coordinates`),
+    ``phi`` in rad, ``K`` is ln K; ``n1`` the slip-sinkage coefficient.
     """
     if not isinstance(soil, Soil) or soil.shape != ():
         raise TypeError("soil must be a scalar terramech.Soil")
     width = _check_width(width_m)
     k_eq = float(pressure_modulus(soil, width, sinkage_exponent(soil, 0.0)))
-    return {"k_eq": math.log(k_eq), "n": float(soil.n0), "c": float(soil.c), "phi": float(soil.phi_rad),
+    return {"k_eq": math.log(k_eq), "n": float(soil.n0), "c": float(c_to_coordinate(float(soil.c))),
+            "phi": float(soil.phi_rad),
             "K": math.log(float(soil.K)), "c1": float(soil.c1), "c2": float(soil.c2), "n1": float(soil.n1)}
 
 
@@ -314,3 +330,60 @@ def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: 
         return class_prior("default", float(wheel.width_m)), table
     best = int(np.nanargmax(scores))
     return runs[best][1], table
+
+
+def mixed_prior(table, width_m: float):
+    """The class priors mixed by their evidence, moment-matched to one Gaussian.
+
+    With equal prior odds on the classes, class k's posterior probability is
+    w_k = exp(L_k) / sum_j exp(L_j) from the log evidences L_k of :func:`select_prior`'s table
+    (MacKay 2003, sec. 28.1: Bayesian model comparison). The mixture sum_k w_k N(m_k, S_k) of the
+    (diagonal) class priors is replaced by the Gaussian with its mean and variance per coordinate,
+    m = sum_k w_k m_k, s^2 = sum_k w_k (s_k^2 + (m_k - m)^2) (moment matching, Bishop 2006,
+    sec. 10.7), so one estimator runs under it. When the evidence is decisive this is the winning
+    class; when two classes fit about equally (a sand and a simulant, a loam and a clay, which
+    the start of a log often cannot tell apart) it spans both, where choosing one would leave a
+    truth of the other outside its prior.
+
+    Parameters
+    ----------
+    table : list of PriorScore
+        :func:`select_prior`'s second return (NaN scores carry no weight).
+    width_m : float
+        Probe width, m (the k_eq centres).
+
+    Returns
+    -------
+    SoilPrior
+        Named with the weights; the broad default when no score is finite.
+    """
+    from .estimate import SoilPrior
+
+    width = _check_width(width_m)
+    scores = np.array([row.log_evidence for row in table], dtype=float)
+    if not np.isfinite(scores).any():
+        return class_prior("default", width)
+    w = np.where(np.isfinite(scores), np.exp(scores - np.nanmax(scores)), 0.0)
+    w /= w.sum()
+    priors = [class_prior(row.prior_class, width) for row in table]
+    means = np.array([p.mean for p in priors])
+    var = np.array([p.std**2 for p in priors])
+    mean = w @ means
+    std = np.sqrt(w @ (var + (means - mean) ** 2))
+    shares = ", ".join(f"{row.prior_class} {wk:.2f}" for row, wk in zip(table, w) if wk >= 0.005)
+    return SoilPrior(mean=mean, std=std, name=f"evidence mixture of class priors ({shares}; b = {width:g} m)")
+
+
+def auto_prior(samples, wheel: Wheel, *, noise=None, mix: bool = False):
+    """``--prior auto`` (``mix=False``: the class with the highest evidence) or ``--prior mix``
+    (:func:`mixed_prior`), from :func:`select_prior` on the first :data:`AUTO_PRIOR_SAMPLES` samples.
+
+    Returns
+    -------
+    prior, table
+        The prior and :func:`select_prior`'s table.
+    """
+    prior, table = select_prior(list(samples)[:AUTO_PRIOR_SAMPLES], wheel, noise=noise)
+    if mix:
+        prior = mixed_prior(table, float(wheel.width_m))
+    return prior, table
