@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 from scipy.special import ndtr, ndtri
+from terramech.coordinates import COORDINATE_NAMES, convert_legacy_c
 
 from .errors import PlannerError
 from .passability import (
@@ -72,14 +73,14 @@ class FusionConfig:
     """How a probe estimate spreads to the cells around it (see the module docstring).
 
     ``spatial_std``: 1-sigma of the soil's spatial variability in estimation coordinates (ln k_eq,
-    n, c Pa, phi rad, ln K, c1, c2, n1), an assumption: half the estimator's default prior spread
-    (terramech.estimate.DEFAULT_PRIOR_STD) at full decorrelation. Seven entries (a map saved
-    before n1 was estimated) get n1's 0.15 appended.
+    n, asinh(c / c_ref), phi rad, ln K, c1, c2, n1; :mod:`terramech.coordinates`), an assumption:
+    half the estimator's default prior spread (terramech.estimate.DEFAULT_PRIOR_STD) at full
+    decorrelation. Seven entries (a map saved before n1 was estimated) get n1's 0.15 appended.
     """
 
     influence_radius_m: float = 1.0
     correlation_length_m: float = 5.0
-    spatial_std: tuple = (0.6, 0.07, 200.0, math.radians(1.5), 0.25, 0.1, 0.1, 0.15)
+    spatial_std: tuple = (0.6, 0.07, 0.25, math.radians(1.5), 0.25, 0.1, 0.1, 0.15)
 
     def __post_init__(self) -> None:
         for key in ("influence_radius_m", "correlation_length_m"):
@@ -444,6 +445,7 @@ class PassabilityMap:
             "thresholds": asdict(m.thresholds),
             "width_transfer": asdict(m.width_transfer),
             "fusion": {**asdict(self.fusion), "spatial_std": list(self.fusion.spatial_std)},
+            "coordinates": list(COORDINATE_NAMES),
             "model": {"method": m.method, "n_samples": m.n_samples, "seed": m.seed, "kappa": m.kappa,
                       "nodes": m.nodes},
             "rover": m.rover.as_dict(),
@@ -476,7 +478,15 @@ class PassabilityMap:
             rover = RoverConfig(**meta["rover"])
             model = PassabilityModel(rover, thresholds=Thresholds(**meta["thresholds"]),
                                      width_transfer=WidthTransfer(**meta["width_transfer"]), **meta["model"])
-            fusion = FusionConfig(**meta["fusion"])
+            fusion_meta = dict(meta["fusion"])
+            legacy_c = meta.get("coordinates") is None  # saved before c moved to asinh(c / c_ref)
+            if legacy_c and "spatial_std" in fusion_meta:
+                fusion_meta["spatial_std"] = convert_legacy_c(np.zeros(len(fusion_meta["spatial_std"])),
+                                                              std=fusion_meta["spatial_std"])[2].tolist()
+            elif not legacy_c and list(meta["coordinates"]) != list(COORDINATE_NAMES):
+                raise PlannerError(f"{path}: coordinates {meta['coordinates']} are not this version's "
+                                   f"{list(COORDINATE_NAMES)}; rebuild the map")
+            fusion = FusionConfig(**fusion_meta)
             out = cls(model, meta["shape"], meta["resolution"], meta["origin"][:2], frame_id=meta["frame_id"],
                       fusion=fusion, slope_bins_rad=np.radians(meta["slope_bins_deg"]))
             data_file = path.parent / meta["data"]
@@ -498,6 +508,12 @@ class PassabilityMap:
                     pads = [_pad_n1(m, c, float(v)) for m, c, v in zip(out._mean, out._cov, data["n1"])]
                     out._mean = np.array([p[0] for p in pads]).reshape(-1, _DIM)
                     out._cov = np.array([p[1] for p in pads]).reshape(-1, _DIM, _DIM)
+                if legacy_c and out._mean.size:
+                    # cell beliefs with c in Pa, carried to first order (terramech.coordinates)
+                    conv = [convert_legacy_c(m, c) for m, c in zip(out._mean.reshape(-1, _DIM),
+                                                                   out._cov.reshape(-1, _DIM, _DIM))]
+                    out._mean = np.array([v[0] for v in conv]).reshape(out._mean.shape)
+                    out._cov = np.array([v[1] for v in conv]).reshape(out._cov.shape)
         except OSError as exc:
             raise PlannerError(f"{path}: cannot read the data file {data_file} ({exc})") from exc
         out.probe_width_m = meta.get("probe_width_m")

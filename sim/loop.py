@@ -91,6 +91,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     from planner import ForceSetpoint, PassabilityModel, SetpointConfig, load_rover
     from planner.onboard import LimbSample, OnboardChain
     from terramech import SoilPrior
+    from terramech.priors import class_prior
     from terramech.estimate import MeasurementNoise
     from wheelsink import Detector
     from wheelsink.overlay import draw_overlay
@@ -112,7 +113,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                                                       excitation=sc.excitation, step_fraction=sc.load_step_fraction),
                                        initial_force_n=sc.normal_load_n)  # the scene starts settled under it
     # the scene owns the world (physics, render, truth, sensor noise); the chain is the rover's
-    chain = OnboardChain(wheel, prior=SoilPrior.generic("sand"), noise=noise, window=window, solve_every=solve_every,
+    prior = (SoilPrior.generic("sand") if sc.prior == "generic"
+             else class_prior(sc.prior, float(wheel.width_m)))
+    chain = OnboardChain(wheel, prior=prior, noise=noise, window=window, solve_every=solve_every,
                          model=model, setpoint=setpoint, detector=det, assess_every=assess_every)
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}

@@ -50,6 +50,7 @@ class Scenario:
     normal_load_n: float
     excitation: str  # planner.SetpointConfig.excitation
     load_step_fraction: float  # planner.SetpointConfig.step_fraction
+    prior: str  # the onboard estimator's prior: generic (the sand prior) or a class of terramech.priors
     slip_schedule: tuple[tuple[float, float], ...]
     rate_hz: int
     rebound_ratio: float
@@ -231,6 +232,11 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     if excitation not in EXCITATION_MODES:
         d.fail("excitation", f"expected one of {', '.join(EXCITATION_MODES)}, got {excitation!r}")
     step = d.number("load_step_fraction", 0.5, positive=True, high=0.9)
+    from terramech.priors import PRIOR_CLASSES
+
+    prior = d.raw("prior", "generic")
+    if prior != "generic" and prior not in PRIOR_CLASSES:
+        d.fail("prior", f"expected generic or one of {', '.join(PRIOR_CLASSES)}, got {prior!r}")
     sched = d.raw("slip_schedule", [[0.0, 0.2]])
     try:
         arr = np.asarray(sched, dtype=float)
@@ -305,6 +311,7 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     return Scenario(
         source=source, seed=seed, wheel=wheel, bin_start_x_m=start, bin_width_m=width, grid_m=grid,
         lateral_grid_m=lat, tile_length_m=tile, patches=tuple(patches), duration_s=duration,
-        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step, slip_schedule=tuple(map(tuple, arr.tolist())),
+        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step, prior=prior,
+        slip_schedule=tuple(map(tuple, arr.tolist())),
         rate_hz=rate, rebound_ratio=rebound, moving_mass_kg=mass, damping_ratio=zeta, camera_rate_hz=cam_rate,
         camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win)

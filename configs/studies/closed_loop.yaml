@@ -37,6 +37,7 @@ scenario: ../scenarios/default.yaml
 rover: probe_rover
 overrides:
   drive.duration_s: 50.0      # with the speeds below the probe ends 0.25-0.65 m into the third patch
+  drive.prior: default        # the soils span sand to clayey soil (phi 13-38 deg, c 0-6 kPa): the broad class prior
 image:
   noise_std_dn: 0.0
   gain: 1.0

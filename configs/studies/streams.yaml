@@ -26,8 +26,11 @@
 #     vision_std      reported (the samples carry their true geometry 1-sigma) or absent (NaN)
 #     rebound_ratio   rear contact height over sinkage
 #     bound           compute each stream's information bound (about 1 s a run)
-#     prior           the estimator's prior: estimator (its own default, the generic sand prior)
-#                     or a class prior of terramech.priors (sand, loam, clay, simulant, default)
+#     prior           the estimator's prior, as wheelsink estimate --prior: mix (the default: the
+#                     class priors weighted by their evidence on the first 300 samples, about 25 s
+#                     more a run), auto (the best class), generic (the sand prior), estimator (its
+#                     own default, the generic sand prior) or a class of terramech.priors (sand,
+#                     loam, clay, simulant, default)
 #   Every generated stream is checked before any run: the soil must carry its loads at its slips
 #   and the wheel sink 3-60 % of R.
 #
