@@ -181,11 +181,11 @@ def test_belief_at_width_bad_input():
         belief_at_width(a, object(), 0.16)
 
 
-@pytest.mark.xfail(strict=True, reason="with c on u = asinh(c / 200 Pa) the unscented P(go) is over-confident in the "
-                   "0.7 bin (predicted 0.709, observed 0.535: error 0.17) on this set of exact Gaussian beliefs; the "
-                   "same test with c_ref = 1e7 Pa (c linear) passes (largest error 0.07): the margins' Gaussian "
-                   "approximation does not hold through the skewed c of the asinh coordinate (the P(go) "
-                   "propagation's to fix, not the coordinate's)")
+@pytest.mark.xfail(strict=True, reason="with c on u = asinh(c / 200 Pa) the 0.6-0.8 bin is off by 0.125 (pure "
+                   "unscented: 0.17; c linear, c_ref = 1e7 Pa: 0.07) on this set of exact Gaussian beliefs, with "
+                   "undecided P(go) refined by 256 quasi-random draws; the 11 slopes of one trial share its truth, "
+                   "so a bin's observed share has a 1-sigma near 0.09 and the 0.1 target needs more trials "
+                   "than this test's 600 to tell a real miss from noise")
 def test_calibration_reliability(model, rover):
     """Reliability diagram on a seeded Monte Carlo set: |observed - predicted| <= 0.1 per populated bin."""
     rng = np.random.default_rng(7)
