@@ -184,7 +184,7 @@ def test_belief_at_width_bad_input():
 @pytest.mark.xfail(strict=True, reason="with c on u = asinh(c / 200 Pa) the 0.6-0.8 bin is off by 0.125 (pure "
                    "unscented: 0.17; c linear, c_ref = 1e7 Pa: 0.07) on this set of exact Gaussian beliefs, with "
                    "undecided P(go) refined by 256 quasi-random draws; the 11 slopes of one trial share its truth, "
-                   "so a bin's observed share has a 1-sigma near 0.09 and the 0.1 target needs more trials "
+                   "so a bin's observed share (about 100 cases from some 40 truths) has a 1-sigma of order 0.07 and the 0.1 target needs more trials "
                    "than this test's 600 to tell a real miss from noise")
 def test_calibration_reliability(model, rover):
     """Reliability diagram on a seeded Monte Carlo set: |observed - predicted| <= 0.1 per populated bin."""
