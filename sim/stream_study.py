@@ -68,6 +68,8 @@ STREAM_DEFAULTS = {
     "theta2": True,             # departure angle measured (False: NaN)
     "vision_std": "reported",   # reported: the samples carry the true geometry 1-sigma; absent: NaN
     "rebound_ratio": 0.2,
+    "geometry_bias_share": 0.0,  # run-constant share of the vision errors' mean square (0: iid)
+    "geometry_corr_frames": 0.0,  # AR(1) correlation time of the vision errors, frames (0: white)
     "bound": True,              # compute this stream's information bound (about 1 s more per run)
     "prior": "estimator",       # the estimator's own default, or a class prior (terramech.priors)
 }
@@ -145,6 +147,8 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
     number("slip_high", 0.0, 0.9)
     number("slip_period", 2, None, integer=True)
     number("rebound_ratio", 0.0, 1.0)
+    number("geometry_bias_share", 0.0, 0.99)
+    number("geometry_corr_frames", 0.0, 1000.0)
     if spec["slip_high"] < spec["slip_low"]:
         _fail(source, "slip_high", f"expected >= slip_low = {spec['slip_low']!r}, got {spec['slip_high']!r}")
     for key in ("forces", "theta2", "bound"):
@@ -208,6 +212,11 @@ def stream_schedules(spec: dict, soil, wheel) -> tuple[np.ndarray, np.ndarray]:
 def noisy_samples(truth, spec: dict, rng: np.random.Generator) -> tuple[list, np.ndarray]:
     """Probe samples from a stream's noise-free truth, with the spec's noise model and outliers.
 
+    Geometry errors are independent per frame and channel unless the spec sets
+    ``geometry_bias_share`` or ``geometry_corr_frames``: then one line error
+    (:func:`terramech.stream.line_error`, a run-constant bias plus an AR(1)) moves the sinkage and
+    both angles together, each times its 1-sigma, as the closed loop's camera does.
+
     Parameters
     ----------
     truth : terramech.stream.StreamTruth
@@ -229,9 +238,16 @@ def noisy_samples(truth, spec: dict, rng: np.random.Generator) -> tuple[list, np
     s_z, s_a = NOMINAL_NOISE["sinkage_m"] * s, NOMINAL_NOISE["angle_rad"] * s
     n = truth.load_n.size
     radius = float(truth.wheel.radius_m)
-    z = truth.sinkage_m + rng.normal(0.0, s_z, n)
-    th1 = truth.theta1_rad + rng.normal(0.0, s_a, n)
-    th2 = truth.theta2_rad + rng.normal(0.0, s_a, n)
+    if spec["geometry_bias_share"] > 0.0 or spec["geometry_corr_frames"] > 0.0:
+        # one serially correlated line error on z and both angles (terramech.stream.line_error)
+        from terramech.stream import line_error
+
+        u = line_error(n, spec["geometry_bias_share"], spec["geometry_corr_frames"], rng)
+        z, th1, th2 = truth.sinkage_m + s_z * u, truth.theta1_rad + s_a * u, truth.theta2_rad + s_a * u
+    else:
+        z = truth.sinkage_m + rng.normal(0.0, s_z, n)
+        th1 = truth.theta1_rad + rng.normal(0.0, s_a, n)
+        th2 = truth.theta2_rad + rng.normal(0.0, s_a, n)
     outlier = rng.random(n) < spec["outlier_frac"]
     if outlier.any():
         # a wrong boundary moves z and both angles together (as terramech.simulate_stream)

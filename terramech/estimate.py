@@ -320,6 +320,29 @@ class MeasurementNoise:
     height rebound of 0.2 (angle ratio 0.45), and Wong (2008, sec. 4.2: rebound of sands and
     loams, a few to about 30 % of the sinkage) spans height ratios 0.05-0.35, angle ratios
     0.2-0.6: 0.45 +- 0.2.
+
+    Serially correlated errors (``serial_correlation``): a camera's frame errors are correlated
+    from frame to frame (the closed loops: lag-1 autocorrelation 0.4-0.9 of e/sigma), so a
+    window of n frames carries less than n frames' information. Per channel group (geometry
+    rows; force rows) the estimator reads the lag-1 autocorrelation r of the window's whitened
+    residuals in time order and divides that group's information by the AR(1) variance factor
+    (1 + r) / (1 - r) of a mean of n correlated readings (Bayley & Hammersley 1946, eq. 7; Box &
+    Jenkins 1976, sec. 2.1.5), in the weights, the gate and the posterior alike. r is shrunk
+    towards 0 by one standard error of its iid null distribution, 1 / sqrt(m) for m pairs
+    (Bartlett 1946), and floored at 0: an iid window stays at factor 1 in all but a few per cent
+    of windows (and then near it), a short one always does. See :data:`SERIAL_RHO_MAX`.
+
+    A run-constant geometry bias (``geometry_bias_share``): the part of the camera's error that
+    does not change over a run (a misplaced soil line, a pose error) is no noise a window can
+    average away, and its residuals do not show it (the latent angles and the soil parameters
+    absorb it). It enters as a consider parameter (Schmidt 1966; Tapley, Schutz & Born 2004,
+    "Statistical orbit determination", sec. 6.3): one bias beta ~ N(0, 1) moves every sample's
+    camera theta1, sinkage and theta2 by sqrt(share) times the window's RMS 1-sigma of each (they
+    come from one fitted line, so one bias shifts all three the same way), and the posterior
+    covariance gains S S', S = d x_hat / d beta = -H^-1 sum_i w_i Jx_i' (I - P_i) d_i over the
+    window and the arrival cost's samples (d_i the whitened shift of sample i's residual, P_i
+    its latent hat matrix). The default 0 suits iid generated streams; behind the project's own
+    camera use the measured wheelsink.uncertainty.BIAS_SHARE (0.3).
     """
 
     force_frac: float = 0.02
@@ -333,8 +356,13 @@ class MeasurementNoise:
     scale_prior_dof: float = 3.0
     theta2_ratio_mean: float = 0.45
     theta2_ratio_std: float = 0.2
+    serial_correlation: bool = True
+    geometry_bias_share: float = 0.0
 
     def __post_init__(self) -> None:
+        share = self.geometry_bias_share
+        if not (isinstance(share, (int, float)) and math.isfinite(share) and 0.0 <= share < 1.0):
+            raise TerramechError(f"MeasurementNoise.geometry_bias_share = {share!r} must be in [0, 1)")
         for key in ("force_frac", "force_floor_n", "torque_floor_nm", "slip_std", "sinkage_std_m", "angle_std_rad",
                     "scale_prior_dof", "theta2_ratio_mean", "theta2_ratio_std"):
             value = getattr(self, key)
@@ -667,6 +695,15 @@ SCALE_TOL = 0.05
 #: re-solve on 40 % of the pushes cost 40 % more time per push on average).
 SCALE_TOL_WARM = 0.15
 _SCALE_MIN = 0.05  # smallest learned noise scale against the nominal (keeps the weights finite)
+
+#: Largest lag-1 autocorrelation of the residuals taken (MeasurementNoise.serial_correlation):
+#: variance factor (1 + r) / (1 - r) at most 39, an effective sample size of 100 frames at least
+#: 2.6 (the closed loops' longest correlation time, 21 frames, is r = 0.91).
+SERIAL_RHO_MAX = 0.95
+#: Fewest consecutive used sample pairs for a serial-correlation reading (else factor 1).
+SERIAL_MIN_PAIRS = 10
+#: Relative change of a group's serial factor that counts as unsettled (another pass).
+SERIAL_TOL = 0.1
 
 #: Share of the window above which the first gating pass of a solve is taken as a sign of a wrong
 #: estimate rather than of outliers (see :meth:`WindowEstimator.estimate`).
@@ -1085,6 +1122,8 @@ class WindowEstimator:
         self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
+        self._serial = np.ones(2)  # serial-correlation variance factors (geometry, forces)
+        self._bias_G = np.zeros((_DIM, 3))  # arrival cost's d g / d (unit camera bias) at _x_lin
         self._solved_once = False
         self._pending = 0
         self._last: SoilEstimate | None = None
@@ -1177,6 +1216,7 @@ class WindowEstimator:
         """
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
         self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
+        self._gn_bias = np.zeros((_DIM, 3))  # d g / d (unit camera bias on theta1, z, theta2)
         N = weight.size
         lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
         size = self.window
@@ -1198,7 +1238,23 @@ class WindowEstimator:
             H += np.einsum("n,nri,nrj->ij", w, Jx, Jx) - np.einsum("n,nki,nkj->ij", w, JlJx, lat_x[a:b])
             g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
             self._gn_cost += 0.5 * float(np.einsum("n,nr,nr->", w, e, e))
+            self._gn_bias += self._bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
         return H, g, lat_e, lat_x
+
+    @staticmethod
+    def _bias_gradient(data, Jx, Jl, w):
+        """sum_i w_i Jx_i' (I - P_i) D_i (8, 3): the change of the Gauss-Newton gradient per unit
+        (1 rad, 1 m, 1 rad) bias of the camera theta1, sinkage and theta2 readings, D_i the
+        whitened residual's derivative (rows 3-5: -w_theta1, -w_z, -1 / sigma_theta2; the
+        reference theta1 moves with the readings, but that direction is the latent's and
+        projected out)."""
+        D = -np.stack([data[6], data[8], 1.0 / data[4]], axis=1)  # (n, 3)
+        JxD = Jx[:, 3:6, :] * D[:, :, None]  # (n, 3 rows = bias k, 8)
+        JlD = Jl[:, 3:6, :] * D[:, :, None]  # (n, 3, 2)
+        LtL = np.einsum("nri,nrj->nij", Jl, Jl)
+        lat_d = np.linalg.solve(LtL, np.transpose(JlD, (0, 2, 1)))  # (n, 2, 3)
+        JlJx = np.einsum("nri,nrj->nij", Jl, Jx)  # (n, 2, 8)
+        return np.einsum("n,nki->ik", w, JxD) - np.einsum("n,nji,njk->ik", w, JlJx, lat_d)
 
     @staticmethod
     def _step_latents(data, lat, lat_e, lat_x, dx) -> None:
@@ -1241,8 +1297,10 @@ class WindowEstimator:
         H, g = self._linearise_retired(self._x_lin, start)
         self._retired.folded = len(self._retired)
         if start == 0:
+            self._bias_G = self._gn_bias.copy()
             self._set_arrival_cost(H, g)
         else:
+            self._bias_G = self._bias_G + self._gn_bias
             self._set_arrival_cost(self._H + H, self._g + g)
 
     def _arrival_stale(self, x, lat, data, weight, info, at_x, at_a) -> bool:
@@ -1273,10 +1331,10 @@ class WindowEstimator:
     def _arrival_state(self) -> tuple:
         """A copy of the arrival cost (point, quadratic, retired latents) for :meth:`_set_arrival_state`."""
         return (self._x_lin.copy(), self._H.copy(), self._g.copy(), self._m.copy(), self._U.copy(),
-                self._retired.view()[1].copy(), self._retired.folded)
+                self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy())
 
     def _set_arrival_state(self, state: tuple) -> None:
-        self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded = state
+        self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G = state
         self._retired.view()[1][:] = lat
 
     def _relinearise(self, x, window=None) -> np.ndarray:
@@ -1325,6 +1383,7 @@ class WindowEstimator:
             r_lat[:] = lat[:len(r_w)]
         self._x_lin = x
         H, g = self._linearise_retired(self._x_lin)
+        self._bias_G = self._gn_bias.copy()
         self._retired.folded = len(self._retired)
         self._set_arrival_cost(H, g)
         self.relinearisations += 1
@@ -1337,7 +1396,12 @@ class WindowEstimator:
         Each pass: whitening and gate at the current estimate and noise components, a solve, then
         (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
         Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`, warm
-        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves.
+        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves. With
+        ``noise.serial_correlation`` each pass also re-reads the residuals' serial-correlation
+        factors (:meth:`_serial_factors`), which scale the next pass's geometry variances and
+        force noise (weights and gate); a change beyond :data:`SERIAL_TOL` is another pass. With
+        ``noise.geometry_bias_share`` the posterior covariance gains the consider term of a
+        run-constant camera bias (:meth:`_consider_bias`).
         """
         t0 = time.perf_counter()
         self._pending = 0
@@ -1360,6 +1424,8 @@ class WindowEstimator:
         x = self._x.copy()
         lat = np.array(self._lat)
         vc = self._vc.copy()
+        serial = self._serial.copy() if self.noise.serial_correlation else np.ones(2)
+        serial_used = serial
         gate_prev = None
         settled = True
         status, success, iterations, solve_ms, passes = "not_solved", False, 0, 0.0, 0
@@ -1367,7 +1433,8 @@ class WindowEstimator:
         relinearised = 0  # passes added for a re-linearised arrival cost
         undo = None  # the state before the last re-linearisation, until a solve succeeds after it
         for it in range(self.max_passes + MAX_RELINEARISE_PASSES + 1):
-            A_it, L_it, d2, x_slip = self._weights(x, rows, present, basis, vc)
+            rows_it = self._serial_rows(rows, serial[0])
+            A_it, L_it, d2, x_slip = self._weights(x, rows_it, present, basis, vc * serial[1])
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
             if it == 0 and gate.mean() > MAX_GATED_SHARE:
                 # Outliers are a few per cent of a stream: a gate that rejects most of the window
@@ -1380,7 +1447,8 @@ class WindowEstimator:
             if it == self.max_passes + relinearised:
                 break
             A = A_it
-            data = self._data(rows, present, A, kh, ~gate)
+            serial_used = serial
+            data = self._data(rows_it, present, A, kh, ~gate)
             t_solve = time.perf_counter()
             sol = self._solve_nlp(x, lat, data, rows)
             solve_ms += (time.perf_counter() - t_solve) * 1e3
@@ -1412,13 +1480,17 @@ class WindowEstimator:
                     relinearised += 1
                     settled = False
             if self.noise.learn_scale:
-                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, dof)
+                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, dof, serial[1])
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
                 # settled when no sample's force 1-sigma moves by more than tol
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
                 settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
                 vc = new
+            if self.noise.serial_correlation:
+                new_serial = self._serial_factors(lin[1], ~gate)
+                settled = settled and bool(np.all(np.abs(new_serial / serial - 1.0) <= SERIAL_TOL))
+                serial = new_serial
         stats = {"solve_ms": solve_ms, "iterations": iterations, "passes": passes}
         if not success:
             self._last = self._failed_estimate(f"solver_failed: {status}")
@@ -1426,6 +1498,7 @@ class WindowEstimator:
             return self._last
         self._x = x
         self._vc = vc
+        self._serial = serial
         self._solved_once = True
         for i in range(n):
             self._lat[i] = lat[i]
@@ -1449,13 +1522,19 @@ class WindowEstimator:
                         - 0.5 * float(np.sum(np.linalg.slogdet(LtL)[1]))
                         + float(np.sum(np.log(np.abs(np.diag(self._U)))))
                         - float(np.sum(np.log(diag_L[present[used]]))))
-        mismatch = self._mismatch_tests(rows, present, e, resid, L_used, used, dof)
+        # the chi-square test reads each residual against its per-frame noise, not the
+        # serial-correlation-inflated one the weights used
+        e_frame = e * np.sqrt(np.repeat(serial_used[::-1], 3))[None, :]
+        mismatch = self._mismatch_tests(rows, present, e_frame, resid, L_used, used, dof)
         factor = mismatch["inflation"] if mismatch["flagged"] else 1.0
+        info = info / factor
+        if self.noise.geometry_bias_share > 0.0:
+            info = self._consider_bias(info, rows, data[:, :n], Jx, Jl, weight)
         noise_scale = {}
         if self.noise.learn_scale:
             noise_scale = {"W": math.sqrt(vc[0, 0]), "DP": math.sqrt(vc[1, 0]), "T": math.sqrt(vc[2, 0]),
                            "DP_load": math.sqrt(vc[1, 1]), "T_load": math.sqrt(vc[2, 1])}
-        self._last = self._make_estimate(x, info / factor, rms, int(used.sum()), rejected, status, True, iterations,
+        self._last = self._make_estimate(x, info, rms, int(used.sum()), rejected, status, True, iterations,
                                          model_mismatch=mismatch.pop("flagged"), mismatch=mismatch,
                                          noise_scale=noise_scale, log_evidence=log_evidence)
         self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
@@ -1576,7 +1655,7 @@ class WindowEstimator:
         out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
         return out
 
-    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof):
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0):
         """Variance components (a_c, b_c) per force channel from the residuals at a solution.
 
         Each sample's raw force residual r = y - h (unwhitened from the solve's residual) is set
@@ -1588,7 +1667,9 @@ class WindowEstimator:
         (var(r^2) = 2 (rho V)^2), with the prior as ``scale_prior_dof`` pseudo-readings at the
         nominal model (a = 1, b = 0). Squared residuals are winsorised at the Huber threshold,
         with the matching correction E[min(chi2_1, k^2)], so one gross reading does not inflate
-        the noise the gate then uses.
+        the noise the gate then uses. ``serial``: the force group's serial-correlation factor in
+        the whitening ``L`` (its variance = serial V_c + slip part); the redundancy shares are
+        read under that whitening, the components returned are the per-reading ones.
         """
         _, e, _, Jl = lin
         keep = ~gate
@@ -1600,7 +1681,8 @@ class WindowEstimator:
         cov_r = np.einsum("nij,njk,nlk->nil", L, R[:, :3, :3], L)  # Cov(r) = L (I - P)_ff L'
         var_now = np.einsum("nck,ck->nc", basis, vc) + x_slip
         with np.errstate(divide="ignore", invalid="ignore"):
-            rho = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2) / var_now, 0.0)
+            rho = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2)
+                           / (serial * (var_now - x_slip) + x_slip), 0.0)
         rho *= max(0.0, 1.0 - _DIM / max(float(dof[keep].sum()), _DIM + 1.0))  # parameters' share
         cap = self._winsor_k2
         out = vc.copy()
@@ -1629,6 +1711,65 @@ class WindowEstimator:
             out[c, 0] = max(out[c, 0], _SCALE_MIN**2)
         return out
 
+
+    @staticmethod
+    def _serial_rows(rows, factor):
+        """``rows`` with the geometry variances (reference and camera theta1, theta2, sinkage)
+        times the geometry group's serial-correlation ``factor`` (the reference theta1, their
+        inverse-variance mean, is unchanged)."""
+        if factor == 1.0:
+            return rows
+        out = rows.copy()
+        out[:, [3, 5, 13, 15]] *= factor
+        return out
+
+    @staticmethod
+    def _serial_factors(e, used):
+        """AR(1) variance factors (geometry, forces) of the window's whitened residuals ``e``
+        (n, 6) in time order (:class:`MeasurementNoise`, serial correlation).
+
+        Per group, r = sum_t <e_t, e_t+1> / sqrt(sum |e_t|^2 sum |e_t+1|^2) over the m
+        consecutive pairs of used samples (``used``), pooled over the group's rows (missing
+        rows are 0 and add nothing); r shrunk to max(0, r - 1 / sqrt(m)) (one standard error of
+        r for iid readings, Bartlett 1946), at most :data:`SERIAL_RHO_MAX`; the factor is
+        (1 + r) / (1 - r) (Bayley & Hammersley 1946), 1 with fewer than
+        :data:`SERIAL_MIN_PAIRS` pairs.
+        """
+        ok = used[:-1] & used[1:]
+        m = int(ok.sum())
+        out = np.ones(2)
+        if m < SERIAL_MIN_PAIRS:
+            return out
+        for k, cols in enumerate((slice(3, 6), slice(0, 3))):
+            a, b = e[:-1, cols][ok], e[1:, cols][ok]
+            den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
+            if den <= 0.0:
+                continue
+            r = float(np.sum(a * b)) / den
+            r = min(max(r - 1.0 / math.sqrt(m), 0.0), SERIAL_RHO_MAX)
+            out[k] = (1.0 + r) / (1.0 - r)
+        return out
+
+    def _consider_bias(self, info, rows, data, Jx, Jl, weight):
+        """Posterior information with a run-constant camera bias considered (Schmidt 1966;
+        Tapley, Schutz & Born 2004, sec. 6.3): (info^-1 + S S')^-1, S = -info^-1 G b.
+
+        G (8, 3) = d g / d (bias of theta1, z, theta2) over the window (:meth:`_bias_gradient`
+        at the solution, Huber weights ``weight``) and the arrival cost's samples (kept with
+        it); b = sqrt(geometry_bias_share) times the window's RMS per-frame 1-sigma of each
+        reading (one bias beta ~ N(0, 1) on all three: one fitted line).
+        """
+        share = self.noise.geometry_bias_share
+        with np.errstate(invalid="ignore"):
+            rms = [math.sqrt(float(np.mean(v[np.isfinite(v)]))) if np.isfinite(v).any() else 0.0
+                   for v in (rows[:, 13], rows[:, 15], rows[:, 5])]
+        b = math.sqrt(share) * np.array(rms)
+        G = self._bias_gradient(data, Jx, Jl, weight)
+        if len(self._retired):
+            G = G + self._bias_G
+        S = -np.linalg.solve(info, G @ b)
+        cov = np.linalg.inv(info) + np.outer(S, S)
+        return np.linalg.inv(0.5 * (cov + cov.T))
 
     def _weights(self, x, rows, present, basis, vc):
         """Whitening of the force residuals and the linearised distance of each sample.

@@ -24,7 +24,7 @@ from .params import Soil, Wheel
 from .solve import solve_load
 
 __all__ = ["ProbeSample", "LIMB_STD_FIELDS", "OwnRutGate", "StreamNoise", "StreamTruth", "simulate_stream", "slip_schedule",
-           "load_schedule", "FORCE_NOISE_MODELS"]
+           "load_schedule", "FORCE_NOISE_MODELS", "line_error"]
 
 NAN = float("nan")
 #: The limb 1-sigma fields of a :class:`ProbeSample` (and the probe log's columns of that name).
@@ -201,6 +201,12 @@ class StreamNoise:
     write_limb_std : bool
         Write the true per-sample limb 1-sigmas into ``load_std_n``, ``drawbar_pull_std_n``,
         ``torque_std_nm`` and ``slip_std`` (a log that carries them); otherwise they stay NaN.
+    geometry_bias_share, geometry_corr_frames : float
+        Serially correlated vision errors (:func:`line_error`): the run-constant share of the
+        geometry errors' mean square and the AR(1) integrated correlation time in frames, one common line
+        error on the sinkage and both angles. Both 0 (default): independent draws per frame and
+        channel, as before (same draws for a seed). The closed loop's camera measured 0.3 and
+        7 frames (wheelsink.uncertainty.BIAS_SHARE, CORRELATION_FRAMES).
     """
 
     sinkage_m: float = 0.3e-3
@@ -215,8 +221,15 @@ class StreamNoise:
     scale: float = 1.0
     force_outlier_frac: float = 0.0
     write_limb_std: bool = False
+    geometry_bias_share: float = 0.0
+    geometry_corr_frames: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.geometry_bias_share) and 0.0 <= self.geometry_bias_share < 1.0):
+            raise TerramechError(f"StreamNoise.geometry_bias_share = {self.geometry_bias_share!r} must be in [0, 1)")
+        if not (np.isfinite(self.geometry_corr_frames) and self.geometry_corr_frames >= 0.0):
+            raise TerramechError(f"StreamNoise.geometry_corr_frames = {self.geometry_corr_frames!r} "
+                                 "must be finite and >= 0")
         if self.force_model not in FORCE_NOISE_MODELS:
             raise TerramechError(f"StreamNoise.force_model = {self.force_model!r} is not one of "
                                  f"{list(FORCE_NOISE_MODELS)}")
@@ -303,6 +316,48 @@ def load_schedule(n_samples: int, base_n: float, *, step_frac: float = 0.3, peri
     return base_n * levels[(np.arange(n_samples) // period) % levels.size]
 
 
+def line_error(n: int, bias_share: float, corr_frames: float, rng: np.random.Generator) -> np.ndarray:
+    """Unit-variance, serially correlated error of the camera's fitted soil line (n frames).
+
+    u_t = sqrt(b) B + sqrt(1 - b) a_t: a run-constant bias B ~ N(0, 1) carrying the share b of
+    the mean square, and a stationary AR(1) a_t = rho a_(t-1) + sqrt(1 - rho^2) w_t, a_0 ~ N(0, 1)
+    (Box & Jenkins 1976, sec. 3.2.4), whose integrated autocorrelation time
+    tau = 1 + 2 sum_k rho^k = (1 + rho) / (1 - rho) is ``corr_frames``: rho = (tau - 1) / (tau + 1)
+    (tau <= 1: white). tau is the quantity the vision study measured (wheelsink.uncertainty:
+    median 7 frames, bias share median 0.3; the variance of an n-frame mean is
+    sigma^2 (b + (1 - b) tau / n)). One sequence moves the sinkage and both angles together, each times its own
+    1-sigma, since all three are read off one line.
+
+    Parameters
+    ----------
+    n : int
+        Frames.
+    bias_share : float
+        b in [0, 1).
+    corr_frames : float
+        tau >= 0, frames.
+    rng : numpy Generator
+        Draws B, then a_0, then the innovations.
+
+    Returns
+    -------
+    ndarray (n,)
+    """
+    if not (np.isfinite(bias_share) and 0.0 <= bias_share < 1.0):
+        raise TerramechError(f"geometry_bias_share = {bias_share!r} must be in [0, 1)")
+    if not (np.isfinite(corr_frames) and corr_frames >= 0.0):
+        raise TerramechError(f"geometry_corr_frames = {corr_frames!r} must be finite and >= 0")
+    bias = rng.standard_normal()
+    rho = (corr_frames - 1.0) / (corr_frames + 1.0) if corr_frames > 1.0 else 0.0
+    w = rng.standard_normal(n)
+    a = np.empty(n)
+    a[0] = w[0]
+    gain = np.sqrt(1.0 - rho * rho)
+    for t in range(1, n):
+        a[t] = rho * a[t - 1] + gain * w[t]
+    return np.sqrt(bias_share) * bias + np.sqrt(1.0 - bias_share) * a
+
+
 def simulate_stream(
     soil: Soil,
     wheel: Wheel,
@@ -377,9 +432,15 @@ def simulate_stream(
     time = np.arange(n) / rate
     radius = wheel.radius_m
 
-    z = solution.sinkage_m + rng.normal(0.0, noise.sinkage_m, n)
-    theta1 = solution.theta1_rad + rng.normal(0.0, noise.angle_rad, n)
-    theta2 = solution.theta2_rad + rng.normal(0.0, noise.angle_rad, n)
+    if noise.geometry_bias_share > 0.0 or noise.geometry_corr_frames > 0.0:
+        u = line_error(n, noise.geometry_bias_share, noise.geometry_corr_frames, rng)
+        z = solution.sinkage_m + noise.sinkage_m * u
+        theta1 = solution.theta1_rad + noise.angle_rad * u
+        theta2 = solution.theta2_rad + noise.angle_rad * u
+    else:
+        z = solution.sinkage_m + rng.normal(0.0, noise.sinkage_m, n)
+        theta1 = solution.theta1_rad + rng.normal(0.0, noise.angle_rad, n)
+        theta2 = solution.theta2_rad + rng.normal(0.0, noise.angle_rad, n)
     outlier = rng.random(n) < noise.outlier_frac
     if outlier.any():
         # A wrong boundary moves z and both angles together: the line shifts by dz.

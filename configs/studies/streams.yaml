@@ -25,6 +25,11 @@
 #     theta2          departure angle measured (false: NaN)
 #     vision_std      reported (the samples carry their true geometry 1-sigma) or absent (NaN)
 #     rebound_ratio   rear contact height over sinkage
+#     geometry_bias_share   run-constant share of the vision errors' mean square (0, default: iid
+#                     frames; the closed loop's camera measured 0.3, wheelsink.uncertainty.BIAS_SHARE)
+#     geometry_corr_frames  AR(1) correlation time of the vision errors in frames (0: white; the
+#                     camera measured 7, CORRELATION_FRAMES); both set one common line error on
+#                     the sinkage and both angles (terramech.stream.line_error)
 #     bound           compute each stream's information bound (about 1 s a run)
 #     prior           the estimator's prior: estimator (its own default, the generic sand prior)
 #                     or a class prior of terramech.priors (sand, loam, clay, simulant, default)
