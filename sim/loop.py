@@ -94,6 +94,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     from terramech.estimate import MeasurementNoise
     from wheelsink import Detector
     from wheelsink.overlay import draw_overlay
+    from wheelsink.uncertainty import BIAS_SHARE
 
     from .scene import ProbeScene
 
@@ -102,7 +103,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     rng = np.random.default_rng(sc.seed + 7919)
     wheel = sc.wheel
     det = Detector(scene.vision_config(parallel=False))
-    noise = MeasurementNoise(fuse_sinkage=False)  # z and theta1 of a frame share one boundary line
+    # z and theta1 of a frame share one boundary line; its run-constant error share is the one
+    # measured on these closed loops (wheelsink.uncertainty.BIAS_SHARE), considered in the posterior
+    noise = MeasurementNoise(fuse_sinkage=False, geometry_bias_share=BIAS_SHARE)
     rover_cfg = load_rover(rover)
     model = PassabilityModel(rover_cfg)
     # the probe's own sinkage limit: 55 % of its radius (theta1 about 63 deg), inside the

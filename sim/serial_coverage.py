@@ -26,7 +26,8 @@ SOILS = ("shibly2005_dry_sand", "hit_lss1_ding2015", "dlr_mars_simulant", "shibl
 
 
 def stream_scores(seed: int, soil: str, forces: bool, bias_share: float, corr_frames: float, noise) -> dict:
-    """Scores of one generated stream: ``{"k_eq", "n", "phi": covered (bool), "z": z of ln k_eq}``."""
+    """Scores of one generated stream: ``{"k_eq", "n", "phi": 2-sigma interval covers the truth
+    (bool), "z": z of ln k_eq, "sigma": its 1-sigma, "ln_k": ln k_hat}``."""
     import terramech as tm
     from terramech.offline import estimate_stream
     from terramech.stream import StreamNoise, simulate_stream
@@ -49,7 +50,9 @@ def stream_scores(seed: int, soil: str, forces: bool, bias_share: float, corr_fr
         lo, hi = est.interval(name)
         out[name] = bool(lo <= true[name] <= hi)
     i = est._index("k_eq")
-    out["z"] = float((est.est_values[i] - math.log(true["k_eq"])) / math.sqrt(est.est_covariance[i, i]))
+    out["sigma"] = math.sqrt(float(est.est_covariance[i, i]))
+    out["ln_k"] = float(est.est_values[i])
+    out["z"] = (out["ln_k"] - math.log(true["k_eq"])) / out["sigma"]
     return out
 
 

@@ -324,13 +324,14 @@ class MeasurementNoise:
     Serially correlated errors (``serial_correlation``): a camera's frame errors are correlated
     from frame to frame (the closed loops: lag-1 autocorrelation 0.4-0.9 of e/sigma), so a
     window of n frames carries less than n frames' information. Per channel group (geometry
-    rows; force rows) the estimator reads the lag-1 autocorrelation r of the window's whitened
+    rows; force rows) the estimator reads the lag-1 and lag-2 autocorrelations of the window's whitened
     residuals in time order and divides that group's information by the AR(1) variance factor
-    (1 + r) / (1 - r) of a mean of n correlated readings (Bayley & Hammersley 1946, eq. 7; Box &
-    Jenkins 1976, sec. 2.1.5), in the weights, the gate and the posterior alike. r is shrunk
-    towards 0 by one standard error of its iid null distribution, 1 / sqrt(m) for m pairs
-    (Bartlett 1946), and floored at 0: an iid window stays at factor 1 in all but a few per cent
-    of windows (and then near it), a short one always does. See :data:`SERIAL_RHO_MAX`.
+    of a mean of n correlated readings, 1 + 2 sum_k r_k (Bayley & Hammersley 1946, eq. 7), in
+    the weights, the gate and the posterior alike: (1 + r) / (1 - r) for an AR(1), and for the
+    residuals' white-plus-AR(1) mix read from the lag-1 and lag-2 autocorrelations
+    (:meth:`WindowEstimator._serial_factors`). Each r_k is shrunk towards 0 by one standard error
+    of its iid null distribution, 1 / sqrt(m) for m pairs (Bartlett 1946), and floored at 0: an
+    iid window stays at factor 1 in nearly all windows, a short one always does.
 
     A run-constant geometry bias (``geometry_bias_share``): the part of the camera's error that
     does not change over a run (a misplaced soil line, a pose error) is no noise a window can
@@ -1725,29 +1726,38 @@ class WindowEstimator:
 
     @staticmethod
     def _serial_factors(e, used):
-        """AR(1) variance factors (geometry, forces) of the window's whitened residuals ``e``
-        (n, 6) in time order (:class:`MeasurementNoise`, serial correlation).
+        """Variance factors (geometry, forces) of the window's whitened residuals ``e`` (n, 6)
+        for their serial correlation, in time order (:class:`MeasurementNoise`).
 
-        Per group, r = sum_t <e_t, e_t+1> / sqrt(sum |e_t|^2 sum |e_t+1|^2) over the m
-        consecutive pairs of used samples (``used``), pooled over the group's rows (missing
-        rows are 0 and add nothing); r shrunk to max(0, r - 1 / sqrt(m)) (one standard error of
-        r for iid readings, Bartlett 1946), at most :data:`SERIAL_RHO_MAX`; the factor is
-        (1 + r) / (1 - r) (Bayley & Hammersley 1946), 1 with fewer than
-        :data:`SERIAL_MIN_PAIRS` pairs.
+        Per group and lag k = 1, 2, r_k = sum_t <e_t, e_t+k> / sqrt(sum |e_t|^2 sum |e_t+k|^2)
+        over the m_k pairs of used samples (``used``) k apart, pooled over the group's rows
+        (missing rows are 0 and add nothing), each shrunk to max(0, r_k - 1 / sqrt(m_k)) (one
+        standard error of r_k for iid readings, Bartlett 1946). A residual is a white part (the
+        other channels' noise, through the latent angles) plus an AR(1) part, whose
+        autocorrelation is r_k = c rho^k (an ARMA(1, 1), Box & Jenkins 1976, sec. 3.4.3): rho =
+        r_2 / r_1, within [r_1, :data:`SERIAL_RHO_MAX`] (c <= 1), and the variance factor of a
+        mean of n readings, 1 + 2 sum_k r_k = 1 + 2 r_1 / (1 - rho) (Bayley & Hammersley 1946,
+        eq. 7), which is (1 + r_1) / (1 - r_1) for a pure AR(1). Fitting the AR(1) to r_1 alone
+        would take the diluted r_1 (0.4-0.6 on the study's correlated streams, rho 0.75) for
+        rho and give a factor 2-3 where the readings carry 5-7 times less information. 1 with
+        fewer than :data:`SERIAL_MIN_PAIRS` pairs.
         """
-        ok = used[:-1] & used[1:]
-        m = int(ok.sum())
         out = np.ones(2)
-        if m < SERIAL_MIN_PAIRS:
+        pairs = [used[:-k] & used[k:] for k in (1, 2)]
+        m = [int(ok.sum()) for ok in pairs]
+        if m[1] < SERIAL_MIN_PAIRS:
             return out
-        for k, cols in enumerate((slice(3, 6), slice(0, 3))):
-            a, b = e[:-1, cols][ok], e[1:, cols][ok]
-            den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
-            if den <= 0.0:
+        for g, cols in enumerate((slice(3, 6), slice(0, 3))):
+            r = []
+            for k, ok in zip((1, 2), pairs):
+                a, b = e[:-k, cols][ok], e[k:, cols][ok]
+                den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
+                r.append(max(float(np.sum(a * b)) / den - 1.0 / math.sqrt(m[k - 1]), 0.0) if den > 0.0 else 0.0)
+            r1 = min(r[0], SERIAL_RHO_MAX)
+            if r1 <= 0.0:
                 continue
-            r = float(np.sum(a * b)) / den
-            r = min(max(r - 1.0 / math.sqrt(m), 0.0), SERIAL_RHO_MAX)
-            out[k] = (1.0 + r) / (1.0 - r)
+            rho = min(max(r[1] / r1, r1), SERIAL_RHO_MAX)
+            out[g] = 1.0 + 2.0 * r1 / (1.0 - rho)
         return out
 
     def _consider_bias(self, info, rows, data, Jx, Jl, weight):
