@@ -329,7 +329,8 @@ class MeasurementNoise:
     of a mean of n correlated readings, 1 + 2 sum_k r_k (Bayley & Hammersley 1946, eq. 7), in
     the weights, the gate and the posterior alike: (1 + r) / (1 - r) for an AR(1), and for the
     residuals' white-plus-AR(1) mix read from the lag-1 and lag-2 autocorrelations
-    (:meth:`WindowEstimator._serial_factors`). Each r_k is shrunk towards 0 by one standard error
+    (:meth:`WindowEstimator._serial_factors`; both groups take the larger factor, as the latent
+    angles couple them). Each r_k is shrunk towards 0 by one standard error
     of its iid null distribution, 1 / sqrt(m) for m pairs (Bartlett 1946), and floored at 0: an
     iid window stays at factor 1 in nearly all windows, a short one always does.
 
@@ -1741,6 +1742,12 @@ class WindowEstimator:
         would take the diluted r_1 (0.4-0.6 on the study's correlated streams, rho 0.75) for
         rho and give a factor 2-3 where the readings carry 5-7 times less information. 1 with
         fewer than :data:`SERIAL_MIN_PAIRS` pairs.
+
+        Both groups get the larger of the two factors: they are coupled through the latent
+        angles, so a correlated camera error also drives the force residuals, where the forces'
+        own white noise dilutes it below the shrinkage (measured on 16 streams with AR(1)
+        camera errors, tau = 7 frames: both groups at 7, z of ln k_eq with std 0.92; the
+        geometry alone at 7, 1.38; independent weighting, 2.47).
         """
         out = np.ones(2)
         pairs = [used[:-k] & used[k:] for k in (1, 2)]
@@ -1758,7 +1765,7 @@ class WindowEstimator:
                 continue
             rho = min(max(r[1] / r1, r1), SERIAL_RHO_MAX)
             out[g] = 1.0 + 2.0 * r1 / (1.0 - rho)
-        return out
+        return np.full(2, out.max())
 
     def _consider_bias(self, info, rows, data, Jx, Jl, weight):
         """Posterior information with a run-constant camera bias considered (Schmidt 1966;
