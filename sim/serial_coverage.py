@@ -9,6 +9,22 @@ coverage of k_eq, n and phi and the spread (std) of the z of ln k_eq, (ln k_hat 
 which is 1 for an honest estimator.
 
 Run: ``python -m sim.serial_coverage [streams]`` (about 1.5 s per stream and case on one core).
+
+Measured (30 streams, 6 soils, forces on and off, 5 % outliers; coverage of k_eq / n / phi,
+std of the z of ln k_eq):
+
+==================  =====================  ==================  =====
+errors              estimator              coverage            z std
+==================  =====================  ==================  =====
+iid                 independent (before)   0.93 / 0.97 / 0.80  0.98
+iid                 serial                 0.93 / 0.97 / 0.80  0.98
+iid                 serial + bias 0.3      1.00 / 1.00 / 0.80  0.50
+bias 0.3, tau 7     independent (before)   0.63 / 0.60 / 0.80  2.44
+bias 0.3, tau 7     serial                 0.80 / 0.67 / 0.83  1.73
+bias 0.3, tau 7     serial + bias 0.3      0.90 / 0.90 / 0.83  1.19
+==================  =====================  ==================  =====
+
+(phi's 0.80 is the same in every row: not a matter of the vision errors.)
 """
 
 from __future__ import annotations
