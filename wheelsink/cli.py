@@ -74,6 +74,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="entry / departure angle noise where the log has no std, deg (default 0.5)")
     noise.add_argument("--sinkage-noise-mm", type=float, metavar="MM",
                        help="sinkage noise where the log has no std, mm (default 0.3)")
+    noise.add_argument("--geometry-bias-share", type=float, metavar="S",
+                       help="share of the vision errors' variance that is constant over a run, taken as a "
+                            "consider bias (default 0.3, measured on this pipeline's closed loops; 0 where the "
+                            "geometry errors are independent frame to frame, e.g. generated logs)")
     noise.add_argument("--fixed-noise", action="store_true",
                        help="take the nominal (or per-sample) force noise as known: do not learn it from the data")
     e.add_argument("--no-segments", action="store_true", help="one estimate for the whole log (no soil-change split)")
@@ -204,7 +208,14 @@ def _noise_from_args(args):
         values[field] = value * factor
     # z and theta1 of one frame come from the same circle and line: their errors are correlated,
     # so the estimator must not average them as independent
-    return MeasurementNoise(fuse_sinkage=False, learn_scale=not getattr(args, "fixed_noise", False), **values)
+    from .uncertainty import BIAS_SHARE
+
+    share = getattr(args, "geometry_bias_share", None)
+    share = BIAS_SHARE if share is None else share
+    if not (math.isfinite(share) and 0.0 <= share < 1.0):
+        raise ValueError(f"--geometry-bias-share = {share!r}: expected a share in [0, 1)")
+    return MeasurementNoise(fuse_sinkage=False, learn_scale=not getattr(args, "fixed_noise", False),
+                            geometry_bias_share=share, **values)
 
 
 def _prior_from_arg(name: str, wheel, samples=(), noise=None):

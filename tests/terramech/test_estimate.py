@@ -436,11 +436,14 @@ def test_tolerances_and_resolved_to_them():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="with n1 the 8th parameter and the noise held at nominal, the bound's "
-                   "1-sigma of ln k_eq is 9.8 % (dry sand) / 22 % (LETE sand) while the Monte Carlo RMS is 4.1 % / "
-                   "11 %: the Gauss-Newton posterior at the truth is no longer a bound (twice too wide on k_eq), "
-                   "so the bound columns of the studies are suspect until this is understood")
-@pytest.mark.parametrize("soil_name", ["shibly2005_dry_sand", "wong2008_lete_sand"])
+@pytest.mark.parametrize("soil_name", [
+    pytest.param("shibly2005_dry_sand", marks=pytest.mark.xfail(
+        strict=True, reason="with n1 the 8th parameter and the noise held at nominal the bound's 1-sigma of ln k_eq "
+        "on the dry sand is 9.8 % while the Monte Carlo RMS was 4.1 % before the arrival cost was made consistent, "
+        "and is still below half the bound after it (LETE sand now passes): the Gauss-Newton posterior at the "
+        "truth is wider than what the estimator reaches with its prior centred near this truth (a Bayesian "
+        "bound holds on average over the prior, not at every truth)")),
+    "wong2008_lete_sand"])
 def test_no_estimator_beats_the_information_bound_on_k_eq(soil_name):
     """The k_eq target (5 % in 90 % of runs) against the information the stream carries.
 

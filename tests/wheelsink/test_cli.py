@@ -299,8 +299,10 @@ def test_assess_command_from_one_and_two_probe_widths(tmp_path, capsys):
                                      slip=slip_schedule(150), seed=3)
         write_probe_log(tmp_path / f"{name}.csv", samples)
         out = tmp_path / name
+        # one prior for both widths (the mixed default is weighted per log), so the fusion can
+        # count it once
         assert main(["estimate", str(tmp_path / f"{name}.csv"), "--wheel", wheel, "--out", str(out), "--no-progress",
-                     "--solve-every", "25"]) == 0
+                     "--solve-every", "25", "--prior", "generic"]) == 0
         outs.append(out / "estimate.json")
     capsys.readouterr()
     truth = PassabilityModel(load_rover("reference_rover")).predict(soil, 0.0)
