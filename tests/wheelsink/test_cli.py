@@ -401,18 +401,21 @@ def test_estimate_noise_options(tmp_path, capsys):
                          (["--angle-noise-deg", "95"], "--angle-noise-deg"),
                          (["--slip-noise", "-1"], "--slip-noise"),
                          (["--sinkage-noise-mm", "inf"], "--sinkage-noise-mm"),
-                         (["--force-floor-n", "0"], "--force-floor-n")):
+                         (["--force-floor-n", "0"], "--force-floor-n"),
+                         (["--geometry-bias-share", "1"], "--geometry-bias-share")):
         assert main(["estimate", str(log), "--no-progress", *argv]) == 2, argv
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and needle in err, (argv, err)
     # the options reach the estimator: with the noise taken as known, four times the force noise
     # widens the intervals; learned from the residuals (the default), the nominal level is only a
-    # weak prior, and the stream's own 2 % noise sets the width either way
+    # weak prior, and the stream's own 2 % noise sets the width either way (the generated log's
+    # geometry errors are independent frame to frame: no camera bias to consider)
     widths = {}
     for fixed in (True, False):
         for frac in ("0.02", "0.08"):
             out = tmp_path / f"{frac}_{fixed}"
-            argv = ["estimate", str(log), "--out", str(out), "--no-progress", "--force-noise-frac", frac]
+            argv = ["estimate", str(log), "--out", str(out), "--no-progress", "--force-noise-frac", frac,
+                    "--geometry-bias-share", "0"]
             assert main(argv + (["--fixed-noise"] if fixed else [])) == 0
             widths[fixed, frac] = json.loads((out / "estimate.json").read_text())["std"]["phi_deg"]
     assert widths[True, "0.08"] > 1.5 * widths[True, "0.02"], widths
