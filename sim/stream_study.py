@@ -309,7 +309,9 @@ def information_bound(truth, spec: dict) -> dict:
     +-30 % around that mean, so the bound is approximate there. Returns ``{name: P(|error| <=
     tolerance)}`` for the toleranced parameters (phi as ``phi_deg``; n1 with :data:`N1_TOLERANCE`)
     and ``sigma_ln_k_eq``. The noise is held at the stream's own level (``learn_scale=False``): an
-    estimator that learns its noise from the residuals would find none on the noise-free stream.
+    estimator that learns its noise from the residuals would find none on the noise-free stream, and
+    the serial correlation of those residuals is the model's smooth structure, not noise
+    (``serial_correlation=False``).
     """
     from scipy.stats import norm
 
@@ -323,12 +325,13 @@ def information_bound(truth, spec: dict) -> dict:
     radius = float(truth.wheel.radius_m)
     if spec["noise_model"] == "force":
         noise = MeasurementNoise(force_frac=f, slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z,
-                                 angle_std_rad=s_a, learn_scale=False)
+                                 angle_std_rad=s_a, learn_scale=False,
+                                 serial_correlation=False)
     else:
         w_mean = float(np.mean(truth.load_n))
         noise = MeasurementNoise(force_frac=1e-9, force_floor_n=f * w_mean, torque_floor_nm=f * w_mean * radius,
                                  slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z, angle_std_rad=s_a,
-                                 learn_scale=False)
+                                 learn_scale=False, serial_correlation=False)
     nan = math.nan
     samples = [ProbeSample(time_s=float(truth.time_s[i]), sinkage_m=float(truth.sinkage_m[i]),
                            theta1_rad=float(truth.theta1_rad[i]),

@@ -306,9 +306,10 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
     samples = [dataclasses.replace(s, sinkage_std_m=nominal.sinkage_m, theta1_std_rad=nominal.angle_rad,
                                    theta2_std_rad=nominal.angle_rad) for s in samples]
     true = _true_values(truth)
-    # the noise held at its nominal level: learned from a noise-free stream it would vanish
+    # the noise held at its nominal level: learned from a noise-free stream it would vanish, and
+    # the residuals' serial correlation read from it would be the model's smooth structure
     est = WindowEstimator(truth.wheel, SoilPrior(mean=_to_estimation(true), name="truth"),
-                          noise=MeasurementNoise(learn_scale=False))
+                          noise=MeasurementNoise(learn_scale=False, serial_correlation=False))
     for start in range(0, n_samples, 10):
         result = est.update(samples[start:start + 10])
     sd = np.sqrt(np.diag(result.est_covariance))
