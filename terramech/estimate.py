@@ -509,6 +509,22 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     return row, ""
 
 
+def _declared_force_noise(rows: np.ndarray, noise: MeasurementNoise) -> np.ndarray:
+    """(n, 3) bool: the W, DP, T 1-sigma of each prepared row came with the sample (declared).
+
+    :func:`prepare_sample` stores either the sample's own limb 1-sigma or the nominal model
+    sqrt((frac F)^2 + floor^2); a stored variance that is not the nominal one of its reading was
+    declared. A declared 1-sigma equal to the nominal one is taken as nominal, which only means
+    it is not tested as a declaration (the learned-noise chi-square still applies).
+    """
+    force = rows[:, 6:9]
+    floor = np.array([noise.force_floor_n, noise.force_floor_n, noise.torque_floor_nm])
+    nominal = (noise.force_frac * force) ** 2 + floor**2
+    stored = rows[:, 9:12]
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(stored) & ~np.isclose(stored, nominal, rtol=1e-9, atol=0.0)
+
+
 def _neighbour_median(values: np.ndarray, half: int = 3) -> np.ndarray:
     """Per entry, the median of the up to ``2 half`` entries around it in order, itself left out
     (independent of its own noise); the entry itself where it has no neighbours."""
@@ -1544,7 +1560,7 @@ class WindowEstimator:
         # the chi-square test reads each residual against its per-frame noise, not the
         # serial-correlation-inflated one the weights used
         e_frame = e * np.sqrt(np.repeat(serial_used[::-1], 3))[None, :]
-        mismatch = self._mismatch_tests(rows, present, e_frame, resid, L_used, used, dof)
+        mismatch = self._mismatch_tests(rows, present, e_frame, L_used, used, dof, data[:, :n], lat)
         factor = mismatch["inflation"] if mismatch["flagged"] else 1.0
         info = info / factor
         if self.noise.geometry_bias_share > 0.0:
@@ -1584,43 +1600,97 @@ class WindowEstimator:
         info = self._U.T @ self._U + np.einsum("n,nri,nrs,nsj->ij", weight, Jx_a, resid_a, Jx_a)
         return info, weight, resid
 
-    def _mismatch_tests(self, rows, present, e, resid, L, used, dof) -> dict:
+    def _mismatch_tests(self, rows, present, e, L, used, dof, data, lat) -> dict:
         """Is the window consistent with the noise model? (:attr:`SoilEstimate.mismatch`).
 
-        * Chi-square: Q = sum of the used samples' squared whitened residuals (forces at the
-          learned noise, geometry at the vision's own 1-sigma) against chi2(nu) with
-          nu = sum(dof_i) - 8 parameters - the learned noise components (3 scales and 2 load
-          components when learned: estimating a variance from the same residuals uses up their
-          degrees of freedom, as an F test does). With the noise learned, the force rows fit
+        Both chi-square tests count the prior term as pseudo-observations: the solve minimises
+        data residuals plus |U (x - m)|^2, the prior (or arrival cost) read as 8 observations of
+        x, so for a correct model and prior the minimised sum is chi2(data rows + 8 - 8
+        parameters) (the innovation chi-square of a Bayesian linear fit; Bar-Shalom, Li &
+        Kirubarajan 2001, sec. 5.4; Gelman et al. 2013, sec. 6.3 on posterior predictive checks
+        with the prior's terms). Without it a window of 2-3 soil-bin trials (6-9 force readings,
+        8 parameters) has no residual degrees of freedom to test anything.
+
+        * ``chi2``: Q = the used samples' squared whitened residuals (forces at the learned noise,
+          geometry at the vision's own 1-sigma) plus the prior term, against chi2(nu),
+          nu = sum(dof_i) + 8 - 8 - the learned noise components of the channels present (W 1,
+          DP 2, T 2 when learned: estimating a variance from the same residuals uses up their
+          degrees of freedom, as an F test does). With the noise learned the force rows fit
           their level by construction, so the test sees what the scales cannot absorb: forces and
-          camera geometry that disagree through the latent angles (a wrong soil model bends the
-          entry angle away from the measured one). With ``learn_scale=False`` it tests the nominal
-          (or per-sample) noise level as well.
+          camera geometry that disagree through the latent angles. With ``learn_scale=False`` it
+          tests the nominal (or per-sample) noise level as well.
+        * ``chi2_declared`` (only where some force channel carries a declared per-sample 1-sigma,
+          :func:`_declared_force_noise`): the same sum with the declared channels whitened at
+          their declared 1-sigma (the slip noise folded in as in the solve), not at the learned
+          one, against chi2(nu) without those channels' learned components. The learned scale
+          adapts to whatever misfit there is; a declared 1-sigma is a statement about the rig,
+          and residuals far above it (a learned scale far above 1 against it) mean the model,
+          or the declaration, is wrong. Streams without declared 1-sigmas (the nominal noise,
+          whose true level may be 0.3-5x) are not tested this way.
         * Runs (Wald & Wolfowitz 1940): the signs of each force channel's residual, ordered by
           the slip and by the load (binned by the neighbours' readings, time order within a bin;
           :func:`_neighbour_median`); too few runs (a residual that follows the slip or the load)
           is what a wrong model does and the noise scale cannot hide. Normal approximation of
-          the number of runs, one-sided.
+          the number of runs, one-sided; a channel needs 5 residuals of each sign.
 
         Flagged when a p-value is below ``mismatch_alpha`` / (number of tests) (Bonferroni).
-        ``inflation``: max(Q / nu, the runs tests' expected / observed runs of the failed tests):
-        Q / nu is the variance excess of the residuals; for residuals correlated along the slip
-        or load, expected / observed runs approximates the loss of effective sample size
-        (n_eff / n ~ R / E[R] for an AR(1)-like sequence), by which the information is too large.
+        ``inflation``: the largest excess of the failed tests over the noise the posterior was
+        weighted with: Q / nu of ``chi2`` (for ``chi2_declared`` too: the learned noise has
+        already widened the covariance by the level the residuals show, so the declared level
+        is not counted again); for residuals correlated along the slip or load, expected /
+        observed runs, which approximates the loss of effective sample size (n_eff / n ~ R / E[R]
+        for an AR(1)-like sequence), by which the information is too large.
+
+        Parameters
+        ----------
+        rows : ndarray (n, 16)
+            The window's prepared rows (slip regression-calibrated).
+        present : ndarray of bool (n, 3)
+            W, DP, T measured.
+        e : ndarray (n, 6)
+            Whitened residuals at the solution, per frame (serial-correlation factors taken out).
+        L : ndarray (n, 3, 3)
+            Force whitening factor the solve used (raw force residual = L e_forces).
+        used : ndarray of bool (n,)
+            Samples not gated.
+        dof : ndarray of int (n,)
+            Residual rows per sample minus its two latent angles.
+        data : ndarray (ND, n)
+            The solve's data columns (``_DATA``) of the window's samples.
+        lat : ndarray (n, 2)
+            The latent angles at the solution.
         """
         alpha = self.mismatch_alpha
         out = {"alpha": alpha, "tests": {}, "reasons": [], "inflation": 1.0, "flagged": False}
         k = int(used.sum())
-        if k < 10:
+        if k == 0:
             return out
         e_u = e[used]
-        nu = int(dof[used].sum()) - _DIM - (5 if self.noise.learn_scale else 0)
-        if nu < 5:
-            return out
-        q = float(np.einsum("ni,ni->", e_u, e_u))
-        tests = {"chi2": (q, nu, float(chi2.sf(q, nu)))}
-        r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h
         pres = present[used]
+        x_res = self._U @ (self._x - self._m)
+        q_prior = float(x_res @ x_res)
+        rows_dof = int(dof[used].sum())  # data rows minus latents; + 8 prior rows - 8 parameters
+        components = np.array([1, 2, 2]) * pres.any(axis=0) if self.noise.learn_scale else np.zeros(3, int)
+        q_geometry = float(np.einsum("ni,ni->", e_u[:, 3:], e_u[:, 3:]))
+        q = float(np.einsum("ni,ni->", e_u[:, :3], e_u[:, :3])) + q_geometry + q_prior
+        nu = rows_dof - int(components.sum())
+        tests = {}
+        if nu >= 1:
+            tests["chi2"] = (q, nu, float(chi2.sf(q, nu)))
+        declared = _declared_force_noise(rows, self.noise)[used] & pres
+        detail = ""
+        if declared.any():
+            e_dec = self._declared_residuals(rows, present, data, lat)[used]
+            # a channel declared in every sample that has it learns nothing the test must pay for
+            fully = ~(pres & ~declared).any(axis=0)
+            nu_dec = rows_dof - int(components[~fully].sum())
+            q_dec = float(np.einsum("ni,ni->", e_dec, e_dec)) + q_geometry + q_prior
+            if nu_dec >= 1:
+                tests["chi2_declared"] = (q_dec, nu_dec, float(chi2.sf(q_dec, nu_dec)))
+                rms = {name: math.sqrt(float(np.mean(e_dec[declared[:, c], c] ** 2)))
+                       for c, name in enumerate(("W", "DP", "T")) if declared[:, c].any()}
+                detail = "; RMS residual / declared 1-sigma " + ", ".join(f"{n} {v:.1f}" for n, v in rms.items())
+        r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h (signs only)
         runs = {}
         # Ordered by bins of the slip (0.05 wide) and of the load (10 % of the median), in time
         # order within a bin, each sample placed by the median of its time neighbours' readings
@@ -1643,18 +1713,53 @@ class WindowEstimator:
                 z = (observed - mean) / math.sqrt(max(var, 1e-12))
                 runs[f"runs_{name}_by_{key}"] = (observed, mean, float(ndtr(z)))
         tests.update(runs)
+        if not tests:
+            return out
         level = alpha / len(tests)
         factor = 1.0
+        learned_excess = q / nu if nu >= 1 else 1.0
         for name, (stat, ref, p) in tests.items():
             out["tests"][name] = {"statistic": float(stat), "expected": float(ref), "p_value": p}
             if p < level:
-                excess = stat / ref if name == "chi2" else ref / max(stat, 1.0)
+                excess = learned_excess if name.startswith("chi2") else ref / max(stat, 1.0)
                 factor = max(factor, excess)
-                what = "chi-square of the window" if name == "chi2" else name.replace("_", " ")
-                out["reasons"].append(f"{what}: {stat:.1f} against {ref:.1f} expected, p = {p:.2g} < {level:.2g}")
+                what = {"chi2": "chi-square of the window (with the prior term)",
+                        "chi2_declared": "chi-square at the declared 1-sigma (with the prior term)"}.get(
+                    name, name.replace("_", " "))
+                out["reasons"].append(f"{what}: {stat:.1f} against {ref:.1f} expected, p = {p:.2g} < {level:.2g}"
+                                      + (detail if name == "chi2_declared" else ""))
         out["flagged"] = bool(out["reasons"])
         out["inflation"] = float(factor)
         return out
+
+    def _declared_residuals(self, rows, present, data, lat):
+        """Force residuals at the solution whitened at the declared 1-sigma (n, 3).
+
+        The raw residual y - h(theta1, s, theta2) at the latent angles of the solution, whitened
+        by chol(Sigma_y + g_s g_s' sigma_s^2)^-1 (g_s = dh/ds: the slip noise, first order, as in
+        the solve), Sigma_y the declared variance of the declared channels and the learned one
+        (:attr:`_vc`) of the others; 0 where a channel is missing.
+        """
+        n = rows.shape[0]
+        theta = self.prior.mean + self.prior.std * self._x
+        col = {name: i for i, name in enumerate(_DATA)}
+        U = np.empty((3, self.window))
+        U[:] = _PAD[[0, 2, 3]][:, None]
+        U[0, :n] = data[col["theta1_ref"]] + data[col["theta1_scale"]] * lat[:, 0]
+        U[1, :n] = data[col["slip"]]
+        U[2, :n] = data[col["theta2_meas"]] + data[col["theta2_scale"]] * lat[:, 1]
+        h, G = self._nlp["predict"](theta, U)
+        h = np.array(h)[:, :n].T
+        g_s = np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)[:, :, 1]
+        declared = _declared_force_noise(rows, self.noise)
+        learned = np.einsum("nck,ck->nc", self._noise_basis(rows, present), self._vc)
+        var_y = np.where(present, np.where(declared, rows[:, 9:12], learned), 1.0)
+        mask = present[:, :, None] & present[:, None, :]
+        eye = np.eye(3)[None]
+        S = np.einsum("ni,nj->nij", g_s, g_s) * rows[:, 4, None, None] + var_y[:, :, None] * eye
+        chol = np.linalg.cholesky(np.where(mask, S, eye))
+        r = np.where(present, rows[:, 6:9] - h, 0.0)
+        return np.linalg.solve(chol, r[:, :, None])[:, :, 0] * present
 
     @staticmethod
     def _latent_projector(Jl):
