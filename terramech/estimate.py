@@ -1677,19 +1677,6 @@ class WindowEstimator:
         tests = {}
         if nu >= 1:
             tests["chi2"] = (q, nu, float(chi2.sf(q, nu)))
-        declared = _declared_force_noise(rows, self.noise)[used] & pres
-        detail = ""
-        if declared.any():
-            e_dec = self._declared_residuals(rows, present, data, lat)[used]
-            # a channel declared in every sample that has it learns nothing the test must pay for
-            fully = ~(pres & ~declared).any(axis=0)
-            nu_dec = rows_dof - int(components[~fully].sum())
-            q_dec = float(np.einsum("ni,ni->", e_dec, e_dec)) + q_geometry + q_prior
-            if nu_dec >= 1:
-                tests["chi2_declared"] = (q_dec, nu_dec, float(chi2.sf(q_dec, nu_dec)))
-                rms = {name: math.sqrt(float(np.mean(e_dec[declared[:, c], c] ** 2)))
-                       for c, name in enumerate(("W", "DP", "T")) if declared[:, c].any()}
-                detail = "; RMS residual / declared 1-sigma " + ", ".join(f"{n} {v:.1f}" for n, v in rms.items())
         r = np.einsum("nij,nj->ni", L[used], e_u[:, :3])  # raw force residuals y - h (signs only)
         runs = {}
         # Ordered by bins of the slip (0.05 wide) and of the load (10 % of the median), in time
@@ -1713,6 +1700,27 @@ class WindowEstimator:
                 z = (observed - mean) / math.sqrt(max(var, 1e-12))
                 runs[f"runs_{name}_by_{key}"] = (observed, mean, float(ndtr(z)))
         tests.update(runs)
+        # a channel is declared when every used sample that has it carries its own 1-sigma
+        declared_rows = _declared_force_noise(rows, self.noise)[used]
+        channels = pres.any(axis=0) & ~(pres & ~declared_rows).any(axis=0)
+        detail = ""
+        nu_dec = rows_dof - int(components[~channels].sum())
+        if channels.any() and nu_dec >= 1:
+            level = alpha / (len(tests) + 1)
+            e_dec = self._declared_residuals(rows, present, data, lat, channels)[used]
+            q_dec = float(np.einsum("ni,ni->", e_dec, e_dec)) + q_geometry + q_prior
+            if chi2.sf(q_dec, nu_dec) < level:
+                # the solution was weighted with the learned noise, so the sum at it is above the
+                # declared noise's own minimum (a learned scale that grew lets the fit leave a
+                # channel far off): re-solve at the declared noise and test its minimum
+                optimum = self._declared_optimum(rows, present, used, lat, channels)
+                if optimum is not None and optimum[0] < q_dec:
+                    q_dec, e_min = optimum
+                    e_dec = e_min[used, :3]
+            tests["chi2_declared"] = (q_dec, nu_dec, float(chi2.sf(q_dec, nu_dec)))
+            rms = {name: math.sqrt(float(np.mean(e_dec[pres[:, c], c] ** 2)))
+                   for c, name in enumerate(("W", "DP", "T")) if channels[c]}
+            detail = "; RMS residual / declared 1-sigma " + ", ".join(f"{n} {v:.1f}" for n, v in rms.items())
         if not tests:
             return out
         level = alpha / len(tests)
@@ -1732,13 +1740,18 @@ class WindowEstimator:
         out["inflation"] = float(factor)
         return out
 
-    def _declared_residuals(self, rows, present, data, lat):
+    def _declared_components(self, channels):
+        """Noise components (3, 2): (1, 0) on the declared ``channels`` (their basis is the
+        sample's own variance), the learned ones (:attr:`_vc`) on the others."""
+        return np.where(np.asarray(channels)[:, None], np.array([1.0, 0.0])[None, :], self._vc)
+
+    def _declared_residuals(self, rows, present, data, lat, channels):
         """Force residuals at the solution whitened at the declared 1-sigma (n, 3).
 
         The raw residual y - h(theta1, s, theta2) at the latent angles of the solution, whitened
         by chol(Sigma_y + g_s g_s' sigma_s^2)^-1 (g_s = dh/ds: the slip noise, first order, as in
-        the solve), Sigma_y the declared variance of the declared channels and the learned one
-        (:attr:`_vc`) of the others; 0 where a channel is missing.
+        the solve), Sigma_y the declared variance on the declared ``channels`` (3,) and the
+        learned one (:attr:`_vc`) on the others; 0 where a channel is missing.
         """
         n = rows.shape[0]
         theta = self.prior.mean + self.prior.std * self._x
@@ -1751,15 +1764,33 @@ class WindowEstimator:
         h, G = self._nlp["predict"](theta, U)
         h = np.array(h)[:, :n].T
         g_s = np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)[:, :, 1]
-        declared = _declared_force_noise(rows, self.noise)
-        learned = np.einsum("nck,ck->nc", self._noise_basis(rows, present), self._vc)
-        var_y = np.where(present, np.where(declared, rows[:, 9:12], learned), 1.0)
+        var_y = np.einsum("nck,ck->nc", self._noise_basis(rows, present), self._declared_components(channels))
+        var_y = np.where(present, var_y, 1.0)
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]
         S = np.einsum("ni,nj->nij", g_s, g_s) * rows[:, 4, None, None] + var_y[:, :, None] * eye
         chol = np.linalg.cholesky(np.where(mask, S, eye))
         r = np.where(present, rows[:, 6:9] - h, 0.0)
         return np.linalg.solve(chol, r[:, :, None])[:, :, 0] * present
+
+    def _declared_optimum(self, rows, present, used, lat, channels):
+        """Minimum of the window's least-squares cost at the declared noise: (Q, e) or None.
+
+        The window solved again from the solution, the declared ``channels`` whitened at their
+        declared 1-sigma and the others at the learned noise, per frame (no serial factor), the
+        gated samples left out, the Huber loss off (a threshold of 1e6: the test is of squared
+        residuals); Q = 2 J at its minimum (data rows plus the prior term), e (n, 6) its
+        whitened residuals. None when the solve fails.
+        """
+        n = rows.shape[0]
+        basis = self._noise_basis(rows, present)
+        A, _, _, _ = self._weights(self._x, rows, present, basis, self._declared_components(channels))
+        data = self._data(rows, present, A, np.full(n, 1e6), used)
+        sol = self._solve_nlp(self._x, lat, data, rows)
+        if not sol["success"]:
+            return None
+        e, _, _ = self._linear(sol["x"], sol["lat"], data, n)
+        return 2.0 * sol["f"], e
 
     @staticmethod
     def _latent_projector(Jl):

@@ -11,9 +11,13 @@ What is checked (issue 13): the window estimator (:class:`terramech.estimate.Win
 is fitted on the trials of a set at some slips; at the slips left out it predicts drawbar pull,
 sinkage and torque at the measured load (:func:`terramech.solve_load` on the estimated soil), with
 a predictive 2-sigma band: Monte Carlo over the posterior in estimation coordinates (each draw a
-soil, solved at the load and slip) plus the digitising noise of the channel. The target: no trial
-gated as an outlier, and the band covers every held-out measurement or the estimate says
-``model_mismatch``. Errors are reported as the single-wheel validation papers do: drawbar pull in
+soil and a rebound, solved at the load and slip) plus the measurement noise of the channel (the
+noise the estimator learned, at least the digitising 1-sigma: ``predictive_noise``). The target:
+no trial gated as an outlier, and the band covers every held-out measurement or the estimate says
+``model_mismatch``. The samples carry the digitising 1-sigma as declared per-sample limb 1-sigmas,
+so the estimator's chi-square at the declared noise (:meth:`terramech.estimate.WindowEstimator._mismatch_tests`,
+which counts the prior's 8 pseudo-observations and so tests windows of 2-3 trials) says
+``model_mismatch`` where the residuals are beyond what the digitising explains. Errors are reported as the single-wheel validation papers do: drawbar pull in
 % of the vertical load, sinkage in % of the wheel radius.
 
 Modelling choices, stated once:
@@ -645,14 +649,14 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
 
 
 def validation_table(path: str | Path | None = None, *, prior=None, share: float = DIGITISING_SHARE,
-                     draws: int = 1000, seed: int = 0) -> list[dict]:
+                     draws: int = 1000, seed: int = 0, predictive_noise: str = "learned") -> list[dict]:
     """One row per set and split (:data:`SPLITS`) of the measured tests, for a report or the CLI.
 
     Parameters
     ----------
     path : str or Path, optional
         Measured-data CSV; default :func:`measured_data_path`.
-    prior, share, draws, seed :
+    prior, share, draws, seed, predictive_noise :
         As :func:`fit_and_predict`.
 
     Returns
@@ -662,13 +666,15 @@ def validation_table(path: str | Path | None = None, *, prior=None, share: float
         ``dp_rms_pct_load``, ``sinkage_rms_pct_radius``, ``dp_err_pct_load`` and
         ``sinkage_err_pct_radius`` (per held-out trial), ``covered`` and ``heldout`` (trials),
         ``max_abs_normalised_error`` (over the held-out channels), ``gated``, ``model_mismatch``,
-        ``residual_rms``, ``solver_status``, ``noise_source``, ``theta2_source``, ``prior`` and ``target_met``.
+        ``residual_rms``, ``solver_status``, ``noise_source``, ``predictive_noise``, ``theta2_source``,
+        ``prior``, ``mismatch_reasons`` and ``target_met``.
     """
     rows = []
     for name, trials in read_measured(path).items():
         wheel = trials[0].wheel
         for split, mask in split_masks(len(trials)).items():
-            r = fit_and_predict(trials, wheel, mask, prior=prior, share=share, draws=draws, seed=seed)
+            r = fit_and_predict(trials, wheel, mask, prior=prior, share=share, draws=draws, seed=seed,
+                                predictive_noise=predictive_noise)
             normalised = [abs(c.normalised_error) for p in r.predictions
                           for c in (p.drawbar_pull, p.sinkage, p.torque) if c.covered is not None]
             rows.append({
@@ -681,7 +687,9 @@ def validation_table(path: str | Path | None = None, *, prior=None, share: float
                 "max_abs_normalised_error": max(normalised) if normalised else math.nan,
                 "gated": r.gated, "model_mismatch": r.model_mismatch,
                 "residual_rms": float(r.estimate.residual_rms), "solver_status": r.estimate.solver_status,
-                "noise_source": r.noise_source, "theta2_source": r.theta2_source, "prior": r.prior_name,
+                "noise_source": r.noise_source, "predictive_noise": r.predictive_noise,
+                "theta2_source": r.theta2_source, "prior": r.prior_name,
+                "mismatch_reasons": list(r.estimate.mismatch.get("reasons", [])),
                 "target_met": r.target_met,
             })
     return rows

@@ -228,11 +228,12 @@ def test_predictive_noise_choice_is_checked_and_declared_is_narrower(sets):
 #: Measured (1000 draws, seed 0, the simulant class prior of terramech.validation): 0 of 27
 #: fitted trials gated (the validation fits take no outlier gate: GATE_PROB), 27 of 27 held-out
 #: trials inside the 2-sigma band (predictions under the estimator's rebound prior, band noise
-#: the learned one), model_mismatch on 7 of the 10 set/split cases, each by the chi-square at the
-#: declared digitising 1-sigma (with the prior's 8 pseudo-observations: 9 dof on 3 trials, 6 on
-#: 2; p from 2e-4 down to 1e-116). Not flagged: the HIT lugged set on both splits (p = 0.08,
-#: 0.05) and the FJS-1 set fitted on its odd slips (p = 0.09): three trials a plausible soil
-#: fits within the declared noise; their bands cover.
+#: the learned one; 22 of 27 with the digitising 1-sigma alone), model_mismatch on the 4 KLS-1
+#: cases (smooth and lugged, both splits: chi-square at the declared digitising 1-sigma, with
+#: the prior's 8 pseudo-observations, 89-168 against 6-9, p 4e-17 to 2e-31; on the lugged odd
+#: split the learned-noise chi-square as well). Not flagged: HIT smooth (10.5, 10.8 against 9),
+#: HIT lugged (15.5, 16.7 against 9, p 0.08, 0.05), FJS-1 (17.5 against 6, p 0.008; 8.1 against
+#: 4): 2-3 trials a plausible soil fits within the declared noise at their level 5e-4.
 CASES = [(name, split) for name in ("ding2011 smooth", "ding2011 lug10", "wang_han2016 smooth",
                                     "wang_han2016 lug10", "hurrell2025 lug20") for split in V.SPLITS]
 

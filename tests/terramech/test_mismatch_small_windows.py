@@ -115,3 +115,42 @@ def test_nominal_noise_is_not_tested_as_declared():
                for s in trial_samples(soil_name, 0)]
     est = fit(samples, soil_name)
     assert "chi2_declared" not in est.mismatch["tests"] and "chi2" in est.mismatch["tests"]
+
+
+def test_a_runaway_learned_scale_does_not_fake_a_mismatch(monkeypatch):
+    """A set of the right model with one sinkage 3.3 sigma off (the dry sand at its baseline
+    load, seed 3, fitted on slips 0.1, 0.3, 0.5): the learned DP noise grows to 2.5x the declared
+    (plus a load component 5x), the fit leaves DP 3-4 declared sigma off, and the declared sum at
+    that solution is 45 on 9 dof (p 8e-7). At the declared noise's own minimum it is 7.6: the
+    re-solve is what the test reads, and nothing is flagged (15 of 150 fits of the model's own
+    sets were flagged without it, 0 with it)."""
+    from sim.stream_study import baseline_load_n
+
+    soil = tm.load_soil("wong2008_dry_sand_lll")
+    slips = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    load = baseline_load_n(soil, WHEEL)
+    sol = tm.solve_load(load_n=np.full(6, load), slip=slips, soil=soil, wheel=WHEEL, theta2_rad=None,
+                        rebound_ratio=0.2)
+    rng = np.random.default_rng(3)
+    clean = [np.asarray(sol.drawbar_pull_n), np.asarray(sol.sinkage_m), np.asarray(sol.torque_nm)]
+    std = [SHARE * np.max(np.abs(v)) for v in clean]
+    dp, z, torque = (v + rng.normal(0.0, s, 6) for v, s in zip(clean, std))
+    # declared as terramech.validation.digitising_std does: 5 % of the set's largest reading
+    declared = [SHARE * np.max(np.abs(v)) for v in (dp, z, torque)]
+    samples = [ProbeSample(time_s=float(i), sinkage_m=float(z[i]), theta1_rad=math.nan, theta2_rad=math.nan,
+                           load_n=float(load), slip=float(slips[i]), drawbar_pull_n=float(dp[i]),
+                           torque_nm=float(torque[i]), sinkage_std_m=declared[1], load_std_n=SHARE * load,
+                           drawbar_pull_std_n=declared[0], torque_std_nm=declared[2]) for i in (1, 3, 5)]
+    calls = []
+    optimum = WindowEstimator._declared_optimum
+
+    def spy(self, *args):
+        calls.append(optimum(self, *args))
+        return calls[-1]
+
+    monkeypatch.setattr(WindowEstimator, "_declared_optimum", spy)
+    est = fit(samples, "wong2008_dry_sand_lll")
+    assert len(calls) == 1 and calls[0] is not None
+    test = est.mismatch["tests"]["chi2_declared"]
+    assert test["statistic"] == pytest.approx(calls[0][0]) and test["statistic"] < 18.0, test
+    assert not est.model_mismatch, est.mismatch["reasons"]
