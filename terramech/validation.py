@@ -36,7 +36,11 @@ Modelling choices, stated once:
 * Prior: :func:`default_prior`, the lunar / Mars simulant class prior where
   :mod:`terramech.priors` exists (every soil here is a simulant), else the generic sand prior.
 * Lugged wheels are modelled as smooth rims of the rim radius R (the grousers' extra thrust and
-  their sinkage are not modelled before issue 14): a mismatch there is expected and reported.
+  their sinkage are not modelled before issue 14). A mismatch is said where the fitted trials
+  show it; two or three trials that a plausible soil fits within the digitising noise cannot
+  show it (the HIT lugged set, p 0.05-0.08 at the declared noise), and there the predictive
+  band, with the noise the fit learned, is what has to stay honest.
+* Outlier gate: none (:data:`GATE_PROB`); IPOPT gets :data:`MAX_ITER` iterations.
 """
 from __future__ import annotations
 
