@@ -15,7 +15,14 @@ so that the error splits into boundary localisation (measured - view) and the re
 against the contact (view - terramech).
 
 Run: ``python -m sim.vision_error_study OUT.csv [--poses N] [--pose-seed S] [--frames F]``
-(about 10 s per run on one core).
+(about 20 s per run of 16 frames on a loaded core); ``python -m sim.vision_error_study --score
+CSV [CSV ...]`` prints, for each sigma model (the smooth-edge pose floors and the hard-edged raster
+model of :mod:`wheelsink.uncertainty`), the RMS of e / sigma per pose and the mean bias per
+sinkage band; ``--fit`` refits the raster model's two constants on the given CSVs first.
+
+Measured (2026-12-17; fit: pose seed 1, 8 poses x 5 soils, the dark soil colour; held out: pose
+seed 2, 8 poses x 4 soils, the three patch colours, other seeds): see :func:`score` output in
+the module docstring of :mod:`wheelsink.uncertainty`.
 """
 from __future__ import annotations
 
@@ -27,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["POSE_RANGES", "SOILS", "COLOURS_RGB", "draw_poses", "run_frames", "main"]
+__all__ = ["POSE_RANGES", "SOILS", "COLOURS_RGB", "draw_poses", "run_frames", "read_rows", "frame_sigmas",
+           "score", "fit_raster_constants", "main"]
 
 #: the closed-loop study's camera ranges (configs/studies/closed_loop.yaml)
 POSE_RANGES = {"elevation_deg": (15.0, 35.0), "azimuth_deg": (-10.0, 10.0), "distance_m": (0.25, 0.40),
@@ -70,7 +78,7 @@ def run_frames(soil: str, pose: dict, load_n: float, slip: float, seed: int, fra
     load the frame's error is nearly constant: one sample per run, not per frame).
     """
     from wheelsink import Detector
-    from wheelsink.uncertainty import view_px_per_camera_px
+    from wheelsink.uncertainty import chord_raster_extent, view_px_per_camera_px
 
     from .scene import ProbeScene
 
@@ -88,10 +96,11 @@ def run_frames(soil: str, pose: dict, load_n: float, slip: float, seed: int, fra
                 continue
             m = det.measure(scene.render())
             t = scene.truth()
-            g = math.nan
+            g = steps = chord_cam = math.nan
             if m.ok:
                 pe, pd = m.entry_point_px, m.departure_point_px
                 g = view_px_per_camera_px(det.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), m.line[0])
+                steps, chord_cam = chord_raster_extent(det.mapping, pe, pd)
             rows.append(dict(soil=soil, colour=int(COLOURS_RGB.index(tuple(colour_rgb))) if tuple(colour_rgb) in COLOURS_RGB else -1, seed=seed, load_n=force, slip=slip, **pose, frame=k,
                              status=m.status, tracking=int(bool(getattr(m, "tracking", False))),
                              true_sinkage_m=t.sinkage_m, true_theta1_rad=t.theta1_rad, true_theta2_rad=t.theta2_rad,
@@ -105,13 +114,134 @@ def run_frames(soil: str, pose: dict, load_n: float, slip: float, seed: int, fra
                              rim_inlier_fraction=m.rim_inlier_fraction, radius_px=m.radius_px,
                              center_x_px=m.center_px[0], center_y_px=m.center_px[1],
                              true_center_x_px=t.center_px[0], true_center_y_px=t.center_px[1],
-                             true_radius_px=t.radius_px, g=g))
+                             true_radius_px=t.radius_px, g=g, raster_steps=steps, chord_camera_px=chord_cam))
     return rows
+
+
+_TEXT = ("soil", "status")
+
+
+def read_rows(paths) -> list[dict]:
+    """The ok frames of study CSVs, numbers as floats; raster extents filled in where missing
+    (CSVs written before they were recorded), from the pose's closed-form camera."""
+    from wheelsink.calibration import ViewMapping
+    from wheelsink.uncertainty import chord_raster_extent
+
+    from .camera import CameraPose, LimbCamera
+
+    rows, mappings = [], {}
+    for path in paths:
+        with open(path, newline="") as fh:
+            for raw in csv.DictReader(fh):
+                if raw["status"] != "ok":
+                    continue
+                r = {k: (v if k in _TEXT else float(v)) for k, v in raw.items() if v != "" or k in _TEXT}
+                if not math.isfinite(r.get("raster_steps", math.nan)):
+                    key = tuple(r[k] for k in POSE_RANGES)
+                    if key not in mappings:
+                        cam = LimbCamera(CameraPose(**dict(zip(POSE_RANGES, key))), wheel_radius_m=0.08,
+                                         wheel_width_m=0.0533)
+                        mappings[key] = ViewMapping.from_config(cam.vision_config())
+                    c, rad = (r["center_x_px"], r["center_y_px"]), r["radius_px"]
+                    t1, t2 = r["meas_theta1_rad"], r["meas_theta2_rad"]
+                    pe = (c[0] + rad * math.sin(t1), c[1] + rad * math.cos(t1))
+                    pd = (c[0] - rad * math.sin(t2), c[1] + rad * math.cos(t2))
+                    r["raster_steps"], r["chord_camera_px"] = chord_raster_extent(mappings[key], pe, pd)
+                rows.append(r)
+    return rows
+
+
+def frame_sigmas(r: dict, raster: bool) -> tuple[float, float, float]:
+    """:func:`wheelsink.uncertainty.measurement_std` of a recorded frame; ``raster`` selects the
+    hard-edged raster model (else the smooth-edge pose floors the detector uses today)."""
+    from wheelsink.uncertainty import measurement_std
+
+    return measurement_std(radius_px=r["radius_px"], line_residual_px=r["line_residual_px"],
+                           boundary_points=int(r["boundary_points"]), rim_residual_px=r["rim_residual_px"],
+                           rim_points=r["rim_inlier_fraction"] * 192, entry_angle_rad=r["meas_theta1_rad"],
+                           departure_angle_rad=r["meas_theta2_rad"], wheel_radius_m=0.08,
+                           view_px_per_camera_px=r["g"],
+                           raster_steps=r["raster_steps"] if raster else None,
+                           chord_camera_px=r["chord_camera_px"] if raster else None)
+
+
+#: sinkage bands of the report (terramech sinkage, mm)
+BANDS_MM = ((0.0, 3.0), (3.0, 6.0), (6.0, 10.0), (10.0, 30.0))
+
+
+def _normalised(rows, raster):
+    """e / sigma (n, 3) of z (against the view line's sinkage), theta1 and theta2 (against the
+    terramech contact the estimator models), and the errors (n, 3) in m and rad."""
+    e = np.array([(r["meas_sinkage_m"] - r["view_sinkage_m"], r["meas_theta1_rad"] - r["true_theta1_rad"],
+                   r["meas_theta2_rad"] - r["true_theta2_rad"]) for r in rows])
+    s = np.array([frame_sigmas(r, raster) for r in rows])
+    return e / s, e
+
+
+def score(rows, raster: bool) -> dict:
+    """RMS of e / sigma per pose (z, theta1, theta2), share within 2 sigma, and the mean error per
+    sinkage band (mm, deg) with its RMS e / sigma."""
+    u, e = _normalised(rows, raster)
+    pose = np.array([r["pose"] for r in rows])
+    zmm = np.array([1e3 * r["true_sinkage_m"] for r in rows])
+    out = {"poses": {}, "bands": {}, "within_2_sigma": np.mean(np.abs(u) < 2.0, axis=0).round(3).tolist()}
+    for p in sorted(set(pose)):
+        m = pose == p
+        r0 = rows[int(np.argmax(m))]
+        out["poses"][int(p)] = {"pose": {k: round(r0[k], 2) for k in POSE_RANGES}, "g": round(float(np.mean(
+            [r["g"] for r, keep in zip(rows, m) if keep])), 2), "frames": int(m.sum()),
+            "rms": np.sqrt(np.mean(u[m] ** 2, axis=0)).round(2).tolist()}
+    for lo, hi in BANDS_MM:
+        m = (zmm >= lo) & (zmm < hi)
+        if m.any():
+            out["bands"][f"{lo:g}-{hi:g} mm"] = {
+                "frames": int(m.sum()), "bias_z_mm": round(1e3 * float(e[m, 0].mean()), 3),
+                "bias_theta_deg": np.degrees(e[m, 1:].mean(axis=0)).round(3).tolist(),
+                "rms": np.sqrt(np.mean(u[m] ** 2, axis=0)).round(2).tolist()}
+    return out
+
+
+def fit_raster_constants(rows) -> tuple[float, float]:
+    """(RASTER_OFFSET_CAMERA_PX, RASTER_TILT_CAMERA_PX) minimising the sum over poses and channels
+    of log^2 of the RMS of e / sigma (Nelder-Mead from the module's values). The module constants
+    are set for the search and restored after it."""
+    from scipy.optimize import minimize
+
+    import wheelsink.uncertainty as unc
+
+    pose = np.array([r["pose"] for r in rows])
+    keep = (unc.RASTER_OFFSET_CAMERA_PX, unc.RASTER_TILT_CAMERA_PX)
+
+    def cost(x):
+        unc.RASTER_OFFSET_CAMERA_PX, unc.RASTER_TILT_CAMERA_PX = abs(x[0]), abs(x[1])
+        u, _ = _normalised(rows, True)
+        return float(sum(np.sum(np.log(np.sqrt(np.mean(u[pose == p] ** 2, axis=0))) ** 2) for p in set(pose)))
+
+    try:
+        res = minimize(cost, keep, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-4})
+    finally:
+        unc.RASTER_OFFSET_CAMERA_PX, unc.RASTER_TILT_CAMERA_PX = keep
+    return abs(float(res.x[0])), abs(float(res.x[1]))
+
+
+def _print_score(label, sc):
+    print(label)
+    for p, v in sc["poses"].items():
+        pose = " ".join(f"{k.split('_')[0]} {x:g}" for k, x in v["pose"].items())
+        print(f"  pose {p} ({pose}, g {v['g']}): {v['frames']} frames, RMS e/sigma z / theta1 / theta2 "
+              + " / ".join(f"{x:.2f}" for x in v["rms"]))
+    for b, v in sc["bands"].items():
+        print(f"  sinkage {b}: {v['frames']} frames, mean error z {v['bias_z_mm']:+.3f} mm, theta1 / theta2 "
+              + " / ".join(f"{x:+.3f}" for x in v["bias_theta_deg"]) + " deg, RMS e/sigma "
+              + " / ".join(f"{x:.2f}" for x in v["rms"]))
+    print("  within 2 sigma z / theta1 / theta2: " + " / ".join(f"{x:.3f}" for x in sc["within_2_sigma"]))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.vision_error_study", description=__doc__.split("\n")[0])
-    ap.add_argument("out", help="CSV to write (appended run by run)")
+    ap.add_argument("out", nargs="+", help="CSV to write (appended run by run); with --score, the CSVs to score")
+    ap.add_argument("--score", action="store_true", help="score the sigma models on the CSVs")
+    ap.add_argument("--fit", action="store_true", help="with --score: refit the raster constants on them first")
     ap.add_argument("--poses", type=int, default=8)
     ap.add_argument("--pose-seed", type=int, default=1)
     ap.add_argument("--frames", type=int, default=30)
@@ -119,8 +249,26 @@ def main(argv=None) -> int:
     ap.add_argument("--soils", default=",".join(SOILS))
     ap.add_argument("--colours", action="store_true", help="draw each run's soil colour from COLOURS_RGB")
     a = ap.parse_args(argv)
+    if a.score:
+        missing = [p for p in a.out if not Path(p).is_file()]
+        if missing:
+            print(f"error: {missing[0]}: no such study CSV", file=sys.stderr)
+            return 2
+        rows = read_rows(a.out)
+        if a.fit:
+            import wheelsink.uncertainty as unc
+
+            unc.RASTER_OFFSET_CAMERA_PX, unc.RASTER_TILT_CAMERA_PX = fit_raster_constants(rows)
+            print(f"fitted RASTER_OFFSET_CAMERA_PX {unc.RASTER_OFFSET_CAMERA_PX:.4f}, "
+                  f"RASTER_TILT_CAMERA_PX {unc.RASTER_TILT_CAMERA_PX:.4f}")
+        _print_score("smooth-edge pose floors (the detector today)", score(rows, False))
+        _print_score("hard-edged raster model", score(rows, True))
+        return 0
+    if len(a.out) != 1:
+        print("error: one output CSV to write", file=sys.stderr)
+        return 2
     rng = np.random.default_rng(a.pose_seed + 1000)
-    out = Path(a.out)
+    out = Path(a.out[0])
     writer, fh = None, None
     try:
         for i, pose in enumerate(draw_poses(a.poses, a.pose_seed)):

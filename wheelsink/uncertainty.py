@@ -41,6 +41,41 @@ bias constant over the run (up to 84 % at 0.40 m), and the rest has an integrate
 autocorrelation time of 7 frames (2-21; lag-1 autocorrelation 0.4-0.9): the soil edge and the
 rut change slowly as the wheel rolls, and the pose's systematic part not at all. A consumer that
 averages frames must not count them as independent: :func:`window_std`.
+
+Hard-edged rasters. A renderer without anti-aliasing (PyBullet's ER_TINY_RENDERER, the closed
+loop's camera) draws the soil edge as a staircase of whole camera pixels: where the chord crosses
+few pixel rows (its minor-axis extent in the camera, ``raster_steps`` k, from
+:func:`chord_raster_extent`), the line's offset is known only to a fraction of a pixel and its
+tilt only to about a pixel over the chord's camera length L. On the rendered frames of
+``sim.vision_error_study`` (poses from the closed-loop study's ranges, five soils, sinkage
+1.6-18 mm) the line's offset error falls from 0.21 camera px RMS at k < 0.5 to 0.10 at k 4-8
+and 0.05 at k > 8, and its tilt times L from 1.0 camera px to 0.1: the error is a deterministic
+function of where the line sits on the pixel grid, nearly constant while the sinkage is, so it is
+the run-constant bias the closed loops showed, and it is largest where the sinkage is shallow
+(short, flat chords). When the caller passes ``raster_steps`` and ``chord_camera_px``,
+:func:`measurement_std` replaces the two camera-pixel pose floors by
+``RASTER_OFFSET_CAMERA_PX g / sqrt(1 + k^2)`` (offset) and
+``RASTER_TILT_CAMERA_PX / (L sqrt(1 + k^2))`` (tilt, rad), the 1/k decay of the least-squares
+error of a line fitted to a k-step staircase, and the slope's lever is the span of the fitted
+boundary (``column_step_px`` times the boundary points, at most the chord): at shallow sinkage
+the fine pass finds the boundary over a third to a half of the chord only, and the contact
+points are an extrapolation.
+
+Thin soil strip. Where the soil below the line (the view sinkage z_px, in camera px) is thinner
+than about two camera pixels, the soil edge is found too high: the sinkage error, in camera px,
+averages +0.27 at z_px / g = 1-1.5, +0.13 at 1.5-2, +0.06 at 2-3 and 0.00 +- 0.05 beyond 3 (sd
+0.07-0.10 within each band), on both the fit and the held-out poses: +0.12 mm in z and +0.1 to
++0.8 deg in the angles below 3 mm of terramech sinkage. The edge's soil colour is taken from the
+rows just below it, which there lie within a camera pixel of the edge and of the rim. It is a
+bias (constant while the sinkage is), and a correction would have to be fitted to this renderer's
+edges, so the raster model carries it as sigma, ``THIN_STRIP_CAMERA_PX g exp(-z_px / (g
+THIN_STRIP_SCALE_CAMERA_PX))`` on the offset (its mean curve above, not fitted to the RMS).
+
+The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_constants`) on
+8 poses (pose seed 1, 5 soils, 594 frames) and checked on 8 others (pose seed 2, 4 soils, the three
+patch colours, other seeds, 292 frames; ``tests/wheelsink/test_uncertainty_raster.py``): RMS of
+e / sigma by pose 0.55-1.43 (z), 0.53-1.09 (theta1), 0.49-1.17 (theta2), 97 / 97 / 96 % of frames
+within 2 sigma; with the smooth-edge pose floors 0.80-2.18, 0.82-3.49, 0.71-4.47 and 90 / 83 / 81 %.
 """
 from __future__ import annotations
 
@@ -50,7 +85,8 @@ import numpy as np
 
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
-           "window_std"]
+           "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
+           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX"]
 
 LINE_CORRELATION_COLUMNS = 4
 FLOOR_PX = 0.1
@@ -60,6 +96,14 @@ SLOPE_GAIN = 0.5
 POSE_FLOOR_CAMERA_PX = 0.067
 #: camera px over a lever of the rim radius: floor of the boundary line's tilt
 POSE_TILT_CAMERA_PX = 0.15
+#: camera px: the offset error of a line on a hard-edged raster whose chord crosses no pixel row
+RASTER_OFFSET_CAMERA_PX = 0.088
+#: camera px over the chord's camera length: its tilt error there (both fitted, module docstring)
+RASTER_TILT_CAMERA_PX = 0.88
+#: camera px: the soil edge's localisation bias where the soil strip below the line (the view
+#: sinkage, in camera px) is thin, and the strip depth over which it decays (module docstring)
+THIN_STRIP_CAMERA_PX = 1.0
+THIN_STRIP_SCALE_CAMERA_PX = 1.0
 #: share of a frame's error variance that is constant over a run (median of the closed loops)
 BIAS_SHARE = 0.3
 #: integrated autocorrelation time of the rest, frames at 10 Hz (median of the closed loops)
@@ -137,8 +181,31 @@ def view_px_per_camera_px(mapping, point_view_px, line_slope: float = 0.0, step_
     return g if math.isfinite(g) and g > 0 else 1.0
 
 
+def chord_raster_extent(mapping, entry_point_px, departure_point_px) -> tuple[float, float]:
+    """How the chord between the contact points lies on the camera's pixel grid.
+
+    Parameters
+    ----------
+    mapping : wheelsink.calibration.ViewMapping
+        Anything with ``view_to_camera(x, y)``.
+    entry_point_px, departure_point_px : (float, float)
+        The chord's ends, view px.
+
+    Returns
+    -------
+    (raster_steps, chord_camera_px): the chord's extent along the camera axis it crosses least
+    (the pixel rows or columns a staircase drawing of it steps over) and along the other one,
+    camera px; NaN where a point is not finite.
+    """
+    u, v = mapping.view_to_camera(np.array([entry_point_px[0], departure_point_px[0]], dtype=float),
+                                  np.array([entry_point_px[1], departure_point_px[1]], dtype=float))
+    du, dv = abs(float(u[0] - u[1])), abs(float(v[0] - v[1]))
+    return min(du, dv), max(du, dv)
+
+
 def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residual_px, rim_points,
-                    entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0):
+                    entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0,
+                    raster_steps=None, chord_camera_px=None, column_step_px=3.0):
     """1-sigma of (sinkage m, entry angle rad, departure angle rad) of one measured frame.
 
     Parameters
@@ -159,6 +226,13 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         Wheel radius R, m.
     view_px_per_camera_px : float
         g at the boundary (:func:`view_px_per_camera_px`); 1 when the frame is the view.
+    raster_steps, chord_camera_px : float, optional
+        For a hard-edged raster (no anti-aliasing): the chord's camera-pixel extents from
+        :func:`chord_raster_extent`; then the raster model (module docstring) replaces the
+        camera-pixel pose floors. None (default): edges with sub-pixel grey levels.
+    column_step_px : float
+        Spacing of the boundary columns, view px (``detection.column_step_px``); with the raster
+        model the slope's lever is the fitted span, this times ``boundary_points``.
 
     Returns
     -------
@@ -169,11 +243,26 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
     n_eff = max(boundary_points / LINE_CORRELATION_COLUMNS, 1.0)
     s_line = line_residual_px / math.sqrt(n_eff)
     s_circle = rim_residual_px / math.sqrt(max(rim_points, 5.0))
-    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + FLOOR_PX ** 2 + (POSE_FLOOR_CAMERA_PX * g) ** 2)
     r = radius_px
-    # the line's slope error: its offset error spread over the chord's horizontal extent
     chord_px = max(r * (math.sin(abs(entry_angle_rad)) + math.sin(abs(departure_angle_rad))), 10.0)
-    s_slope = math.hypot(SLOPE_GAIN * s_line / (chord_px / math.sqrt(12.0)), POSE_TILT_CAMERA_PX * g / r)
+    if raster_steps is None or chord_camera_px is None:
+        s_pose = POSE_FLOOR_CAMERA_PX * g
+        lever_px = chord_px
+        s_tilt = POSE_TILT_CAMERA_PX * g / r
+    else:
+        # a k-step staircase: the least-squares line's offset and tilt errors fall as 1 / k
+        quantised = 1.0 / math.sqrt(1.0 + float(raster_steps) ** 2)
+        # the line sits z_px = r (1 - cos(half angle)) above the rim's lowest point; below a camera
+        # pixel or two of soil the edge is found too high (a bias, not noise: carried as sigma)
+        half = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
+        z_camera_px = r * (1.0 - math.cos(half)) / g
+        s_thin = THIN_STRIP_CAMERA_PX * g * math.exp(-z_camera_px / THIN_STRIP_SCALE_CAMERA_PX)
+        s_pose = math.hypot(RASTER_OFFSET_CAMERA_PX * g * quantised, s_thin)
+        lever_px = min(max(column_step_px * boundary_points, 10.0), chord_px)
+        s_tilt = RASTER_TILT_CAMERA_PX * quantised / max(float(chord_camera_px), 1.0)
+    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + FLOOR_PX ** 2 + s_pose ** 2)
+    # the line's slope error: its offset error spread over the horizontal extent it was fitted on
+    s_slope = math.hypot(SLOPE_GAIN * s_line / (lever_px / math.sqrt(12.0)), s_tilt)
     # a shift along the line's normal turns both contact points by the same angle (chord half angle)
     half_angle = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
     s_angle = math.sqrt((s_px / (r * max(math.sin(half_angle), 0.05))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)

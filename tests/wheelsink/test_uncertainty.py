@@ -90,3 +90,51 @@ def test_window_std_against_a_simulated_series():
     assert window_std(2.0, 1) == pytest.approx(2.0)  # one frame: its own sigma
     with pytest.raises(ValueError, match="n_frames"):
         window_std(1.0, 0)
+
+
+def test_raster_model_closed_form():
+    from wheelsink.uncertainty import (RASTER_OFFSET_CAMERA_PX, RASTER_TILT_CAMERA_PX, THIN_STRIP_CAMERA_PX,
+                                       THIN_STRIP_SCALE_CAMERA_PX)
+
+    g, k, L = 3.3, 2.5, 60.0
+    th1, th2 = math.radians(35.0), math.radians(20.0)
+    s_z, s_1, s_2 = _std(view_px_per_camera_px=g, raster_steps=k, chord_camera_px=L, boundary_points=40)
+    s_line = 0.8 / math.sqrt(40 / LINE_CORRELATION_COLUMNS)
+    q = 1.0 / math.sqrt(1.0 + k * k)
+    z_cam = 380.0 * (1.0 - math.cos((th1 + th2) / 2)) / g
+    thin = THIN_STRIP_CAMERA_PX * g * math.exp(-z_cam / THIN_STRIP_SCALE_CAMERA_PX)
+    s_px = math.sqrt(s_line ** 2 + 2 * (0.1 / math.sqrt(170)) ** 2 + FLOOR_PX ** 2
+                     + (RASTER_OFFSET_CAMERA_PX * g * q) ** 2 + thin ** 2)
+    assert s_z == pytest.approx(s_px * 0.08 / 380.0, rel=1e-12)
+    span = 3.0 * 40  # the fitted span, shorter than the chord (380 (sin 35 + sin 20) = 348 px)
+    s_slope = math.hypot(SLOPE_GAIN * s_line / (span / math.sqrt(12)), RASTER_TILT_CAMERA_PX * q / L)
+    expect = math.sqrt((s_px / (380 * math.sin(math.radians(27.5)))) ** 2 + s_slope ** 2 + ANGLE_FLOOR_RAD ** 2)
+    assert s_1 == pytest.approx(expect, rel=1e-12) and s_2 == s_1
+
+
+def test_raster_model_follows_the_staircase():
+    # the more pixel rows the chord steps over, the better the line is located; a thin soil strip
+    # (shallow sinkage, the same quality figures otherwise) is located worse than a thick one
+    flat = _std(view_px_per_camera_px=3.3, raster_steps=0.0, chord_camera_px=60.0)
+    steep = _std(view_px_per_camera_px=3.3, raster_steps=12.0, chord_camera_px=60.0)
+    assert all(a > b for a, b in zip(flat, steep))
+    shallow = _std(view_px_per_camera_px=3.3, raster_steps=3.0, chord_camera_px=60.0,
+                   entry_angle_rad=math.radians(10.0), departure_angle_rad=math.radians(4.0))
+    deep = _std(view_px_per_camera_px=3.3, raster_steps=3.0, chord_camera_px=60.0,
+                entry_angle_rad=math.radians(30.0), departure_angle_rad=math.radians(12.0))
+    assert shallow[0] > 1.5 * deep[0]
+    # without the raster extents: the smooth-edge model, unchanged
+    assert _std(view_px_per_camera_px=3.3) == _std(view_px_per_camera_px=3.3, raster_steps=None,
+                                                   chord_camera_px=None)
+
+
+def test_chord_raster_extent_of_known_mappings():
+    from wheelsink.uncertainty import chord_raster_extent
+
+    # camera = view / 2.5: a chord 100 px long and 10 px high in the view spans 40 x 4 camera px
+    m = ViewMapping(np.diag([2.5, 2.5, 1.0]), (860, 860))
+    assert chord_raster_extent(m, (500.0, 700.0), (400.0, 690.0)) == pytest.approx((4.0, 40.0), rel=1e-9)
+    # a camera turned by 90 deg: the chord runs along the camera's columns, the same extents
+    rot = np.array([[0.0, -1.0, 860.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    steps, length = chord_raster_extent(ViewMapping(rot, (860, 860)), (500.0, 700.0), (400.0, 690.0))
+    assert (steps, length) == pytest.approx((10.0, 100.0), rel=1e-9)
