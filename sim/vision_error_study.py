@@ -20,9 +20,12 @@ CSV [CSV ...]`` prints, for each sigma model (the smooth-edge pose floors and th
 model of :mod:`wheelsink.uncertainty`), the RMS of e / sigma per pose and the mean bias per
 sinkage band; ``--fit`` refits the raster model's two constants on the given CSVs first.
 
-Measured (2026-12-17; fit: pose seed 1, 8 poses x 5 soils, the dark soil colour; held out: pose
-seed 2, 8 poses x 4 soils, the three patch colours, other seeds): see :func:`score` output in
-the module docstring of :mod:`wheelsink.uncertainty`.
+Measured (2026-12-17): fit on pose seed 1 (8 poses x 5 soils, the dark soil colour, 594 ok
+frames), held out pose seeds 2 (8 x 4 soils, the three patch colours, 292 frames; stored as
+``tests/wheelsink/data/rendered_frames_held_out.csv``) and 3 (8 x 3 shallow soils, 166 frames); the
+numbers are in the module docstring of :mod:`wheelsink.uncertainty`. Where the sinkage is below
+3 mm, 26-50 % of the frames are not ``ok`` (``no_boundary`` mostly, most of them on the light soil
+colour (178, 150, 104)), against 0-14 % deeper.
 """
 from __future__ import annotations
 

@@ -76,7 +76,9 @@ The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_c
 patch colours, other seeds, 292 frames; ``tests/wheelsink/test_uncertainty_raster.py``): RMS of
 e / sigma by pose 0.55-1.43 (z), 0.53-1.09 (theta1), 0.49-1.17 (theta2), 97 / 97 / 96 % of frames
 within 2 sigma; with the smooth-edge pose floors 0.80-2.18, 0.82-3.49, 0.71-4.47 and 90 / 83 / 81 %.
-On those frames the raster errors of the angles decorrelate once the line has moved a quarter to
+A second held-out set (pose seed 3, 3 shallow soils, 166 frames): 0.54-2.00, 0.58-1.69,
+0.39-1.34 and 90 / 90 / 95 % (the worst pose: elevation 15 deg, azimuth 9.5 deg, g 2.8); with the
+pose floors 0.76-2.91, 0.89-7.01, 0.56-5.16 and 77 / 71 / 71 %. On those frames the raster errors of the angles decorrelate once the line has moved a quarter to
 a half camera pixel (correlation of e / sigma between frames of one run 0.5 within 0.25 camera px
 of line motion, 0.0-0.1 beyond 0.5), so under a held load they are a bias until the next load
 step; z keeps 0.3-0.5 (the thin-strip bias). Within a sinkage band the run-constant share of the
