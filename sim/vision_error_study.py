@@ -24,8 +24,8 @@ Measured (2026-12-17): fit on pose seed 1 (8 poses x 5 soils, the dark soil colo
 frames), held out pose seeds 2 (8 x 4 soils, the three patch colours, 292 frames; stored as
 ``tests/wheelsink/data/rendered_frames_held_out.csv``) and 3 (8 x 3 shallow soils, 166 frames); the
 numbers are in the module docstring of :mod:`wheelsink.uncertainty`. Where the sinkage is below
-3 mm, 26-50 % of the frames are not ``ok`` (``no_boundary`` mostly, most of them on the light soil
-colour (178, 150, 104)), against 0-14 % deeper.
+3 mm, 28-44 % of the frames are not ``ok`` (``no_boundary`` mostly, most of them on the light soil
+colour (178, 150, 104)), against 0-25 % deeper.
 """
 from __future__ import annotations
 
