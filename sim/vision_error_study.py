@@ -104,7 +104,8 @@ def run_frames(soil: str, pose: dict, load_n: float, slip: float, seed: int, fra
                 pe, pd = m.entry_point_px, m.departure_point_px
                 g = view_px_per_camera_px(det.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), m.line[0])
                 steps, chord_cam = chord_raster_extent(det.mapping, pe, pd)
-            rows.append(dict(soil=soil, colour=int(COLOURS_RGB.index(tuple(colour_rgb))) if tuple(colour_rgb) in COLOURS_RGB else -1, seed=seed, load_n=force, slip=slip, **pose, frame=k,
+            colour = COLOURS_RGB.index(tuple(colour_rgb)) if tuple(colour_rgb) in COLOURS_RGB else -1
+            rows.append(dict(soil=soil, colour=colour, seed=seed, load_n=force, slip=slip, **pose, frame=k,
                              status=m.status, tracking=int(bool(getattr(m, "tracking", False))),
                              true_sinkage_m=t.sinkage_m, true_theta1_rad=t.theta1_rad, true_theta2_rad=t.theta2_rad,
                              view_sinkage_m=t.view_sinkage_m, view_theta1_rad=t.entry_angle_rad,

@@ -64,27 +64,28 @@ points are an extrapolation.
 Thin soil strip. Where the soil below the line (the view sinkage z_px, in camera px) is thinner
 than about two camera pixels, the soil edge is found too high: the sinkage error, in camera px,
 averages +0.27 at z_px / g = 1-1.5, +0.13 at 1.5-2, +0.06 at 2-3 and 0.00 +- 0.05 beyond 3 (sd
-0.07-0.10 within each band), on both the fit and the held-out poses: +0.12 mm in z and +0.1 to
-+0.8 deg in the angles below 3 mm of terramech sinkage. The cause is the detector's column cut 3 px
+0.07-0.10 within each band), on both the fit and the held-out poses: +0.12 mm in z and +0.1 to +0.8
+deg in the angles below 3 mm of terramech sinkage. The cause is the detector's column cut 3 px
 inside the rim (``Detector._columns``): the lower half of the edge's one-camera-pixel transition
 falls past it, so the 0.5 crossing is found on its upper half. Cutting 2 px beyond the rim instead
-leaves +0.07 mm below 3 mm of sinkage (+0.16 mm with today's cut, the same 24 runs of pose seed 3). Until the cut moves, the raster model
-carries the bias as sigma, ``THIN_STRIP_CAMERA_PX g exp(-z_px / (g THIN_STRIP_SCALE_CAMERA_PX))``
-on the offset (its mean curve above, not fitted to the RMS).
+leaves +0.07 mm below 3 mm of sinkage (+0.16 mm with today's cut, the same 24 runs of pose seed 3).
+Until the cut moves, the raster model carries the bias as sigma, ``THIN_STRIP_CAMERA_PX g exp(-z_px
+/ (g THIN_STRIP_SCALE_CAMERA_PX))`` on the offset (its mean curve above, not fitted to the RMS).
 
-The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_constants`) on
-8 poses (pose seed 1, 5 soils, 594 frames) and checked on 8 others (pose seed 2, 4 soils, the three
-patch colours, other seeds, 292 frames; ``tests/wheelsink/test_uncertainty_raster.py``): RMS of
-e / sigma by pose 0.55-1.43 (z), 0.53-1.09 (theta1), 0.49-1.17 (theta2), 97 / 97 / 96 % of frames
-within 2 sigma; with the smooth-edge pose floors 0.80-2.18, 0.82-3.49, 0.71-4.47 and 90 / 83 / 81 %.
-A second held-out set (pose seed 3, 3 shallow soils, 166 frames): 0.54-2.00, 0.58-1.69,
+The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_constants`) on 8
+poses (pose seed 1, 5 soils, 594 frames) and checked on 8 others (pose seed 2, 4 soils, the three
+patch colours, other seeds, 292 frames; ``tests/wheelsink/test_uncertainty_raster.py``): RMS of e /
+sigma by pose 0.55-1.43 (z), 0.53-1.09 (theta1), 0.49-1.17 (theta2), 97 / 97 / 96 % of frames
+within 2 sigma; with the smooth-edge pose floors 0.80-2.18, 0.82-3.49, 0.71-4.47 and 90 / 83 / 81
+%. A second held-out set (pose seed 3, 3 shallow soils, 166 frames): 0.54-2.00, 0.58-1.69,
 0.39-1.34 and 90 / 90 / 95 % (the worst pose: elevation 15 deg, azimuth 9.5 deg, g 2.8); with the
-pose floors 0.76-2.91, 0.89-7.01, 0.56-5.16 and 77 / 71 / 71 %. On those frames the raster
-errors of the angles decorrelate once the line has moved a quarter to a half camera pixel (correlation of e / sigma between frames of one run 0.5 within 0.25 camera px
-of line motion, 0.0-0.1 beyond 0.5), so under a held load they are a bias until the next load
-step; z keeps 0.3-0.5 (the thin-strip bias). Within a sinkage band the run-constant share of the
-mean square e / sigma is 0.16-0.49 for the angles and 0.35-0.78 for z under the study's load
-ramps: :data:`BIAS_SHARE` (0.3) is the angles' middle.
+pose floors 0.76-2.91, 0.89-7.01, 0.56-5.16 and 77 / 71 / 71 %. On those frames the raster errors
+of the angles decorrelate once the line has moved a quarter to a half camera pixel (correlation of
+e / sigma between frames of one run 0.5 within 0.25 camera px of line motion, 0.0-0.1 beyond 0.5),
+so under a held load they are a bias until the next load step; z keeps 0.3-0.5 (the thin-strip
+bias). Within a sinkage band the run-constant share of the mean square e / sigma is 0.16-0.49 for
+the angles and 0.35-0.78 for z under the study's load ramps: :data:`BIAS_SHARE` (0.3) is the
+angles' middle.
 """
 from __future__ import annotations
 
