@@ -26,3 +26,5 @@ detection:
   max_sinkage_frac: 0.75     # deepest sinkage a cold search looks for, fraction of R
   tracking: true             # search near the last fit in streams, full search when it fails
   parallel: true             # WTB and WCP concurrently (two-stage parallel computation)
+  hard_edged_raster: false   # true for cameras that draw edges as whole pixels (no anti-aliasing, as
+                             # PyBullet's TinyRenderer): the 1-sigma then follows the chord's pixel staircase

@@ -272,7 +272,9 @@ class LimbCamera:
             Deepest sinkage the cold search looks for, fraction of R (see
             :data:`SINKAGE_SEARCH_FRAC` for the default and why).
         **detection
-            Further ``detection`` keys of the config.
+            Further ``detection`` keys of the config. ``hard_edged_raster`` is on: TinyRenderer
+            draws the soil edge as whole pixels, and the vision 1-sigma follows the chord's pixel
+            staircase (:func:`wheelsink.uncertainty.measurement_std`).
         """
         from wheelsink.config import config_from_dict
 
@@ -281,7 +283,7 @@ class LimbCamera:
             "wheel": {"radius_m": self.wheel_radius_m, "travel_direction": travel},
             "camera": {"homography": self.homography_config()},
             "detection": {"radius_px": [r * (1 - radius_window_frac), r * (1 + radius_window_frac)],
-                          "max_sinkage_frac": max_sinkage_frac, **detection},
+                          "max_sinkage_frac": max_sinkage_frac, "hard_edged_raster": True, **detection},
         }, source="<sim camera>")
 
 

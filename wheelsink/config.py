@@ -153,6 +153,9 @@ class DetectionConfig:
     max_sinkage_frac: float = 0.75  #: deepest sinkage searched in a cold search, fraction of R
     tracking: bool = True
     parallel: bool = True  #: run WTB and WCP concurrently (OpenCV and numpy release the GIL)
+    #: the camera draws edges as whole pixels (no anti-aliasing, e.g. PyBullet's TinyRenderer):
+    #: the 1-sigma then follows the chord's pixel staircase (wheelsink.uncertainty, raster model)
+    hard_edged_raster: bool = False
 
 
 @dataclass(frozen=True)
@@ -292,6 +295,7 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         max_sinkage_frac=d.number("max_sinkage_frac", 0.75, low=0.05, high=1.0),
         tracking=d.boolean("tracking", True),
         parallel=d.boolean("parallel", True),
+        hard_edged_raster=d.boolean("hard_edged_raster", False),
     )
     d.finish()
     top.finish()

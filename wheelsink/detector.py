@@ -35,7 +35,7 @@ from .calibration import ViewMapping
 from .config import Config
 from ._stats import median
 from .types import CircleFit, LineFit, Measurement
-from .uncertainty import measurement_std, view_px_per_camera_px
+from .uncertainty import chord_raster_extent, measurement_std, view_px_per_camera_px
 from .wcp import (edge_peaks, fit_circle, hough_candidates, outermost_coherent_edge, radial_gradient, ransac_circle,
                   ray_directions, to_gray)
 from .wtb import ColourModel, _soil_gaussian, colour_model, column_boundaries, fit_boundary_line
@@ -600,10 +600,16 @@ class Detector:
         th1, th2, pe, pd = ang
         # the camera pixel's size across the boundary, at the chord's midpoint
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)
+        raster = {}
+        if self.config.detection.hard_edged_raster:
+            steps, chord = chord_raster_extent(self.mapping, pe, pd)
+            raster = dict(raster_steps=steps, chord_camera_px=chord,
+                          column_step_px=self.config.detection.column_step_px)
         s_z, s_1, s_2 = measurement_std(
             radius_px=circle.radius_px, line_residual_px=line.residual_px, boundary_points=line.n_inliers,
             rim_residual_px=circle.residual_px, rim_points=circle.inlier_fraction * self.n_rays,
-            entry_angle_rad=th1, departure_angle_rad=th2, wheel_radius_m=R, view_px_per_camera_px=g)
+            entry_angle_rad=th1, departure_angle_rad=th2, wheel_radius_m=R, view_px_per_camera_px=g,
+            **raster)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
                            entry_point_px=pe, departure_point_px=pd, sinkage_std_m=s_z,
                            entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, **common)
