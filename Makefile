@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/wheelsink simulate --out out
 
+# One worker per core (pytest-xdist); a test file stays on one worker so that its module
+# fixtures (a whole closed-loop run, a rendered default run) are built once.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/wheelsink bench vision
