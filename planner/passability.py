@@ -907,9 +907,18 @@ class PassabilityModel:
             shares = self._variance_shares(g[0, :, 0], offsets[0], w, cov, mu[0, 0], sd)
         else:
             p = float(self._sample_p(belief, np.array([slope]))[0])
+        verdict, held = self._held_verdict(p, belief.model_mismatch, binding, margins)
+        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares) + refined + held
+        return Assessment(verdict=verdict, p_go=p, slope_rad=slope, binding=binding, margins=margins,
+                          margin_mean=margin_mean, margin_std=margin_std, prediction=nominal,
+                          variance_shares=shares, reasons=reasons, method=self.method)
+
+    def _held_verdict(self, p: float, mismatch: bool, binding: str, margins: dict) -> tuple:
+        """Verdict of P(go) ``p`` by the thresholds, held back to UNKNOWN under a model mismatch
+        unless the margin is large (:meth:`assess`); returns ``(verdict, reasons)``."""
         verdict = Verdict(int(verdict_codes(p, self.thresholds)))
         held = ()
-        if belief.model_mismatch and verdict != Verdict.UNKNOWN:
+        if mismatch and verdict != Verdict.UNKNOWN:
             # The estimator's residuals said its soil model does not fit this soil: the Gaussian
             # (already inflated by the measured excess) is then a rough guide, not a calibrated
             # one. Keep a decided verdict only when it would survive a much larger error: P(go)
@@ -925,10 +934,71 @@ class PassabilityModel:
             else:
                 held = (f"model mismatch flagged by the estimator; {verdict.name} kept: margin {worst:+.0%} and "
                         f"P(go) {p:.3f} are clear of it",)
-        reasons = self._reasons(verdict, p, nominal, margins, binding, belief, shares) + refined + held
-        return Assessment(verdict=verdict, p_go=p, slope_rad=slope, binding=binding, margins=margins,
-                          margin_mean=margin_mean, margin_std=margin_std, prediction=nominal,
-                          variance_shares=shares, reasons=reasons, method=self.method)
+        return verdict, held
+
+    def assess_mixture(self, components, slope_rad: float = 0.0) -> Assessment:
+        """Verdict and P(go) of a mixture of soil beliefs: the Bayesian model average.
+
+        With components (w_k, estimate_k), sum w_k = 1 (the evidence-weighted class posteriors of
+        ``terramech.priors.class_mixture``: its ``components``), P(go) = sum_k w_k P(go | k)
+        (Hoeting et al. 1999, Statistical Science 14(4), eq. 1), each P(go | k) from
+        :meth:`assess` of that component. One Gaussian moment-matched over the components would
+        give a different, unimodal answer: where the data hardly constrain c and phi (no drawbar
+        pull or torque measured) the components differ mainly in them, and the model average keeps
+        each class's hold on them.
+
+        The verdict follows the thresholds on the averaged P(go), held back to UNKNOWN as in
+        :meth:`assess` when a component of weight at least 0.05 carries ``model_mismatch``.
+        Margins, prediction, propagated margins and variance shares are the heaviest component's
+        (a mixture has no one nominal soil); the reasons name every component's weight and P(go).
+
+        Parameters
+        ----------
+        components : iterable of (float, SoilEstimate or SoilBelief[, str])
+            Weights (non-negative, summing to 1 within 1e-6), beliefs and optional labels (the
+            reasons name them).
+        slope_rad : float
+            Slope, rad (scalar).
+
+        Returns
+        -------
+        Assessment
+            ``method`` is ``"mixture of <n> (<method>)"``.
+
+        Raises
+        ------
+        PlannerError
+            No component, a negative or non-finite weight, or weights that do not sum to 1.
+        """
+        comps = [tuple(c) for c in components]
+        if any(len(c) not in (2, 3) for c in comps):
+            raise PlannerError("components must be (weight, estimate) pairs or (weight, estimate, label) triples")
+        try:
+            weights = np.array([float(c[0]) for c in comps], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise PlannerError(f"components: a weight is not a number: {exc}") from None
+        if not comps or not np.all(np.isfinite(weights)) or np.any(weights < 0.0) \
+                or abs(float(weights.sum()) - 1.0) > 1e-6:
+            raise PlannerError(f"components: expected (weight, estimate) pairs with non-negative weights summing "
+                               f"to 1, got weights {weights.tolist()}")
+        parts = [self.assess(c[1], slope_rad) for c in comps]
+        p = float(np.clip(np.dot(weights, [a.p_go for a in parts]), 0.0, 1.0))
+        top = int(np.argmax(weights))
+        head = parts[top]
+        mismatch = any(w >= 0.05 and bool(SoilBelief.from_estimate(c[1]).model_mismatch) for w, c in zip(weights, comps))
+        verdict, held = self._held_verdict(p, mismatch, head.binding, head.margins)
+        t = self.thresholds
+        rule = {Verdict.GO: f">= {t.go:g}", Verdict.NO_GO: f"<= {t.no_go:g}"}.get(verdict,
+                                                                               f"between {t.no_go:g} and {t.go:g}")
+        names = [str(c[2]) if len(c) == 3 else f"component {k}" for k, c in enumerate(comps)]
+        share = "; ".join(f"{n}: weight {w:.2f}, P(go) {a.p_go:.3f}" for n, w, a in zip(names, weights, parts)
+                          if w >= 0.005)
+        reasons = (f"{verdict.name}: P(go) = {p:.3f} {rule} (model average over {len(comps)} beliefs)",
+                   f"components: {share}", "heaviest component's margins follow:") + head.reasons[1:] + held
+        return Assessment(verdict=verdict, p_go=p, slope_rad=head.slope_rad, binding=head.binding,
+                          margins=head.margins, margin_mean=head.margin_mean, margin_std=head.margin_std,
+                          prediction=head.prediction, variance_shares=head.variance_shares, reasons=reasons,
+                          method=f"mixture of {len(comps)} ({self.method})")
 
     @staticmethod
     def _variance_shares(g, offsets, w, cov, mu, sd) -> dict:

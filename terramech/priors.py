@@ -27,10 +27,18 @@ class of its own: one set gives no spread, and snow is outside the rover's terra
 broad default, which covers it.
 
 :func:`select_prior` runs the window estimator under each candidate class prior and keeps the one
-with the highest evidence p(y | class) (the Laplace approximation the estimator reports as
-``SoilEstimate.log_evidence``); :func:`mixed_prior` mixes the class priors by that evidence instead
-(moment-matched to one Gaussian), :func:`auto_prior` does either on a log's first
-:data:`AUTO_PRIOR_SAMPLES` samples (``wheelsink estimate --prior auto`` / ``mix``, mix the default).
+with the highest evidence p(y | class): the Laplace approximations the estimator reports as
+``SoilEstimate.log_evidence``, one per window-long block of the samples, summed (the chain rule
+p(y) = p(y_1) p(y_2 | y_1) ...; the estimator's evidence after samples retire is that of the
+window given the arrival cost, so the last block's alone drops the first block's Occam factor,
+where a class prior is weighed against the data). :func:`mixed_prior` mixes the class priors by
+that evidence instead (moment-matched to one Gaussian), :func:`auto_prior` does either on a log's
+first :data:`AUTO_PRIOR_SAMPLES` samples (``wheelsink estimate --prior auto`` / ``mix``, mix the
+default). :func:`class_mixture` keeps the evidence-weighted class posteriors as a mixture
+(:class:`ClassMixture`), for a P(go) that is the Bayesian model average over the classes
+(``planner.PassabilityModel.assess_mixture``) rather than the answer of one Gaussian: where the
+data hardly constrain c and phi (a limb without drawbar pull and torque), one Gaussian spanning
+the classes lets a weakly identified ridge run to the largest cohesion any class allows.
 
 References
 ----------
@@ -40,10 +48,13 @@ MacKay, D. J. C. (2003), Information Theory, Inference, and Learning Algorithms,
 (evidence, Laplace's method, Occam factor).
 Bishop, C. M. (2006), Pattern Recognition and Machine Learning, Springer, sec. 10.7 (moment
 matching of a Gaussian to a distribution).
+Hoeting, J. A., Madigan, D., Raftery, A. E. and Volinsky, C. T. (1999), Bayesian model averaging:
+a tutorial, Statistical Science 14(4), 382-417, eq. 1 (the model-averaged posterior).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -57,7 +68,7 @@ from .params import Soil, Wheel
 
 __all__ = ["PRIOR_CLASSES", "AUTO_PRIOR_SAMPLES", "prior_config_dir", "class_prior", "class_coordinates",
            "class_members", "soil_class", "soil_coordinates", "select_prior", "auto_prior", "mixed_prior",
-           "PriorScore"]
+           "class_mixture", "ClassMixture", "PriorScore"]
 
 #: Class names, the broad default last.
 PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")
@@ -267,14 +278,92 @@ class PriorScore(tuple):
         return f"PriorScore({self[0]!r}, {self[1]:.6g}{', fallback' if self.fallback else ''})"
 
 
+def _blocks(samples: list, estimator, window: int) -> list[list]:
+    """The samples cut into blocks of ``window`` samples the estimator accepts (its own
+    validation, :func:`terramech.estimate.prepare_sample`), rejects kept in place so that its
+    reject counts stay whole; the last block may be shorter. A block of accepted samples fills the
+    window exactly, so each update solves once on that block alone (the earlier ones in the
+    arrival cost) and no sample's evidence is counted twice."""
+    from .estimate import prepare_sample
+
+    noise = getattr(estimator, "noise", None)
+    radius = getattr(estimator, "radius_m", None)
+    blocks, current, accepted = [], [], 0
+    for sample in samples:
+        current.append(sample)
+        if noise is None or prepare_sample(sample, noise, radius)[0] is not None:
+            accepted += 1
+        if accepted == window:
+            blocks.append(current)
+            current, accepted = [], 0
+    if current or not blocks:
+        blocks.append(current)
+    return blocks
+
+
+def _class_runs(samples, wheel: Wheel, names: tuple, noise, window: int) -> list:
+    """Per class: (name, prior, final estimate, log evidence or NaN, fallback flag).
+
+    The estimator runs over the samples block by block (:func:`_blocks`, the same blocks for
+    every class: validation does not depend on the prior); the log evidence is the sum of the
+    blocks' Laplace evidences, log p(y_1 | class) + log p(y_2 | y_1, class) + ... (each later
+    block's evidence is given the arrival cost of the earlier ones, the estimator's
+    ``log_evidence``), i.e. log p(y | class). A block whose evidence is not finite for some class
+    that did give an estimate (a singular Laplace Hessian) is left out of every class's sum, so
+    the classes are compared on the same data. A class whose estimate failed scores NaN. An
+    estimator without ``log_evidence`` is scored by the residual proxy -0.5 samples_used
+    residual_rms^2 of its final estimate (``fallback``).
+    """
+    from . import estimate as _estimate
+
+    runs = []
+    for name in names:
+        prior = class_prior(name, float(wheel.width_m))
+        estimator = _estimate.WindowEstimator(wheel, prior, window=window, noise=noise)
+        scores, ok = [], True
+        for block in _blocks(samples, estimator, window):
+            est = estimator.update(block)
+            ok = ok and bool(est.success)
+            scores.append(float(getattr(est, "log_evidence", math.nan)))
+        fallback = not hasattr(est, "log_evidence")
+        runs.append([name, prior, est, np.array(scores) if ok else None, fallback])
+    blocks = [r[3] for r in runs if r[3] is not None]
+    if any(r[4] for r in runs):
+        for r in runs:
+            r[3] = -0.5 * r[2].samples_used * r[2].residual_rms**2 if r[3] is not None else math.nan
+    else:
+        common = np.logical_and.reduce([np.isfinite(b) for b in blocks]) if blocks else None
+        for r in runs:
+            r[3] = float(r[3][common].sum()) if r[3] is not None and common.any() else math.nan
+    return [tuple(r) for r in runs]
+
+
+def _check_candidates(candidates, wheel) -> tuple:
+    names = PRIOR_CLASSES if candidates is None else tuple(candidates)
+    if isinstance(candidates, str) or not names:
+        raise TerramechError(f"candidates = {candidates!r}: expected a non-empty list of {list(PRIOR_CLASSES)}")
+    unknown = [c for c in names if c not in PRIOR_CLASSES]
+    if unknown:
+        raise TerramechError(f"candidates: unknown prior class(es) {unknown}; known: {', '.join(PRIOR_CLASSES)}")
+    if not isinstance(wheel, Wheel) or wheel.shape != ():
+        raise TypeError("wheel must be a scalar terramech.Wheel")
+    return names
+
+
+def _table_of(runs) -> list:
+    fallback = any(run[4] for run in runs)
+    return [PriorScore(name, score, fallback) for name, _, _, score, _ in runs]
+
+
 def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: int = 100):
     """Choose the class prior the data support best (evidence), by running the estimator under each.
 
     Each candidate's :func:`class_prior` at the wheel's width drives a fresh
-    :class:`terramech.WindowEstimator` over all ``samples``; the candidate with the highest
-    ``SoilEstimate.log_evidence`` (Laplace approximation of log p(y | prior), MacKay 2003 ch. 28:
-    the fit minus an Occam factor for the prior volume the data had to rule out) wins. An
-    estimator without ``log_evidence`` gives no evidence; then every candidate is scored by the
+    :class:`terramech.WindowEstimator` over all ``samples``, one window-long block at a time; the
+    candidate with the highest log evidence, the sum of the blocks' ``SoilEstimate.log_evidence``
+    (Laplace approximation of log p(y | prior) by the chain rule, MacKay 2003 ch. 28: the fit
+    minus an Occam factor for the prior volume the data had to rule out), wins. An estimator
+    without ``log_evidence`` gives no evidence; then every candidate is scored by the
     residual-cost proxy -0.5 samples_used residual_rms^2, which sees the fit only (no Occam factor:
     broad priors are not penalised), and the rows say ``fallback``.
 
@@ -289,7 +378,7 @@ def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: 
     candidates : iterable of str, optional
         Classes to compare; default :data:`PRIOR_CLASSES`.
     window : int
-        Estimator window, samples.
+        Estimator window and evidence block, samples.
 
     Returns
     -------
@@ -299,37 +388,94 @@ def select_prior(samples, wheel: Wheel, *, noise=None, candidates=None, window: 
         ``(class, log_evidence)`` per candidate in the order given, NaN where the estimate
         failed; ``row.fallback`` marks proxy scores.
     """
-    from . import estimate as _estimate
-
-    names = PRIOR_CLASSES if candidates is None else tuple(candidates)
-    if isinstance(candidates, str) or not names:
-        raise TerramechError(f"candidates = {candidates!r}: expected a non-empty list of {list(PRIOR_CLASSES)}")
-    unknown = [c for c in names if c not in PRIOR_CLASSES]
-    if unknown:
-        raise TerramechError(f"candidates: unknown prior class(es) {unknown}; known: {', '.join(PRIOR_CLASSES)}")
-    if not isinstance(wheel, Wheel) or wheel.shape != ():
-        raise TypeError("wheel must be a scalar terramech.Wheel")
-    samples = list(samples)
-    runs = []
-    for name in names:
-        prior = class_prior(name, float(wheel.width_m))
-        est = _estimate.WindowEstimator(wheel, prior, window=window, noise=noise).update(samples)
-        runs.append((name, prior, est))
-    fallback = any(not hasattr(est, "log_evidence") for _, _, est in runs)
-    table = []
-    for name, _, est in runs:
-        if not est.success:
-            score = math.nan
-        elif fallback:
-            score = -0.5 * est.samples_used * est.residual_rms**2
-        else:
-            score = float(est.log_evidence)
-        table.append(PriorScore(name, score if math.isfinite(score) else math.nan, fallback))
+    names = _check_candidates(candidates, wheel)
+    runs = _class_runs(list(samples), wheel, names, noise, window)
+    table = _table_of(runs)
     scores = np.array([row.log_evidence for row in table])
     if not np.isfinite(scores).any():
         return class_prior("default", float(wheel.width_m)), table
-    best = int(np.nanargmax(scores))
-    return runs[best][1], table
+    return runs[int(np.nanargmax(scores))][1], table
+
+
+def _evidence_weights(scores) -> np.ndarray:
+    """Posterior class probabilities exp(L_k) / sum_j exp(L_j) at equal prior odds (NaN: 0)."""
+    scores = np.asarray(scores, dtype=float)
+    w = np.where(np.isfinite(scores), np.exp(scores - np.nanmax(scores)), 0.0)
+    return w / w.sum()
+
+
+@dataclass(frozen=True)
+class ClassMixture:
+    """The class posteriors of one log, weighted by their evidence (:func:`class_mixture`).
+
+    Attributes
+    ----------
+    classes : tuple of str
+        Classes with a finite evidence, in the candidates' order.
+    weights : ndarray
+        Posterior class probabilities, summing to 1.
+    estimates : tuple of SoilEstimate
+        The estimate under each class prior, from all the samples compared.
+    table : list of PriorScore
+        Every candidate's log evidence (NaN where the estimate failed).
+    """
+
+    classes: tuple
+    weights: np.ndarray
+    estimates: tuple
+    table: list
+
+    @property
+    def components(self) -> list:
+        """``[(weight, estimate, class), ...]``, what ``planner.PassabilityModel.assess_mixture`` takes."""
+        return [(float(w), e, c) for w, e, c in zip(self.weights, self.estimates, self.classes)]
+
+    @property
+    def best(self):
+        """The estimate of the class with the highest weight."""
+        return self.estimates[int(np.argmax(self.weights))]
+
+
+def class_mixture(samples, wheel: Wheel, *, noise=None, candidates=None, window: int = 100) -> ClassMixture:
+    """The evidence-weighted mixture of the class posteriors: p(theta | y) = sum_k w_k p(theta | y, k).
+
+    The runs of :func:`select_prior` (one estimator per class over all ``samples``), kept: with
+    equal prior odds the weight of class k is w_k = exp(L_k) / sum_j exp(L_j) of the summed block
+    evidences L_k (MacKay 2003, sec. 28.1), and the Bayesian model average of any quantity, P(go)
+    among them, is the w-weighted average of its value under each class posterior (Hoeting et al.
+    1999, eq. 1). Unlike :func:`mixed_prior` nothing is moment-matched: each class posterior keeps
+    its own prior's hold on the parameters the data hardly constrain.
+
+    Parameters
+    ----------
+    samples, wheel, noise, candidates, window
+        As :func:`select_prior`.
+
+    Returns
+    -------
+    ClassMixture
+        Over the classes whose estimate succeeded with a finite evidence; at equal weights over
+        the successful ones when no evidence block was finite for all of them.
+
+    Raises
+    ------
+    TerramechError
+        No class gave an estimate (or bad candidates).
+    """
+    names = _check_candidates(candidates, wheel)
+    runs = _class_runs(list(samples), wheel, names, noise, window)
+    table = _table_of(runs)
+    keep = [run for run in runs if math.isfinite(run[3])]
+    if not keep:
+        # no block every class could score: the data do not compare the classes, the prior odds stand
+        keep = [run for run in runs if bool(run[2].success)]
+        if not keep:
+            raise TerramechError(f"class_mixture: no class prior gave an estimate ({', '.join(names)})")
+        weights = np.full(len(keep), 1.0 / len(keep))
+    else:
+        weights = _evidence_weights([run[3] for run in keep])
+    return ClassMixture(classes=tuple(run[0] for run in keep), weights=weights,
+                        estimates=tuple(run[2] for run in keep), table=table)
 
 
 def mixed_prior(table, width_m: float):
@@ -363,8 +509,7 @@ def mixed_prior(table, width_m: float):
     scores = np.array([row.log_evidence for row in table], dtype=float)
     if not np.isfinite(scores).any():
         return class_prior("default", width)
-    w = np.where(np.isfinite(scores), np.exp(scores - np.nanmax(scores)), 0.0)
-    w /= w.sum()
+    w = _evidence_weights(scores)
     priors = [class_prior(row.prior_class, width) for row in table]
     means = np.array([p.mean for p in priors])
     var = np.array([p.std**2 for p in priors])

@@ -360,3 +360,75 @@ def test_the_planner_takes_the_estimators_coordinates_from_terramech():
     x = np.append(true_coords(soil), 0.0)
     got = pp._soil_from_coords(x, 0.0)
     assert float(got.c.ravel()[0]) == pytest.approx(float(soil.c), rel=1e-12)  # 4.14 kPa, through asinh
+
+
+def test_a_mixtures_p_go_is_the_model_average_of_its_components(rover, belief_of):
+    """assess_mixture: P(go) = sum_k w_k P(go | k). Truth: a Monte Carlo of the mixture itself
+    (pick a component by its weight, draw its soil, score the draw), so neither the unscented
+    propagation nor the weighting is taken on trust; and one component is assess() itself."""
+    from planner.passability import _soil_from_coords, _performance
+
+    model = PassabilityModel(rover)
+    slope = math.radians(2.0)
+    go, no_go = belief_of("wong2008_north_gower_clayey_loam"), belief_of("wong2008_lete_sand")
+    a_go, a_no = model.assess(go, slope), model.assess(no_go, slope)
+    assert a_go.verdict == Verdict.GO and a_no.verdict == Verdict.NO_GO
+    single = model.assess_mixture([(1.0, go)], slope)
+    assert single.p_go == a_go.p_go and single.verdict == a_go.verdict and single.margins == a_go.margins
+
+    w = np.array([0.6, 0.4])
+    mix = model.assess_mixture([(w[0], go, "loam"), (w[1], no_go, "sand")], slope)
+    assert mix.p_go == pytest.approx(w @ [a_go.p_go, a_no.p_go], abs=1e-12)
+    assert mix.verdict == Verdict.UNKNOWN and mix.margins == a_go.margins
+    assert "loam: weight 0.60" in mix.reasons[1] and "sand: weight 0.40" in mix.reasons[1]
+    rng = np.random.default_rng(11)
+    n = 4000
+    pick = rng.random(n) < w[0]
+    hits = 0.0
+    for use, belief in ((pick, go), (~pick, no_go)):
+        mean, cov, ln_ratio = model._augmented(belief)
+        x = rng.multivariate_normal(mean, cov, size=int(use.sum()), method="cholesky")
+        pred = _performance(_soil_from_coords(x[:, None, :], ln_ratio), rover, np.array([slope]), model.nodes)
+        hits += float(np.sum(pred.go))
+    assert mix.p_go == pytest.approx(hits / n, abs=0.03)
+    # a 3 % share of a NO_GO class does not undo a GO; a 10 % share does
+    assert model.assess_mixture([(0.97, go), (0.03, no_go)], slope).verdict == Verdict.GO
+    assert model.assess_mixture([(0.9, go), (0.1, no_go)], slope).verdict == Verdict.UNKNOWN
+
+
+def test_a_mixture_with_a_mismatched_component_is_held_back(rover, belief_of):
+    """A component flagged model_mismatch with weight >= 0.05 holds a decided verdict back as
+    assess() does (on a decided belief the mismatch rule does not clear); at 1 % it does not."""
+    from dataclasses import replace as dc_replace
+
+    from planner.passability import MISMATCH_MARGIN, MISMATCH_P
+
+    model = PassabilityModel(rover)
+    for name in ("wong2008_north_gower_clayey_loam", "wong2008_lete_sand", "dlr_mars_simulant"):
+        for slope_deg in (0.0, 2.0, 10.0):
+            belief, slope = belief_of(name), math.radians(slope_deg)
+            plain = model.assess_mixture([(0.9, belief), (0.1, belief)], slope)
+            worst = -1.0 if plain.binding == "capacity" else min(plain.margins.values())
+            clear = (plain.p_go >= 1 - MISMATCH_P and worst >= MISMATCH_MARGIN) or \
+                (plain.p_go <= MISMATCH_P and worst <= -MISMATCH_MARGIN)
+            if plain.verdict != Verdict.UNKNOWN and not clear:
+                break
+        else:
+            continue
+        break
+    else:
+        raise AssertionError("no decided belief that the mismatch rule holds back")
+    flagged = dc_replace(belief, model_mismatch=True)
+    held = model.assess_mixture([(0.9, belief), (0.1, flagged)], slope)
+    assert held.verdict == Verdict.UNKNOWN and any("model mismatch" in r for r in held.reasons)
+    assert held.p_go == plain.p_go
+    assert model.assess_mixture([(0.99, belief), (0.01, flagged)], slope).verdict == plain.verdict
+
+
+@pytest.mark.parametrize("components, match", [
+    ([], "summing to 1"), ([(0.5, None)], "summing to 1"), ([(-0.1, None), (1.1, None)], "non-negative"),
+    ([(math.nan, None)], "summing to 1"), ([("a", None)], "not a number"), ([(1.0,)], "pairs"),
+])
+def test_bad_mixture_components_are_named(model, components, match):
+    with pytest.raises(PlannerError, match=match):
+        model.assess_mixture(components)

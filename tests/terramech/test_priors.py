@@ -18,7 +18,6 @@ from terramech.priors import (PRIOR_CLASSES, class_coordinates, class_members, c
 from terramech.stream import load_schedule, simulate_stream, slip_schedule
 
 ALL_PARAMETERS = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
-HAS_EVIDENCE = "log_evidence" in est_mod.SoilEstimate.__dataclass_fields__
 
 
 @pytest.fixture(scope="module")
@@ -183,13 +182,11 @@ def test_select_prior_runs_the_real_estimator(probe_wheel):
     prior, table = select_prior(samples, probe_wheel, candidates=("sand", "clay"))
     assert [r.prior_class for r in table] == ["sand", "clay"]
     assert all(math.isfinite(r.log_evidence) for r in table)
-    assert all(r.fallback is (not HAS_EVIDENCE) for r in table)
+    assert not any(r.fallback for r in table)
     best = max(table, key=lambda r: r.log_evidence)
     assert best.prior_class in prior.name
 
 
-@pytest.mark.skipif(not HAS_EVIDENCE, reason="SoilEstimate has no log_evidence yet (the estimator change of "
-                                             "issue 13 adds it); the residual proxy cannot rank priors")
 @pytest.mark.parametrize("name, seed", [("wong2008_dry_sand_lll", 1), ("shibly2005_clayey_soil", 2)])
 def test_the_evidence_picks_the_soils_class_or_a_prior_that_covers_it(name, seed, probe_wheel):
     soil, samples, truth = _stream(name, probe_wheel, seed)
@@ -237,3 +234,91 @@ def test_the_evidence_mixture_is_the_moment_matched_class_mixture(probe_wheel):
     # no finite score: the broad default
     none = mixed_prior([PriorScore("sand", math.nan, False)], b)
     np.testing.assert_array_equal(none.mean, class_prior("default", b).mean)
+
+
+# --------------------------------------------------------------------------- block evidence, class mixture
+
+class _BlockEstimator:
+    """Records the blocks it is given; its evidence is -1 per accepted sample of the update (a
+    sample's evidence counted once whatever the blocks), 'accepted' by the real validation."""
+    blocks: list = []
+
+    def __init__(self, wheel, prior, *, window, noise=None):
+        self.noise, self.radius_m, self.prior = est_mod.MeasurementNoise(), float(wheel.radius_m), prior
+
+    def update(self, block):
+        _BlockEstimator.blocks.append(list(block))
+        used = sum(est_mod.prepare_sample(s, self.noise, self.radius_m)[0] is not None for s in block)
+        return type("E", (), {"success": True, "log_evidence": -float(used), "samples_used": used,
+                              "residual_rms": 1.0})()
+
+
+def test_select_prior_sums_the_evidence_of_window_long_blocks_of_accepted_samples(monkeypatch, probe_wheel):
+    from dataclasses import replace
+
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 3)
+    bad = set(range(5, 130, 7))  # rejected by validation (no load): kept in place, not counted
+    samples = [replace(s, load_n=math.nan) if i in bad else s for i, s in enumerate(samples)]
+    _BlockEstimator.blocks = []
+    monkeypatch.setattr(est_mod, "WindowEstimator", _BlockEstimator)
+    _, table = select_prior(samples, probe_wheel, candidates=("sand",), window=40)
+    blocks = _BlockEstimator.blocks
+    assert [s for b in blocks for s in b] == samples
+    used = [sum(math.isfinite(s.load_n) for s in b) for b in blocks]
+    assert used[:-1] == [40] * (len(blocks) - 1) and 0 < used[-1] <= 40, used
+    assert table[0].log_evidence == -(len(samples) - len(bad))
+
+
+def test_the_summed_block_evidence_compares_classes_as_the_one_window_evidence(probe_wheel):
+    """Chain rule: log p(y1) + log p(y2 | y1) (the second block's evidence given the arrival cost)
+    against log p(y1, y2) from one window over both blocks, on the real estimator. The two are
+    Laplace approximations with the noise scale learned per solve, so they differ by a few nats
+    (measured 1.5-4.3 on a sand and a clay stream) mostly common to the classes: the Bayes factor
+    between the classes agrees within 30 % (3 nats at least) and ranks them alike."""
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 4)
+    samples = samples[:120]
+    _, table = select_prior(samples, probe_wheel, candidates=("sand", "clay"), window=60)
+    one = [est_mod.WindowEstimator(probe_wheel, class_prior(row.prior_class, probe_wheel.width_m),
+                                   window=120).update(samples).log_evidence for row in table]
+    blocks = table[0].log_evidence - table[1].log_evidence
+    whole = one[0] - one[1]
+    assert whole > 5.0 and blocks > 5.0, (table, one)  # a sand stream is the sand class's
+    assert abs(blocks - whole) <= max(3.0, 0.3 * abs(whole)), (table, one)
+
+
+def test_the_class_mixture_weights_the_class_estimates_by_their_evidence(monkeypatch, probe_wheel):
+    from terramech.priors import class_mixture
+
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": -10.0, "clay": -11.0, "loam": -14.0}))
+    mix = class_mixture([], probe_wheel, candidates=("sand", "clay", "loam"))
+    w = np.exp([0.0, -1.0, -4.0])
+    np.testing.assert_allclose(mix.weights, w / w.sum(), rtol=1e-12)
+    assert mix.classes == ("sand", "clay", "loam")
+    assert [c for _, _, c in mix.components] == ["sand", "clay", "loam"]
+    assert mix.best is mix.estimates[0] and mix.best.residual_rms == 1.0  # the sand run's estimate
+    # no finite evidence (a singular Laplace Hessian): the prior odds, over the estimates that succeeded
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": math.nan, "clay": math.nan}))
+    even = class_mixture([], probe_wheel, candidates=("sand", "clay"))
+    np.testing.assert_array_equal(even.weights, [0.5, 0.5])
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": 0.0}, success=False))
+    with pytest.raises(tm.TerramechError, match="no class prior gave an estimate"):
+        class_mixture([], probe_wheel, candidates=("sand",))
+
+
+def test_a_block_some_class_cannot_score_is_left_out_of_every_class(monkeypatch, probe_wheel):
+    """Per-block evidences sand [-5, nan, -2], clay [-9, -1, -3]: compared on blocks 1 and 3 only."""
+    table_of = {"sand": [-5.0, math.nan, -2.0], "clay": [-9.0, -1.0, -3.0]}
+
+    class Blocks:
+        def __init__(self, wheel, prior, *, window, noise=None):
+            self.cls, self.k = prior.name.split()[2], 0
+            self.noise, self.radius_m = est_mod.MeasurementNoise(), float(wheel.radius_m)
+
+        def update(self, block):
+            self.k += 1
+            return type("E", (), {"success": True, "log_evidence": table_of[self.cls][self.k - 1]})()
+
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 3)
+    monkeypatch.setattr(est_mod, "WindowEstimator", Blocks)
+    _, table = select_prior(samples[:150], probe_wheel, candidates=("sand", "clay"), window=50)
+    assert [tuple(r) for r in table] == [("sand", -7.0), ("clay", -12.0)]
