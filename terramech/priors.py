@@ -34,11 +34,15 @@ window given the arrival cost, so the last block's alone drops the first block's
 where a class prior is weighed against the data). :func:`mixed_prior` mixes the class priors by
 that evidence instead (moment-matched to one Gaussian), :func:`auto_prior` does either on a log's
 first :data:`AUTO_PRIOR_SAMPLES` samples (``wheelsink estimate --prior auto`` / ``mix``, mix the
-default). :func:`class_mixture` keeps the evidence-weighted class posteriors as a mixture
-(:class:`ClassMixture`), for a P(go) that is the Bayesian model average over the classes
+default). :func:`class_mixture` keeps the class posteriors as a mixture (:class:`ClassMixture`),
+for a P(go) that is the Bayesian model average over the classes
 (``planner.PassabilityModel.assess_mixture``) rather than the answer of one Gaussian: where the
 data hardly constrain c and phi (a limb without drawbar pull and torque), one Gaussian spanning
-the classes lets a weakly identified ridge run to the largest cohesion any class allows.
+the classes lets a weakly identified ridge run to the largest cohesion any class allows (21-100
+kPa on the stream study's three wrong-way streams). Its weights are by default
+:func:`identified_weights`, the evidence of only what the data identify: there the classes' full
+Laplace evidences differ by a few nats along the unidentified c-K ridge and put 0.9 of the
+weight on a class the data cannot tell.
 
 References
 ----------
@@ -68,7 +72,7 @@ from .params import Soil, Wheel
 
 __all__ = ["PRIOR_CLASSES", "AUTO_PRIOR_SAMPLES", "prior_config_dir", "class_prior", "class_coordinates",
            "class_members", "soil_class", "soil_coordinates", "select_prior", "auto_prior", "mixed_prior",
-           "class_mixture", "ClassMixture", "PriorScore"]
+           "class_mixture", "identified_weights", "ClassMixture", "PriorScore"]
 
 #: Class names, the broad default last.
 PRIOR_CLASSES = ("sand", "loam", "clay", "simulant", "default")
@@ -309,8 +313,9 @@ def _class_runs(samples, wheel: Wheel, names: tuple, noise, window: int) -> list
     blocks' Laplace evidences, log p(y_1 | class) + log p(y_2 | y_1, class) + ... (each later
     block's evidence is given the arrival cost of the earlier ones, the estimator's
     ``log_evidence``), i.e. log p(y | class). A block whose evidence is not finite for some class
-    that did give an estimate (a singular Laplace Hessian) is left out of every class's sum, so
-    the classes are compared on the same data. A class whose estimate failed scores NaN. An
+    that did give an estimate (a singular Laplace Hessian, a failed solve) is left out of every
+    class's sum, so the classes are compared on the same data. A class whose final estimate
+    failed scores NaN. An
     estimator without ``log_evidence`` is scored by the residual proxy -0.5 samples_used
     residual_rms^2 of its final estimate (``fallback``).
     """
@@ -320,13 +325,13 @@ def _class_runs(samples, wheel: Wheel, names: tuple, noise, window: int) -> list
     for name in names:
         prior = class_prior(name, float(wheel.width_m))
         estimator = _estimate.WindowEstimator(wheel, prior, window=window, noise=noise)
-        scores, ok = [], True
+        scores = []
         for block in _blocks(samples, estimator, window):
             est = estimator.update(block)
-            ok = ok and bool(est.success)
-            scores.append(float(getattr(est, "log_evidence", math.nan)))
+            # a failed solve's evidence means nothing: that block is left out for every class
+            scores.append(float(getattr(est, "log_evidence", math.nan)) if est.success else math.nan)
         fallback = not hasattr(est, "log_evidence")
-        runs.append([name, prior, est, np.array(scores) if ok else None, fallback])
+        runs.append([name, prior, est, np.array(scores) if est.success else None, fallback])
     blocks = [r[3] for r in runs if r[3] is not None]
     if any(r[4] for r in runs):
         for r in runs:
@@ -436,44 +441,114 @@ class ClassMixture:
         return self.estimates[int(np.argmax(self.weights))]
 
 
-def class_mixture(samples, wheel: Wheel, *, noise=None, candidates=None, window: int = 100) -> ClassMixture:
-    """The evidence-weighted mixture of the class posteriors: p(theta | y) = sum_k w_k p(theta | y, k).
+def identified_weights(reference, reference_prior, priors) -> np.ndarray:
+    """Class probabilities from what the data identify: the Gaussian evidence of the identified
+    coordinates of one reference estimate.
 
-    The runs of :func:`select_prior` (one estimator per class over all ``samples``), kept: with
-    equal prior odds the weight of class k is w_k = exp(L_k) / sum_j exp(L_j) of the summed block
-    evidences L_k (MacKay 2003, sec. 28.1), and the Bayesian model average of any quantity, P(go)
-    among them, is the w-weighted average of its value under each class posterior (Hoeting et al.
-    1999, eq. 1). Unlike :func:`mixed_prior` nothing is moment-matched: each class posterior keeps
-    its own prior's hold on the parameters the data hardly constrain.
+    The reference estimate (under the broadest prior, N(m0, S0)) carries the data's information
+    on the coordinates it identifies (``identifiable``: posterior/prior std below the estimator's
+    ratio) as its posterior N(x, P) there; with the prior taken out, the likelihood in those
+    coordinates is Gaussian with information L = P^-1 - S0^-1 and information vector
+    e = P^-1 x - S0^-1 m0 (Laplace; eigenvalues of L below 0, where P is not narrower than S0
+    jointly, clipped to 0). Under class k's prior N(m_k, S_k) the evidence of that likelihood is
+    log Z_k = -1/2 m_k' S_k^-1 m_k + 1/2 b' A^-1 b - 1/2 log|S_k| - 1/2 log|A| + const, with
+    A = S_k^-1 + L and b = S_k^-1 m_k + e (the Gaussian integral; MacKay 2003, sec. 28.1; Bishop
+    2006, eq. 2.115 for the marginal). At equal prior odds w_k = Z_k / sum_j Z_j.
+
+    Why not the estimator's own evidence: where the data hardly constrain c, phi and K (no drawbar
+    pull or torque) the classes' full Laplace evidences differ by a few nats along that weakly
+    identified ridge (the fit there is noise, the Laplace approximation poor, the cohesion at its
+    bound), and those nats put 0.9 of the weight on a class the data cannot tell (clay on sandy
+    loam streams). Here only what the data identify discriminates; unidentified coordinates leave
+    the prior odds alone. With every coordinate identified this is the Laplace evidence itself
+    to Gaussian order.
+
+    Parameters
+    ----------
+    reference : SoilEstimate
+        ``est_values``, ``est_covariance`` (estimation coordinates) and ``identifiable``.
+    reference_prior : SoilPrior
+        The prior it was estimated under.
+    priors : sequence of SoilPrior
+        The class priors to weigh (diagonal, same coordinates).
+
+    Returns
+    -------
+    ndarray
+        Weights summing to 1 (equal when nothing is identified).
+    """
+    idx = np.flatnonzero(np.asarray(reference.identifiable, dtype=bool))
+    if idx.size == 0:
+        return np.full(len(priors), 1.0 / len(priors))
+    x = np.asarray(reference.est_values, dtype=float)[idx]
+    P = np.asarray(reference.est_covariance, dtype=float)[np.ix_(idx, idx)]
+    Pinv = np.linalg.inv(0.5 * (P + P.T))
+    s0 = np.asarray(reference_prior.std, dtype=float)[idx] ** -2
+    info = Pinv - np.diag(s0)
+    vec = Pinv @ x - s0 * np.asarray(reference_prior.mean, dtype=float)[idx]
+    val, basis = np.linalg.eigh(0.5 * (info + info.T))
+    keep = val > 0.0
+    info = (basis[:, keep] * val[keep]) @ basis[:, keep].T
+    vec = basis[:, keep] @ (basis[:, keep].T @ vec)
+    scores = []
+    for prior in priors:
+        sk = np.asarray(prior.std, dtype=float)[idx] ** -2
+        mk = np.asarray(prior.mean, dtype=float)[idx]
+        A = np.diag(sk) + info
+        b = sk * mk + vec
+        scores.append(-0.5 * float(mk @ (sk * mk)) + 0.5 * float(b @ np.linalg.solve(A, b))
+                      + 0.5 * float(np.sum(np.log(sk))) - 0.5 * float(np.linalg.slogdet(A)[1]))
+    return _evidence_weights(scores)
+
+
+def class_mixture(samples, wheel: Wheel, *, noise=None, candidates=None, window: int = 100,
+                  weighting: str = "identified") -> ClassMixture:
+    """The mixture of the class posteriors: p(theta | y) = sum_k w_k p(theta | y, k).
+
+    The runs of :func:`select_prior` (one estimator per class over all ``samples``), kept. The
+    Bayesian model average of any quantity, P(go) among them, is the w-weighted average of its
+    value under each class posterior (Hoeting et al. 1999, eq. 1). Unlike :func:`mixed_prior`
+    nothing is moment-matched: each class posterior keeps its own prior's hold on the parameters
+    the data hardly constrain.
 
     Parameters
     ----------
     samples, wheel, noise, candidates, window
         As :func:`select_prior`.
+    weighting : str
+        ``identified`` (default): :func:`identified_weights`, from the estimate under the
+        broadest candidate prior (the largest prior volume, the ``default`` class when it is a
+        candidate), on the coordinates it identifies; ``evidence``: w_k = exp(L_k) / sum_j exp(L_j)
+        of the summed block evidences L_k (MacKay 2003, sec. 28.1), equal prior odds.
 
     Returns
     -------
     ClassMixture
-        Over the classes whose estimate succeeded with a finite evidence; at equal weights over
-        the successful ones when no evidence block was finite for all of them.
+        Over the classes whose estimate succeeded (``evidence``: with a finite evidence, at equal
+        weights over the successful ones when no evidence block was finite for all of them).
 
     Raises
     ------
     TerramechError
-        No class gave an estimate (or bad candidates).
+        No class gave an estimate, an unknown ``weighting`` (or bad candidates).
     """
+    if weighting not in ("identified", "evidence"):
+        raise TerramechError(f"weighting = {weighting!r}: expected 'identified' or 'evidence'")
     names = _check_candidates(candidates, wheel)
     runs = _class_runs(list(samples), wheel, names, noise, window)
     table = _table_of(runs)
-    keep = [run for run in runs if math.isfinite(run[3])]
-    if not keep:
-        # no block every class could score: the data do not compare the classes, the prior odds stand
-        keep = [run for run in runs if bool(run[2].success)]
-        if not keep:
-            raise TerramechError(f"class_mixture: no class prior gave an estimate ({', '.join(names)})")
-        weights = np.full(len(keep), 1.0 / len(keep))
+    ok = [run for run in runs if bool(run[2].success)]
+    if not ok:
+        raise TerramechError(f"class_mixture: no class prior gave an estimate ({', '.join(names)})")
+    if weighting == "identified":
+        keep = ok
+        ref = max(keep, key=lambda run: float(np.sum(np.log(run[1].std))))
+        weights = identified_weights(ref[2], ref[1], [run[1] for run in keep])
     else:
-        weights = _evidence_weights([run[3] for run in keep])
+        keep = [run for run in ok if math.isfinite(run[3])] or ok
+        # no block every class could score: the data do not compare the classes, the prior odds stand
+        weights = _evidence_weights([run[3] for run in keep]) if math.isfinite(keep[0][3]) \
+            else np.full(len(keep), 1.0 / len(keep))
     return ClassMixture(classes=tuple(run[0] for run in keep), weights=weights,
                         estimates=tuple(run[2] for run in keep), table=table)
 

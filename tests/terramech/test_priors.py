@@ -290,7 +290,7 @@ def test_the_class_mixture_weights_the_class_estimates_by_their_evidence(monkeyp
     from terramech.priors import class_mixture
 
     monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": -10.0, "clay": -11.0, "loam": -14.0}))
-    mix = class_mixture([], probe_wheel, candidates=("sand", "clay", "loam"))
+    mix = class_mixture([], probe_wheel, candidates=("sand", "clay", "loam"), weighting="evidence")
     w = np.exp([0.0, -1.0, -4.0])
     np.testing.assert_allclose(mix.weights, w / w.sum(), rtol=1e-12)
     assert mix.classes == ("sand", "clay", "loam")
@@ -298,11 +298,13 @@ def test_the_class_mixture_weights_the_class_estimates_by_their_evidence(monkeyp
     assert mix.best is mix.estimates[0] and mix.best.residual_rms == 1.0  # the sand run's estimate
     # no finite evidence (a singular Laplace Hessian): the prior odds, over the estimates that succeeded
     monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": math.nan, "clay": math.nan}))
-    even = class_mixture([], probe_wheel, candidates=("sand", "clay"))
+    even = class_mixture([], probe_wheel, candidates=("sand", "clay"), weighting="evidence")
     np.testing.assert_array_equal(even.weights, [0.5, 0.5])
     monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": 0.0}, success=False))
     with pytest.raises(tm.TerramechError, match="no class prior gave an estimate"):
         class_mixture([], probe_wheel, candidates=("sand",))
+    with pytest.raises(tm.TerramechError, match="weighting = 'best'"):
+        class_mixture([], probe_wheel, candidates=("sand",), weighting="best")
 
 
 def test_a_block_some_class_cannot_score_is_left_out_of_every_class(monkeypatch, probe_wheel):
@@ -322,3 +324,51 @@ def test_a_block_some_class_cannot_score_is_left_out_of_every_class(monkeypatch,
     monkeypatch.setattr(est_mod, "WindowEstimator", Blocks)
     _, table = select_prior(samples[:150], probe_wheel, candidates=("sand", "clay"), window=50)
     assert [tuple(r) for r in table] == [("sand", -7.0), ("clay", -12.0)]
+
+
+def test_identified_weights_are_the_gaussian_evidence_of_what_the_data_identify():
+    """Linear-Gaussian truth: the data observe ln k_eq and n with noise R (y = theta + e) and say
+    nothing about the rest. The reference posterior under a broad prior is then exact, and the
+    evidence of class k is N(y; m_k, S_k + R) on those two coordinates; classes that differ only
+    where the data are silent (c here) keep their prior odds."""
+    from types import SimpleNamespace
+
+    from terramech.estimate import SoilPrior
+    from terramech.priors import identified_weights
+
+    dim = len(est_mod.PARAMETER_NAMES)
+    idx = [est_mod.PARAMETER_NAMES.index("k_eq"), est_mod.PARAMETER_NAMES.index("n")]
+    base = np.array([14.0, 0.8, 2.0, 0.5, -4.0, 0.3, 0.3, 0.0][:dim])
+    broad = SoilPrior(mean=base, std=np.full(dim, 2.0), name="broad")
+    R = np.diag([0.1**2, 0.05**2])
+    y = np.array([14.6, 0.55])
+    S0, m0 = np.diag(broad.std[idx] ** 2), broad.mean[idx]
+    P_id = np.linalg.inv(np.linalg.inv(S0) + np.linalg.inv(R))
+    x = broad.mean.copy()
+    x[idx] = P_id @ (np.linalg.solve(S0, m0) + np.linalg.solve(R, y))
+    P = np.diag(broad.std**2)
+    P[np.ix_(idx, idx)] = P_id
+    ident = np.zeros(dim, bool)
+    ident[idx] = True
+    ref = SimpleNamespace(est_values=x, est_covariance=P, identifiable=ident)
+
+    def prior(k_eq, n, c, std):
+        m = base.copy()
+        m[idx] = [k_eq, n]
+        m[est_mod.PARAMETER_NAMES.index("c")] = c
+        return SoilPrior(mean=m, std=np.full(dim, std), name="k")
+
+    classes = [prior(14.5, 0.6, 1.0, 0.3), prior(13.0, 0.9, 1.0, 0.3), prior(14.5, 0.6, 5.0, 0.3), prior(14.0, 0.7, 1.0, 1.0)]
+    w = identified_weights(ref, broad, classes)
+    truth = []
+    for c in classes:
+        S = np.diag(c.std[idx] ** 2) + R
+        d = y - c.mean[idx]
+        truth.append(-0.5 * d @ np.linalg.solve(S, d) - 0.5 * np.linalg.slogdet(S)[1])
+    truth = np.exp(np.array(truth) - max(truth))
+    np.testing.assert_allclose(w, truth / truth.sum(), rtol=1e-9, atol=1e-15)
+    assert w[0] == pytest.approx(w[2], rel=1e-12)  # c is where the data are silent
+    # nothing identified: the prior odds
+    np.testing.assert_array_equal(identified_weights(SimpleNamespace(est_values=x, est_covariance=P,
+                                                                     identifiable=np.zeros(dim, bool)), broad, classes),
+                                  np.full(4, 0.25))
