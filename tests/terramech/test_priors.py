@@ -372,3 +372,31 @@ def test_identified_weights_are_the_gaussian_evidence_of_what_the_data_identify(
     np.testing.assert_array_equal(identified_weights(SimpleNamespace(est_values=x, est_covariance=P,
                                                                      identifiable=np.zeros(dim, bool)), broad, classes),
                                   np.full(4, 0.25))
+
+
+_FLOORS = {"n": 0.14, "c": 0.5, "phi": math.radians(3.0)}  # configs/priors derivation floors
+
+
+@pytest.mark.xfail(strict=True, reason="the envelope rule (centre = middle of the members' range, 1-sigma = half the "
+                                       "range / 1.9) is an in-sample fit: left out, 15 (soil, parameter) pairs fall "
+                                       "beyond 2 sigma of the rest, e.g. LLL 22 % sandy loam n -3.0, c -2.1, phi +2.7; "
+                                       "Michigan 11 % phi -4.5; DLR simulant phi -5.2; Thailand 55 clay c -2.8; the "
+                                       "class priors are too narrow as predictive priors for an unseen member (issue 13)")
+def test_every_member_is_within_two_sigma_of_its_class_rebuilt_without_it(probe_wheel):
+    """Leave-one-out check of the class priors on n, c and phi: the rule of configs/priors applied
+    to the other members (c from 0 for the frictional classes) must hold the left-out one within
+    2 sigma, as a prior for a soil not in the library must."""
+    b = probe_wheel.width_m
+    outside = []
+    for cls in PRIOR_CLASSES[:-1]:
+        members = class_members(cls)
+        x = {m: soil_coordinates(tm.load_soil(m), b) for m in members}
+        for p in ("n", "c", "phi"):
+            for m in members:
+                rest = [x[o][p] for o in members if o != m]
+                lo = 0.0 if (p == "c" and cls in ("sand", "simulant")) else min(rest)
+                hi = max(rest)
+                z = (x[m][p] - 0.5 * (lo + hi)) / max(0.5 * (hi - lo) / 1.9, _FLOORS[p])
+                if abs(z) > 2.0:
+                    outside.append(f"{m} {p} {z:+.1f}")
+    assert not outside, outside
