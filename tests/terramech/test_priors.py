@@ -18,7 +18,6 @@ from terramech.priors import (PRIOR_CLASSES, class_coordinates, class_members, c
 from terramech.stream import load_schedule, simulate_stream, slip_schedule
 
 ALL_PARAMETERS = ("k_eq", "n", "c", "phi", "K", "c1", "c2", "n1")
-HAS_EVIDENCE = "log_evidence" in est_mod.SoilEstimate.__dataclass_fields__
 
 
 @pytest.fixture(scope="module")
@@ -183,13 +182,11 @@ def test_select_prior_runs_the_real_estimator(probe_wheel):
     prior, table = select_prior(samples, probe_wheel, candidates=("sand", "clay"))
     assert [r.prior_class for r in table] == ["sand", "clay"]
     assert all(math.isfinite(r.log_evidence) for r in table)
-    assert all(r.fallback is (not HAS_EVIDENCE) for r in table)
+    assert not any(r.fallback for r in table)
     best = max(table, key=lambda r: r.log_evidence)
     assert best.prior_class in prior.name
 
 
-@pytest.mark.skipif(not HAS_EVIDENCE, reason="SoilEstimate has no log_evidence yet (the estimator change of "
-                                             "issue 13 adds it); the residual proxy cannot rank priors")
 @pytest.mark.parametrize("name, seed", [("wong2008_dry_sand_lll", 1), ("shibly2005_clayey_soil", 2)])
 def test_the_evidence_picks_the_soils_class_or_a_prior_that_covers_it(name, seed, probe_wheel):
     soil, samples, truth = _stream(name, probe_wheel, seed)
@@ -237,3 +234,169 @@ def test_the_evidence_mixture_is_the_moment_matched_class_mixture(probe_wheel):
     # no finite score: the broad default
     none = mixed_prior([PriorScore("sand", math.nan, False)], b)
     np.testing.assert_array_equal(none.mean, class_prior("default", b).mean)
+
+
+# --------------------------------------------------------------------------- block evidence, class mixture
+
+class _BlockEstimator:
+    """Records the blocks it is given; its evidence is -1 per accepted sample of the update (a
+    sample's evidence counted once whatever the blocks), 'accepted' by the real validation."""
+    blocks: list = []
+
+    def __init__(self, wheel, prior, *, window, noise=None):
+        self.noise, self.radius_m, self.prior = est_mod.MeasurementNoise(), float(wheel.radius_m), prior
+
+    def update(self, block):
+        _BlockEstimator.blocks.append(list(block))
+        used = sum(est_mod.prepare_sample(s, self.noise, self.radius_m)[0] is not None for s in block)
+        return type("E", (), {"success": True, "log_evidence": -float(used), "samples_used": used,
+                              "residual_rms": 1.0})()
+
+
+def test_select_prior_sums_the_evidence_of_window_long_blocks_of_accepted_samples(monkeypatch, probe_wheel):
+    from dataclasses import replace
+
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 3)
+    bad = set(range(5, 130, 7))  # rejected by validation (no load): kept in place, not counted
+    samples = [replace(s, load_n=math.nan) if i in bad else s for i, s in enumerate(samples)]
+    _BlockEstimator.blocks = []
+    monkeypatch.setattr(est_mod, "WindowEstimator", _BlockEstimator)
+    _, table = select_prior(samples, probe_wheel, candidates=("sand",), window=40)
+    blocks = _BlockEstimator.blocks
+    assert [s for b in blocks for s in b] == samples
+    used = [sum(math.isfinite(s.load_n) for s in b) for b in blocks]
+    assert used[:-1] == [40] * (len(blocks) - 1) and 0 < used[-1] <= 40, used
+    assert table[0].log_evidence == -(len(samples) - len(bad))
+
+
+def test_the_summed_block_evidence_compares_classes_as_the_one_window_evidence(probe_wheel):
+    """Chain rule: log p(y1) + log p(y2 | y1) (the second block's evidence given the arrival cost)
+    against log p(y1, y2) from one window over both blocks, on the real estimator. The two are
+    Laplace approximations with the noise scale learned per solve, so they differ by a few nats
+    (measured 1.5-4.3 on a sand and a clay stream) mostly common to the classes: the Bayes factor
+    between the classes agrees within 30 % (3 nats at least) and ranks them alike."""
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 4)
+    samples = samples[:120]
+    _, table = select_prior(samples, probe_wheel, candidates=("sand", "clay"), window=60)
+    one = [est_mod.WindowEstimator(probe_wheel, class_prior(row.prior_class, probe_wheel.width_m),
+                                   window=120).update(samples).log_evidence for row in table]
+    blocks = table[0].log_evidence - table[1].log_evidence
+    whole = one[0] - one[1]
+    assert whole > 5.0 and blocks > 5.0, (table, one)  # a sand stream is the sand class's
+    assert abs(blocks - whole) <= max(3.0, 0.3 * abs(whole)), (table, one)
+
+
+def test_the_class_mixture_weights_the_class_estimates_by_their_evidence(monkeypatch, probe_wheel):
+    from terramech.priors import class_mixture
+
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": -10.0, "clay": -11.0, "loam": -14.0}))
+    mix = class_mixture([], probe_wheel, candidates=("sand", "clay", "loam"), weighting="evidence")
+    w = np.exp([0.0, -1.0, -4.0])
+    np.testing.assert_allclose(mix.weights, w / w.sum(), rtol=1e-12)
+    assert mix.classes == ("sand", "clay", "loam")
+    assert [c for _, _, c in mix.components] == ["sand", "clay", "loam"]
+    assert mix.best is mix.estimates[0] and mix.best.residual_rms == 1.0  # the sand run's estimate
+    # no finite evidence (a singular Laplace Hessian): the prior odds, over the estimates that succeeded
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": math.nan, "clay": math.nan}))
+    even = class_mixture([], probe_wheel, candidates=("sand", "clay"), weighting="evidence")
+    np.testing.assert_array_equal(even.weights, [0.5, 0.5])
+    monkeypatch.setattr(est_mod, "WindowEstimator", _fake_estimator({"sand": 0.0}, success=False))
+    with pytest.raises(tm.TerramechError, match="no class prior gave an estimate"):
+        class_mixture([], probe_wheel, candidates=("sand",))
+    with pytest.raises(tm.TerramechError, match="weighting = 'best'"):
+        class_mixture([], probe_wheel, candidates=("sand",), weighting="best")
+
+
+def test_a_block_some_class_cannot_score_is_left_out_of_every_class(monkeypatch, probe_wheel):
+    """Per-block evidences sand [-5, nan, -2], clay [-9, -1, -3]: compared on blocks 1 and 3 only."""
+    table_of = {"sand": [-5.0, math.nan, -2.0], "clay": [-9.0, -1.0, -3.0]}
+
+    class Blocks:
+        def __init__(self, wheel, prior, *, window, noise=None):
+            self.cls, self.k = prior.name.split()[2], 0
+            self.noise, self.radius_m = est_mod.MeasurementNoise(), float(wheel.radius_m)
+
+        def update(self, block):
+            self.k += 1
+            return type("E", (), {"success": True, "log_evidence": table_of[self.cls][self.k - 1]})()
+
+    _, samples, _ = _stream("wong2008_dry_sand_lll", probe_wheel, 3)
+    monkeypatch.setattr(est_mod, "WindowEstimator", Blocks)
+    _, table = select_prior(samples[:150], probe_wheel, candidates=("sand", "clay"), window=50)
+    assert [tuple(r) for r in table] == [("sand", -7.0), ("clay", -12.0)]
+
+
+def test_identified_weights_are_the_gaussian_evidence_of_what_the_data_identify():
+    """Linear-Gaussian truth: the data observe ln k_eq and n with noise R (y = theta + e) and say
+    nothing about the rest. The reference posterior under a broad prior is then exact, and the
+    evidence of class k is N(y; m_k, S_k + R) on those two coordinates; classes that differ only
+    where the data are silent (c here) keep their prior odds."""
+    from types import SimpleNamespace
+
+    from terramech.estimate import SoilPrior
+    from terramech.priors import identified_weights
+
+    dim = len(est_mod.PARAMETER_NAMES)
+    idx = [est_mod.PARAMETER_NAMES.index("k_eq"), est_mod.PARAMETER_NAMES.index("n")]
+    base = np.array([14.0, 0.8, 2.0, 0.5, -4.0, 0.3, 0.3, 0.0][:dim])
+    broad = SoilPrior(mean=base, std=np.full(dim, 2.0), name="broad")
+    R = np.diag([0.1**2, 0.05**2])
+    y = np.array([14.6, 0.55])
+    S0, m0 = np.diag(broad.std[idx] ** 2), broad.mean[idx]
+    P_id = np.linalg.inv(np.linalg.inv(S0) + np.linalg.inv(R))
+    x = broad.mean.copy()
+    x[idx] = P_id @ (np.linalg.solve(S0, m0) + np.linalg.solve(R, y))
+    P = np.diag(broad.std**2)
+    P[np.ix_(idx, idx)] = P_id
+    ident = np.zeros(dim, bool)
+    ident[idx] = True
+    ref = SimpleNamespace(est_values=x, est_covariance=P, identifiable=ident)
+
+    def prior(k_eq, n, c, std):
+        m = base.copy()
+        m[idx] = [k_eq, n]
+        m[est_mod.PARAMETER_NAMES.index("c")] = c
+        return SoilPrior(mean=m, std=np.full(dim, std), name="k")
+
+    classes = [prior(14.5, 0.6, 1.0, 0.3), prior(13.0, 0.9, 1.0, 0.3), prior(14.5, 0.6, 5.0, 0.3), prior(14.0, 0.7, 1.0, 1.0)]
+    w = identified_weights(ref, broad, classes)
+    truth = []
+    for c in classes:
+        S = np.diag(c.std[idx] ** 2) + R
+        d = y - c.mean[idx]
+        truth.append(-0.5 * d @ np.linalg.solve(S, d) - 0.5 * np.linalg.slogdet(S)[1])
+    truth = np.exp(np.array(truth) - max(truth))
+    np.testing.assert_allclose(w, truth / truth.sum(), rtol=1e-9, atol=1e-15)
+    assert w[0] == pytest.approx(w[2], rel=1e-12)  # c is where the data are silent
+    # nothing identified: the prior odds
+    np.testing.assert_array_equal(identified_weights(SimpleNamespace(est_values=x, est_covariance=P,
+                                                                     identifiable=np.zeros(dim, bool)), broad, classes),
+                                  np.full(4, 0.25))
+
+
+_FLOORS = {"n": 0.14, "c": 0.5, "phi": math.radians(3.0)}  # configs/priors derivation floors
+
+
+@pytest.mark.xfail(strict=True, reason="the envelope rule (centre = middle of the members' range, 1-sigma = half the "
+                                       "range / 1.9) is an in-sample fit: left out, 15 (soil, parameter) pairs fall "
+                                       "beyond 2 sigma of the rest, e.g. LLL 22 % sandy loam n -3.0, c -2.1, phi +2.7; "
+                                       "Michigan 11 % phi -4.5; DLR simulant phi -5.2; Thailand 55 clay c -2.8; the "
+                                       "class priors are too narrow as predictive priors for an unseen member (issue 13)")
+def test_every_member_is_within_two_sigma_of_its_class_rebuilt_without_it(probe_wheel):
+    """Leave-one-out check of the class priors on n, c and phi: the rule of configs/priors applied
+    to the other members (c from 0 for the frictional classes) must hold the left-out one within
+    2 sigma, as a prior for a soil not in the library must."""
+    b = probe_wheel.width_m
+    outside = []
+    for cls in PRIOR_CLASSES[:-1]:
+        members = class_members(cls)
+        x = {m: soil_coordinates(tm.load_soil(m), b) for m in members}
+        for p in ("n", "c", "phi"):
+            for m in members:
+                rest = [x[o][p] for o in members if o != m]
+                lo = 0.0 if (p == "c" and cls in ("sand", "simulant")) else min(rest)
+                hi = max(rest)
+                z = (x[m][p] - 0.5 * (lo + hi)) / max(0.5 * (hi - lo) / 1.9, _FLOORS[p])
+                if abs(z) > 2.0:
+                    outside.append(f"{m} {p} {z:+.1f}")
+    assert not outside, outside
