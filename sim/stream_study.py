@@ -72,6 +72,8 @@ STREAM_DEFAULTS = {
     "geometry_corr_frames": 0.0,  # AR(1) correlation time of the vision errors, frames (0: white)
     "bound": True,              # compute this stream's information bound (about 1 s more per run)
     "prior": "mix",             # as wheelsink estimate: mix, auto, generic, estimator (its own default) or a class
+    "verdict": "estimate",      # estimate: assess the one estimate (as wheelsink assess); class_average: with
+                                # prior mix, P(go) averaged over the class posteriors (terramech.priors.class_mixture)
 }
 
 NOISE_MODELS = ("force", "load")
@@ -159,6 +161,10 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
     if spec["prior"] not in ("estimator", "generic", "auto", "mix", *PRIOR_CLASSES):
         _fail(source, "prior", f"expected estimator, generic, auto, mix or one of {', '.join(PRIOR_CLASSES)}, "
                                f"got {spec['prior']!r}")
+    if spec["verdict"] not in ("estimate", "class_average"):
+        _fail(source, "verdict", f"expected estimate or class_average, got {spec['verdict']!r}")
+    if spec["verdict"] == "class_average" and spec["prior"] != "mix":
+        _fail(source, "verdict", f"class_average needs prior: mix, got prior: {spec['prior']!r}")
     if spec["noise_model"] not in NOISE_MODELS:
         _fail(source, "noise_model", f"expected one of {', '.join(NOISE_MODELS)}, got {spec['noise_model']!r}")
     if spec["vision_std"] not in ("reported", "absent"):
@@ -432,8 +438,14 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
     samples, outlier = noisy_samples(truth, spec, np.random.default_rng([spec["seed"], 0x57E4]))
     t0 = time.perf_counter()
     prior = None  # "estimator": the estimator's own default
+    mixture = None
     if spec["prior"] == "generic":
         prior = tm.SoilPrior.generic("sand")
+    elif spec["verdict"] == "class_average":
+        from terramech.priors import AUTO_PRIOR_SAMPLES, class_mixture, mixed_prior
+
+        mixture = class_mixture(samples[:AUTO_PRIOR_SAMPLES], wheel)
+        prior = mixed_prior(mixture.table, float(wheel.width_m))
     elif spec["prior"] in ("auto", "mix"):
         from terramech.priors import auto_prior
 
@@ -478,7 +490,11 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
                     f"{k}_identified": bool(est.identifiable[i])})
 
     model = PassabilityModel(load_rover(rover))
-    a = model.assess(est, 0.0)
+    if mixture is not None:
+        a = model.assess_mixture(mixture.components, 0.0)
+        row["class_weights"] = json.dumps({c: round(float(w), 4) for c, w in zip(mixture.classes, mixture.weights)})
+    else:
+        a = model.assess(est, 0.0)
     pred = model.predict(soil, 0.0)
     margin = float(pred.margin)
     row.update({"verdict_estimate": Verdict(a.verdict).name, "verdict_truth": "GO" if bool(pred.go) else "NO_GO",

@@ -36,6 +36,9 @@
 #                     more a run), auto (the best class), generic (the sand prior), estimator (its
 #                     own default, the generic sand prior) or a class of terramech.priors (sand,
 #                     loam, clay, simulant, default)
+#     verdict         estimate (default: assess the one estimate, as wheelsink assess) or
+#                     class_average (with prior mix: P(go) averaged over the class posteriors,
+#                     planner.PassabilityModel.assess_mixture; not yet what the CLI runs)
 #   Every generated stream is checked before any run: the soil must carry its loads at its slips
 #   and the wheel sink 3-60 % of R.
 #
