@@ -150,7 +150,7 @@ def _timed(fn):
 
 def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int = 100_000, window: int = 100,
                   reference_solve_every: int = 1, soil_name: str = "shibly2005_dry_sand", base_load_n: float = 60.0,
-                  seed: int = 0) -> dict:
+                  seed: int = 0, jit: bool = False) -> dict:
     """Offline estimation speed (``wheelsink estimate``) and its agreement with the online path.
 
     The offline path solves once per ``window`` accepted samples (the window estimator also
@@ -162,7 +162,11 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
     the final estimates over the online posterior 1-sigma, per parameter, in estimation
     coordinates (ln k_eq, n, c, phi, ln K, c1, c2, ...). The speed is timed on a stream of
     ``n_timed`` samples and extrapolated linearly to ``target_rows`` when shorter (the window
-    solves make the cost per sample constant once the window is full).
+    solves make the cost per sample constant once the window is full; the re-linearisations of
+    the arrival cost grow with the segment, so a short timed stream flatters a long log).
+    ``jit``: the offline path's estimator model functions compiled to C (casadi JIT, a C compiler
+    on the PATH); the compile (once per process, wall time, in a child process) is reported
+    apart as ``build_s``.
 
     Returns
     -------
@@ -170,7 +174,7 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
         rows_per_s (wall), rows_per_s_cpu (process CPU time), online_rows_per_s(_cpu),
         sigma_diff (name -> |offline - online| / online sigma), max_sigma_diff, target_rows,
         target_wall_s, target_cpu_s, timed_rows, extrapolated, pinned, segments (offline, on
-        the timed stream).
+        the timed stream), jit, build_s, solves (offline solves on the timed stream).
     """
     from .estimate import SoilPrior
     from .offline import estimate_stream
@@ -186,7 +190,9 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
 
     samples = stream(n_compare, seed)
     # the NLP of the window size is built once per process: build it before timing either path
-    estimate_stream(samples[:window + 5], wheel, prior=prior, window=window, solve_every=window)
+    build_start = time.perf_counter()
+    estimate_stream(samples[:window + 5], wheel, prior=prior, window=window, solve_every=window, jit=jit)
+    build_s = time.perf_counter() - build_start
 
     def online_path():
         chain = SegmentedEstimator(wheel, prior, window=window, solve_every=reference_solve_every)
@@ -196,13 +202,14 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
         return chain
 
     online, on_wall, on_cpu = _timed(online_path)
-    offline = estimate_stream(samples, wheel, prior=prior, window=window, solve_every=window)
+    offline = estimate_stream(samples, wheel, prior=prior, window=window, solve_every=window, jit=jit)
     on, off = online.segments[-1].estimate, offline.estimate
     sigma = np.sqrt(np.diag(on.est_covariance))
     diff = np.abs(np.asarray(off.est_values) - np.asarray(on.est_values)) / sigma
     timed = samples if n_timed <= n_compare else stream(n_timed, seed + 1)
     timed = timed[:n_timed]
-    result, wall, cpu = _timed(lambda: estimate_stream(timed, wheel, prior=prior, window=window, solve_every=window))
+    result, wall, cpu = _timed(lambda: estimate_stream(timed, wheel, prior=prior, window=window, solve_every=window,
+                                                       jit=jit))
     scale = target_rows / len(timed)
     return {"rows_per_s": len(timed) / wall, "rows_per_s_cpu": len(timed) / cpu, "speedup_cpu": (len(timed) / cpu) / (len(samples) / on_cpu),
             "online_rows_per_s": len(samples) / on_wall, "online_rows_per_s_cpu": len(samples) / on_cpu,
@@ -211,7 +218,8 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
             "segments_compare": (len(online.segments), len(offline.segments)),
             "timed_rows": len(timed), "target_rows": target_rows, "extrapolated": len(timed) < target_rows,
             "target_wall_s": wall * scale, "target_cpu_s": cpu * scale, "segments": len(result.segments),
-            "pinned": pinned, "soil": soil_name}
+            "pinned": pinned, "soil": soil_name, "jit": bool(jit), "build_s": build_s,
+            "solves": len(result.history)}
 
 
 def offline_speed_table(**kwargs) -> str:
@@ -234,6 +242,8 @@ def offline_speed_table(**kwargs) -> str:
          f"{r['max_sigma_diff']:.3f}", "0.1"),
         ("offline speed-up over the online path (CPU time)", f"{r['speedup_cpu']:.0f} x", ""),
     ]
+    rows.append(("offline solves on the timed rows; model functions" + (" compiled (casadi JIT)" if r["jit"] else ""),
+                 f"{r['solves']}; build {r['build_s']:.1f} s wall", ""))
     lines = [f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs ({r['pinned']}), "
              f"Python {platform.python_version()}; {r['soil']} stream, probe wheel, window {r['window']}; "
              "CPU time is the process's own (the wall time includes other load on the core)", "",

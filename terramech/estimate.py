@@ -87,8 +87,10 @@ Gauss-Legendre nodes in the graph):
 * Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
   gives n1 no information of its own when the slip does not vary.
 * Noise learned from the data: per force channel a nominal and a load-proportional variance
-  component, estimated from the window's residuals with a weak prior and iterated with the
-  solve (:class:`MeasurementNoise`); the weights, the Huber threshold, the gate and the
+  component, estimated from the segment's residuals (the window's at the solution, the retired
+  samples' at the arrival cost's point) with a weak prior and iterated with the solve
+  (:class:`MeasurementNoise`); the weights, the Huber threshold, the gate, the arrival cost
+  (its samples re-whitened when the noise moves, :data:`RELINEARISE_NOISE_TOL`) and the
   posterior all use the learned noise. Per-sample limb 1-sigma replace the nominal model.
 * Model mismatch: a chi-square test of the window and runs tests of the force residuals
   against the slip and the load; when one fails the estimate says ``model_mismatch`` and its
@@ -309,14 +311,17 @@ class MeasurementNoise:
     Noise learned from the data (``learn_scale``, variance components): per force channel c the
     variance used is sigma_c,i^2 = a_c sigma_c,i,nominal^2 + b_c (frac W_i)^2 (for T
     (frac W_i R)^2), the first component the nominal (or the sample's own) noise, the second one
-    proportional to the load instead of to the force. (a_c, b_c) are estimated from the window's
-    own residuals after each solve (Foerstner 1979 / Koch 1999 variance-component estimation:
-    each residual's squared value against its redundancy share, iterated with the solve), under
+    proportional to the load instead of to the force. (a_c, b_c) are estimated after each solve
+    from the residuals of the whole segment the estimator has seen: the window's at the solution
+    and, with the arrival cost, every retired sample's at the arrival cost's linearisation point
+    (Foerstner 1979 / Koch 1999 variance-component estimation: each residual's squared value
+    against its redundancy share, iterated with the solve; learned per window, the offline
+    schedule and solving at every sample ended 0.1-0.2 sigma apart), under
     a weak prior worth ``scale_prior_dof`` samples centred on the nominal model (a = 1, b = 0;
     scaled inverse chi-square for a single component, Gelman et al. 2013 sec. 2.6). Why this and
     not a heavy-tailed likelihood (Student-t): it keeps the Gaussian posterior the planner needs,
     learns 0.3x to 5x nominal noise and the force- against load-proportional shape within a
-    window, and the outliers are already handled by the gate and the Huber loss (residuals
+    segment, and the outliers are already handled by the gate and the Huber loss (residuals
     beyond the Huber threshold are winsorised in the estimate, with the matching correction).
     W has one component (its nominal noise is already proportional to the load).
 
@@ -1014,32 +1019,51 @@ RELINEARISE_BIAS_SIGMA = 0.1
 MAX_RELINEARISE_PASSES = 2
 #: Gauss-Newton steps on all samples at most per re-linearisation (:meth:`WindowEstimator._relinearise`).
 BATCH_GN_STEPS = 4
+#: Relative change of a window sample's force 1-sigma (the learned noise against the one the arrival
+#: cost's samples are whitened with) above which the arrival cost is re-whitened and re-linearised
+#: (:meth:`WindowEstimator._noise_moved`): the segment's samples are weighted by one noise model.
+RELINEARISE_NOISE_TOL = 0.15
+
+
+#: Per retired sample, the noise context of its last solve in the window (what its noise readings
+#: at the arrival cost's point need, :meth:`WindowEstimator._noise_readings`): noise basis
+#: v1, v2 per force channel, slip part of each channel's variance, the modelled variance
+#: a v1 + b v2 its whitening used, the force group's serial factor, residual dof.
+_NOISE_CONTEXT = 6 + 3 + 3 + 1 + 1
 
 
 class _RetiredSamples:
     """Growing store of the samples that left the window: data column (see ``_DATA``), latent
-    angles (xi, eta) and Huber weight of each, in retirement order (amortised O(1) appends)."""
+    angles (xi, eta), Huber weight and noise context (:data:`_NOISE_CONTEXT`) of each, in
+    retirement order (amortised O(1) appends)."""
 
     def __init__(self):
         self._data = np.empty((_ND, 64))
         self._lat = np.empty((64, 2))
         self._w = np.empty(64)
+        self._noise = np.empty((64, _NOISE_CONTEXT))
         self._n = 0
         self.folded = 0  # samples already in the arrival cost
 
     def __len__(self) -> int:
         return self._n
 
-    def append(self, column, lat, weight) -> None:
+    def append(self, column, lat, weight, noise) -> None:
         if self._n == self._w.size:
             grow = 2 * self._w.size
             self._data = np.concatenate([self._data, np.empty((_ND, grow - self._n))], axis=1)
             self._lat = np.concatenate([self._lat, np.empty((grow - self._n, 2))])
             self._w = np.concatenate([self._w, np.empty(grow - self._n)])
+            self._noise = np.concatenate([self._noise, np.empty((grow - self._n, _NOISE_CONTEXT))])
         self._data[:, self._n] = column
         self._lat[self._n] = lat
         self._w[self._n] = weight
+        self._noise[self._n] = noise
         self._n += 1
+
+    def noise_context(self) -> np.ndarray:
+        """(n, :data:`_NOISE_CONTEXT`) noise context of the retired samples (a view)."""
+        return self._noise[:self._n]
 
     def view(self):
         """(data (ND, n), latents (n, 2), weights (n,)): views, the latents writable in place."""
@@ -1128,7 +1152,8 @@ class WindowEstimator:
         """Forget all samples and return to the prior."""
         self._rows: deque[np.ndarray] = deque()
         self._lat: deque[np.ndarray] = deque()  # latent (xi, eta) per window sample: warm start
-        self._lin: deque[tuple | None] = deque()  # per sample: (NLP data, latents, weight) of the last solve
+        # per sample: (NLP data, latents, weight, noise context) of the last solve
+        self._lin: deque[tuple | None] = deque()
         self.rejected: Counter = Counter()
         self._x = np.zeros(_DIM)  # scaled estimate; prior mean at x = 0
         self._lam_x = np.zeros(_DIM)
@@ -1141,6 +1166,10 @@ class WindowEstimator:
         self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
+        # summed noise readings (_noise_readings) of the retired samples, and their residual dof
+        self._noise_retired = np.zeros((3, 8))
+        self._noise_retired_dof = 0.0
+        self._arrival_noise = (self._vc.copy(), 1.0)  # (vc, force serial factor) the retired samples are whitened with
         self._serial = np.ones(2)  # serial-correlation variance factors (geometry, forces)
         self._bias_G = np.zeros((_DIM, 3))  # arrival cost's d g / d (unit camera bias) at _x_lin
         self._solved_once = False
@@ -1219,11 +1248,11 @@ class WindowEstimator:
         lin = self._lin.popleft()
         if not self.arrival_cost or lin is None:
             return
-        column, lat, weight = lin
+        column, lat, weight, noise = lin
         if weight > 0.0:  # gated samples (weight 0) carry no information
-            self._retired.append(column, lat, weight)
+            self._retired.append(column, lat, weight, noise)
 
-    def _gauss_newton_terms(self, x, data, lat, weight, evaluated=None):
+    def _gauss_newton_terms(self, x, data, lat, weight, evaluated=None, noise_context=None):
         """Gauss-Newton information H and gradient g at ``x`` of the samples with data columns
         ``data`` (ND, N), latents ``lat`` (N, 2) and Huber weights ``weight`` (N,), their latents
         eliminated (Schur complement), and per sample (L'L)^-1 L' e (N, 2) and (L'L)^-1 L' Jx
@@ -1231,11 +1260,14 @@ class WindowEstimator:
 
         Evaluated in blocks of the window's mapped model (one casadi call per ``window`` samples),
         or taken from ``evaluated`` = (e, Jx, Jl) of the samples at (x, lat) when given (at most
-        ``window`` samples).
+        ``window`` samples). With ``noise_context`` (N, :data:`_NOISE_CONTEXT`) of retired
+        samples, also their summed noise readings at (x, lat) (:meth:`_retired_readings`) in
+        ``self._gn_noise``, ``self._gn_noise_dof``.
         """
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
         self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
         self._gn_bias = np.zeros((_DIM, 3))  # d g / d (unit camera bias on theta1, z, theta2)
+        self._gn_noise, self._gn_noise_dof = np.zeros((3, 8)), 0.0
         N = weight.size
         lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
         size = self.window
@@ -1258,7 +1290,28 @@ class WindowEstimator:
             g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
             self._gn_cost += 0.5 * float(np.einsum("n,nr,nr->", w, e, e))
             self._gn_bias += self._bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
+            if noise_context is not None:
+                q, d = self._retired_readings(data[:, a:b], e[:b - a], Jl[:b - a], noise_context[a:b])
+                self._gn_noise += q
+                self._gn_noise_dof += d
         return H, g, lat_e, lat_x
+
+    def _retired_readings(self, data, e, Jl, context):
+        """Summed noise readings (3, 8) and residual dof of retired samples (data columns
+        ``data``, residuals ``e`` and latent Jacobians ``Jl`` at one point, noise ``context``):
+        :meth:`_noise_readings` with each sample's own whitening (its data column's A, from the
+        variances in its context), the IRLS weights at the current noise."""
+        n = e.shape[0]
+        basis = context[:, :6].reshape(n, 3, 2)
+        x_slip, var_model, serial, dof = context[:, 6:9], context[:, 9:12], context[:, 12], context[:, 13]
+        present = basis[:, :, 0] > 0.0  # the nominal variance is positive where a channel is measured
+        mask = present[:, :, None] & present[:, None, :]
+        A = data[12:21].T.reshape(n, 3, 3).transpose(0, 2, 1)  # column-major per slot (_data)
+        L = np.linalg.inv(np.where(mask, A, np.eye(3)[None])) * mask  # chol(S_slip), missing channels 0
+        whitened = serial[:, None] * var_model + x_slip
+        q, d = self._noise_readings((None, e, None, Jl), L, x_slip, basis, self._arrival_noise[0], present,
+                                    np.zeros(n, bool), dof, whitened=whitened, share_dof=float(dof.sum()))
+        return q.sum(axis=0), float(d.sum())
 
     @staticmethod
     def _bias_gradient(data, Jx, Jl, w):
@@ -1294,7 +1347,11 @@ class WindowEstimator:
         """
         data, lat, weight = self._retired.view()
         data, lat, weight = data[:, start:], lat[start:], weight[start:]
-        H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight)
+        context = None
+        if self.noise.learn_scale:
+            context = self._retired.noise_context()[start:]
+            self._rewhiten(data, context)
+        H, g, lat_e, lat_x = self._gauss_newton_terms(x, data, lat, weight, noise_context=context)
         self._step_latents(data, lat, lat_e, lat_x, np.zeros(_DIM))
         return H, g
 
@@ -1306,6 +1363,43 @@ class WindowEstimator:
         self._m = np.linalg.solve(lam, H @ self._x_lin - g)
         self._U = np.linalg.cholesky(0.5 * (lam + lam.T)).T
 
+    def _rewhiten(self, data, context) -> None:
+        """Whiten retired samples (data columns' A and their context, in place) with the noise
+        :attr:`_arrival_noise` = (components vc, force serial factor): the segment's noise is one
+        model, so its arrival cost weights every retired sample by it, not by the noise of the
+        sample's last window. S = L L' (L = A^-1) loses the variance it was whitened with,
+        serial a v1 + b v2 from the context, and gains the one of now; the slip part stays."""
+        n = context.shape[0]
+        if n == 0:
+            return
+        vc, serial = self._arrival_noise
+        basis = context[:, :6].reshape(n, 3, 2)
+        present = basis[:, :, 0] > 0.0
+        mask = present[:, :, None] & present[:, None, :]
+        eye = np.eye(3)[None]
+        A = data[12:21].T.reshape(n, 3, 3).transpose(0, 2, 1)
+        L = np.linalg.inv(np.where(mask, A, eye))
+        var_now = np.einsum("nck,ck->nc", basis, vc)
+        shift = np.where(present, serial * var_now - context[:, 12:13] * context[:, 9:12], 0.0)
+        S = L @ np.transpose(L, (0, 2, 1)) + shift[:, :, None] * eye
+        A_new = np.linalg.inv(np.linalg.cholesky(np.where(mask, S, eye))) * mask
+        data[12:21] = A_new.transpose(0, 2, 1).reshape(n, 9).T
+        context[:, 9:12] = var_now
+        context[:, 12] = serial
+
+    def _noise_moved(self, basis, x_slip, vc, serial) -> bool:
+        """Has the noise (components ``vc``, force serial factor ``serial``) moved from the one
+        the arrival cost is whitened with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's
+        force 1-sigma (slip part included)?"""
+        if not len(self._retired) or not self.noise.learn_scale:
+            return False
+        vc_a, serial_a = self._arrival_noise
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + x_slip)
+                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + x_slip))
+        ok = np.isfinite(ratio) & (ratio > 0.0)
+        return bool(np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL))
+
     def _fold_retired(self) -> None:
         """Add the samples retired since the last solve to the arrival cost, at its point x_a."""
         start = self._retired.folded
@@ -1313,13 +1407,18 @@ class WindowEstimator:
             return
         if start == 0:  # the first retired samples: linearised at the estimate of their last solve
             self._x_lin = self._x.copy()
+        if start == 0:
+            self._arrival_noise = (self._vc.copy(), float(self._serial[1]))
         H, g = self._linearise_retired(self._x_lin, start)
         self._retired.folded = len(self._retired)
         if start == 0:
             self._bias_G = self._gn_bias.copy()
+            self._noise_retired, self._noise_retired_dof = self._gn_noise.copy(), self._gn_noise_dof
             self._set_arrival_cost(H, g)
         else:
             self._bias_G = self._bias_G + self._gn_bias
+            self._noise_retired = self._noise_retired + self._gn_noise
+            self._noise_retired_dof += self._gn_noise_dof
             self._set_arrival_cost(self._H + H, self._g + g)
 
     def _arrival_stale(self, x, lat, data, weight, info, at_x, at_a) -> bool:
@@ -1350,13 +1449,18 @@ class WindowEstimator:
     def _arrival_state(self) -> tuple:
         """A copy of the arrival cost (point, quadratic, retired latents) for :meth:`_set_arrival_state`."""
         return (self._x_lin.copy(), self._H.copy(), self._g.copy(), self._m.copy(), self._U.copy(),
-                self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy())
+                self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy(),
+                self._noise_retired.copy(), self._noise_retired_dof, self._arrival_noise,
+                self._retired.view()[0][12:21].copy(), self._retired.noise_context()[:, 9:13].copy())
 
     def _set_arrival_state(self, state: tuple) -> None:
-        self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G = state
+        (self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G,
+         self._noise_retired, self._noise_retired_dof, self._arrival_noise, whitening, context) = state
+        self._retired.view()[0][12:21] = whitening
+        self._retired.noise_context()[:, 9:13] = context
         self._retired.view()[1][:] = lat
 
-    def _relinearise(self, x, window=None) -> np.ndarray:
+    def _relinearise(self, x, window=None, noise=None) -> np.ndarray:
         """Re-linearise the whole arrival cost; returns its new point.
 
         Without ``window`` the point is ``x``. With ``window`` = (data columns, latents (n, 2),
@@ -1368,6 +1472,9 @@ class WindowEstimator:
         starts at the result.
         """
         x = np.array(x, float)
+        if noise is not None and self.noise.learn_scale:  # the retired samples are whitened anew with it
+            self._arrival_noise = noise
+            self._rewhiten(self._retired.view()[0], self._retired.noise_context())
         if window is not None:
             data_w, lat_w, w_w = window
             r_data, r_lat, r_w = self._retired.view()
@@ -1403,6 +1510,7 @@ class WindowEstimator:
         self._x_lin = x
         H, g = self._linearise_retired(self._x_lin)
         self._bias_G = self._gn_bias.copy()
+        self._noise_retired, self._noise_retired_dof = self._gn_noise.copy(), self._gn_noise_dof
         self._retired.folded = len(self._retired)
         self._set_arrival_cost(H, g)
         self.relinearisations += 1
@@ -1476,7 +1584,7 @@ class WindowEstimator:
             if not success and undo is not None:
                 # the solve after a re-linearisation failed (a flat ridge can leave IPOPT crawling):
                 # keep the solution before it, with the arrival cost it was solved against
-                arrival, x, lat, cost, lin, gate_prev, L_used, status = undo
+                arrival, x, lat, cost, lin, gate_prev, L_used, status, learned_from = undo
                 self._set_arrival_state(arrival)
                 success = True
                 break
@@ -1487,15 +1595,17 @@ class WindowEstimator:
             self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
             gate_prev = gate
             L_used = L_it
+            learned_from = (L_it, x_slip, vc.copy(), gate, serial[1])  # the noise readings of this solve
             lin = (data, *self._linear(x, lat, data, n))
             # the solution left the arrival cost's linearisation point: re-linearise it there and
             # solve again (a pass of its own), so the window and the retired samples share a point
             settled = True
             if relinearised < MAX_RELINEARISE_PASSES:
                 info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
-                if self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a):
-                    undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status)
-                    x = self._relinearise(x, (data[:, :n], lat.copy(), w_it))
+                if (self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a)
+                        or self._noise_moved(basis, x_slip, vc, serial[1])):
+                    undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status, learned_from)
+                    x = self._relinearise(x, (data[:, :n], lat.copy(), w_it), noise=(vc.copy(), float(serial[1])))
                     relinearised += 1
                     settled = False
             if self.noise.learn_scale:
@@ -1525,8 +1635,12 @@ class WindowEstimator:
         data, e, Jx, Jl = lin
         d2_prof = np.einsum("ni,ni->n", e, e)
         info, weight, resid = self._posterior_info(lat, lin, kh, gate_prev)
+        # each sample's noise context: its readings join the segment's noise once it retires
+        _, slip_r, vc_r, _, serial_r = learned_from
+        context = np.concatenate([basis.reshape(n, 6), slip_r, np.einsum("nck,ck->nc", basis, vc_r),
+                                  np.full((n, 1), serial_r), dof[:, None]], axis=1)
         for i in range(n):
-            self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]))
+            self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]), context[i])
         used = ~gate_prev
         rms = math.sqrt(float(d2_prof[used].sum()) / max(int(dof[used].sum()), 1)) if used.any() else math.nan
         self._gated_last = int(gate_prev.sum())
@@ -1674,53 +1788,92 @@ class WindowEstimator:
         out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
         return out
 
-    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0):
-        """Variance components (a_c, b_c) per force channel from the residuals at a solution.
+    def _noise_readings(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0, *, whitened=None,
+                        share_dof=None):
+        """Each sample's readings of its force noise at a solution, as sums for
+        :meth:`_learn_noise`: ``(q, dof_used)``, q (n, 3, 8) per sample and channel
+        [counted, S11, S12, S22, T1, T2, X1, X2] (below), zero for gated samples, missing
+        channels and rows without redundancy; ``dof_used`` (n,) the residual rows minus latents
+        of the used samples (0 for gated ones).
 
-        Each sample's raw force residual r = y - h (unwhitened from the solve's residual) is set
-        against its expected value under the current noise, E[r_c^2] = rho_c V_c with
-        V_c = a_c v1 + b_c v2 + (slip part) and the redundancy share rho_c of that row (the
-        residual projector I - P of the whitened rows, latents and, on average, the parameters
-        eliminated). o = r^2 / rho is then an unbiased reading of V_c; (a_c, b_c) >= 0 follow by
-        iteratively reweighted least squares of o on (v1, v2), each reading weighted by rho / V^2
-        (var(r^2) = 2 (rho V)^2), with the prior as ``scale_prior_dof`` pseudo-readings at the
-        nominal model (a = 1, b = 0). Squared residuals are winsorised at the Huber threshold,
-        with the matching correction E[min(chi2_1, k^2)], so one gross reading does not inflate
-        the noise the gate then uses. ``serial``: the force group's serial-correlation factor in
-        the whitening ``L`` (its variance = serial V_c + slip part); the redundancy shares are
-        read under that whitening, the components returned are the per-reading ones.
+        The raw force residual r = y - h (unwhitened from the solve's residual) is set against
+        its expected value under the current noise, E[r_c^2] = rho_c V_c, with
+        V_c = a_c v1 + b_c v2 + (slip part) and rho_c = rho0_c f the redundancy share of that
+        row: rho0_c from the residual projector I - P of the whitened rows (latents eliminated),
+        f = 1 - 8 / (residual degrees of freedom) the parameters' share on average. The
+        reading o = r^2 / rho - (slip part) is then unbiased for a_c v1 + b_c v2, with weight
+        w = rho / V^2 (var(r^2) = 2 (rho V)^2); with u = rho0 / V^2 and G = (v1, v2) its
+        normal-equation terms are w G G' = f u G G' (S), w G o = G r^2 / V^2 (T) - f u (slip
+        part) G (X). Kept apart, f is applied when the readings of a segment are summed
+        (:meth:`_learn_noise`: f of all of them). Squared residuals are winsorised at the Huber
+        threshold (cap k^2 rho V, with this window's f), with the matching correction
+        E[min(chi2_1, k^2)], so one gross reading does not inflate the noise the gate then uses.
+        ``serial``: the force group's serial-correlation factor in the whitening ``L`` (its
+        variance = serial V_c + slip part); the redundancy shares are read under that whitening,
+        the readings are per-reading ones. ``whitened`` (n, 3): the variances ``L`` whitens
+        instead (a retired sample's, from an earlier noise ``vc``); ``share_dof``: the residual
+        dof of f's cap instead of the window's.
         """
         _, e, _, Jl = lin
+        n = e.shape[0]
         keep = ~gate
-        if keep.sum() < 2:
-            return vc
-        e_f = e[:, :3]
-        r = np.einsum("nij,nj->ni", L, e_f)  # y - h: e = L^-1 r
+        q = np.zeros((n, 3, 8))
+        r = np.einsum("nij,nj->ni", L, e[:, :3])  # y - h: e = L^-1 r
         R = np.eye(6)[None] - self._latent_projector(Jl)
         cov_r = np.einsum("nij,njk,nlk->nil", L, R[:, :3, :3], L)  # Cov(r) = L (I - P)_ff L'
         var_now = np.einsum("nck,ck->nc", basis, vc) + x_slip
+        if whitened is None:
+            whitened = serial * (var_now - x_slip) + x_slip
         with np.errstate(divide="ignore", invalid="ignore"):
-            rho = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2)
-                           / (serial * (var_now - x_slip) + x_slip), 0.0)
-        rho *= max(0.0, 1.0 - _DIM / max(float(dof[keep].sum()), _DIM + 1.0))  # parameters' share
-        cap = self._winsor_k2
+            rho0 = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2) / whitened, 0.0)
+        if share_dof is None:
+            share_dof = float(dof[keep].sum())
+        f = max(0.0, 1.0 - _DIM / max(share_dof, _DIM + 1.0))  # parameters' share
+        rho = rho0 * f
+        ok = keep[:, None] & present & (rho > 1e-3)
+        v = np.where(ok, var_now, 1.0)
+        rr = np.minimum(r**2, self._winsor_k2 * rho * v) / self._winsor_mean
+        u = np.where(ok, rho0, 0.0) / v**2
+        v1, v2 = basis[:, :, 0], basis[:, :, 1]
+        q[:, :, 0] = ok
+        q[:, :, 1], q[:, :, 2], q[:, :, 3] = u * v1 * v1, u * v1 * v2, u * v2 * v2
+        t = np.where(ok, rr, 0.0) / v**2
+        q[:, :, 4], q[:, :, 5] = t * v1, t * v2
+        xs = u * x_slip
+        q[:, :, 6], q[:, :, 7] = xs * v1, xs * v2
+        return q, np.where(keep, dof, 0).astype(float)
+
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0):
+        """Variance components (a_c, b_c) per force channel from the segment's residuals.
+
+        The readings (:meth:`_noise_readings`) are those of the window's samples at the solution
+        and, with the arrival cost, of every sample of the segment that has left the window, at
+        its last solve in the window (:attr:`_noise_retired`): learned per window, the scale
+        followed each window's residuals and the offline schedule (a solve per window) ended
+        0.1-0.2 sigma from solving at every sample; over the segment both see the same readings.
+        (a_c, b_c) >= 0 are the weighted least-squares fit of the readings o on (v1, v2), each
+        reading weighted by rho / V^2 (iterated with the solve: V at the current noise), with the
+        prior as ``scale_prior_dof`` pseudo-readings at the nominal model (a = 1, b = 0; Foerstner
+        1979, Koch 1999). The parameters' share f of the redundancy is taken over all readings.
+        """
+        q, d = self._noise_readings(lin, L, x_slip, basis, vc, present, gate, dof, serial)
+        sums = q.sum(axis=0) + self._noise_retired
+        total_dof = float(d.sum()) + self._noise_retired_dof
+        f = max(0.0, 1.0 - _DIM / max(total_dof, _DIM + 1.0))
         out = vc.copy()
         nu = self.noise.scale_prior_dof
         for c in range(3):
-            ok = keep & present[:, c] & (rho[:, c] > 1e-3)
-            if ok.sum() < 2:
+            count, s11, s12, s22, t1, t2, x1, x2 = sums[c]
+            if count < 2:
                 continue
-            v_now = var_now[ok, c]
-            rr = np.minimum(r[ok, c] ** 2, cap * rho[ok, c] * v_now) / self._winsor_mean
-            o = rr / rho[ok, c] - x_slip[ok, c]
-            w = rho[ok, c] / v_now**2
-            G = basis[ok, c, :] if c > 0 else basis[ok, c, :1]
-            m = G.shape[1]
-            # normal equations with the prior: nu pseudo-readings of the nominal variance
-            v1 = basis[ok, c, 0]
-            scale = float(np.mean(w * v1 * v1))
-            N = (G * w[:, None]).T @ G + nu * scale * np.eye(m)
-            rhs = (G * w[:, None]).T @ o + nu * scale * np.array([1.0, 0.0][:m])
+            m = 1 if c == 0 else 2  # W has one component (its nominal noise is proportional to the load)
+            N = f * np.array([[s11, s12], [s12, s22]])[:m, :m]
+            rhs = np.array([t1, t2])[:m] - f * np.array([x1, x2])[:m]
+            # normal equations with the prior: nu pseudo-readings of the nominal variance, each
+            # worth the readings' mean weight
+            scale = f * s11 / count
+            N = N + nu * scale * np.eye(m)
+            rhs = rhs + nu * scale * np.array([1.0, 0.0][:m])
             theta = np.linalg.solve(N, rhs)
             if m == 2 and theta[1] < 0.0:  # the load component at its bound: refit a alone
                 theta = np.array([(rhs[0]) / N[0, 0], 0.0])
@@ -1729,7 +1882,6 @@ class WindowEstimator:
             out[c, :m] = np.maximum(theta, 0.0)
             out[c, 0] = max(out[c, 0], _SCALE_MIN**2)
         return out
-
 
     @staticmethod
     def _serial_rows(rows, factor):

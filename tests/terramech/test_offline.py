@@ -107,13 +107,11 @@ def test_empty_stream_gives_the_prior(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="with the force noise learned from each window's residuals the offline "
-                   "schedule lands 0.10-0.22 sigma from solving at every sample on this stream (dry sand seed 8; "
-                   "the learned DP scale is 1.16 offline, 1.60 online; a 300-sample window: 0.03-0.21 sigma, "
-                   "DP 0.63): the noise is learned per window, not per segment")
 def test_offline_schedule_matches_solving_at_every_sample():
     """The offline default (a solve per window of new samples, and one when the window first
-    fills) against the online path solving at every sample: within 0.1 posterior sigma."""
+    fills) against the online path solving at every sample: within 0.1 posterior sigma, the
+    force noise learned (per segment: with it learned per window the two landed 0.10-0.22 sigma
+    apart on this stream)."""
     from terramech.segments import SegmentedEstimator
 
     soil, wheel = load_soil("shibly2005_dry_sand"), load_wheel("probe_wheel")
@@ -127,12 +125,11 @@ def test_offline_schedule_matches_solving_at_every_sample():
     sigma = np.sqrt(np.diag(on.est_covariance))
     diff = np.abs(np.asarray(off.est_values) - np.asarray(on.est_values)) / sigma
     assert diff.max() < 0.1, dict(zip(on.names, diff))
-    # without the solve at the first full window the arrival cost is linearised near the prior
-    late = SegmentedEstimator(wheel, window=100, solve_every=100)
-    for s in samples:
-        late.push(s)
-    far = np.abs(np.asarray(late.close().est_values) - np.asarray(on.est_values)) / sigma
-    assert far.max() > 3 * diff.max()
+    # one noise for the segment: both learn it from the same residuals (per window the DP scale
+    # was 1.16 offline against 1.60 online); DP's split between its nominal and load-proportional
+    # components is ill-conditioned here (the slip part dominates its residuals), W and T are not
+    for channel in ("W", "T"):
+        assert off.noise_scale[channel] == pytest.approx(on.noise_scale[channel], rel=0.05)
 
 
 def test_history_and_segments_of_a_crossing_log(tmp_path):
@@ -174,3 +171,35 @@ def test_offline_speed_bench_runs_and_extrapolates():
     assert r["target_cpu_s"] == pytest.approx(10 * 150 / r["rows_per_s_cpu"])
     # the agreement itself is test_offline_schedule_matches_solving_at_every_sample's
     assert math.isfinite(r["max_sigma_diff"]) and set(r["sigma_diff"]) >= {"k_eq", "n", "c", "phi"}
+
+
+def _golden():
+    import json
+    import pathlib
+    import sys
+
+    here = pathlib.Path(__file__).parent / "data"
+    sys.path.insert(0, str(here))
+    try:
+        from make_offline_golden import CASES, run_case
+    finally:
+        sys.path.remove(str(here))
+    return json.loads((here / "offline_golden.json").read_text()), CASES, run_case
+
+
+@pytest.mark.parametrize("name, tol_sigma", [("dry_sand_fixed_noise", 0.01), ("lete_sand_fixed_noise", 0.01),
+                                             ("dry_sand_learned_noise", 0.5)])
+def test_offline_estimates_against_the_pre_change_code(name, tol_sigma):
+    """Offline estimates of seeded streams against those the code of the golden file's commit gave
+    (``tests/terramech/data/make_offline_golden.py``, run on the commit before the offline speed
+    and per-segment noise work). With the noise fixed the speed work must not move them (0.01
+    sigma); with it learned the per-segment noise does, by a fraction of a sigma (0.28 on this
+    stream; the per-window noise of before is what moved the offline estimate from the online one)."""
+    golden, cases, run_case = _golden()
+    ref = golden["cases"][name]
+    result = run_case(*cases[name])
+    sd = np.sqrt(np.diag(ref["est_covariance"]))
+    diff = np.abs(np.asarray(result.estimate.est_values) - ref["est_values"]) / sd
+    assert diff.max() < tol_sigma, dict(zip(result.estimate.names, diff))
+    np.testing.assert_allclose(np.sqrt(np.diag(result.estimate.est_covariance)), sd, rtol=0.01 if tol_sigma < 0.1 else 0.1)
+    assert len(result.segments) == ref["segments"]
