@@ -150,7 +150,7 @@ def _timed(fn):
 
 def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int = 100_000, window: int = 100,
                   reference_solve_every: int = 1, soil_name: str = "shibly2005_dry_sand", base_load_n: float = 60.0,
-                  seed: int = 0, jit: bool = False) -> dict:
+                  seed: int = 0, jit: bool | None = None) -> dict:
     """Offline estimation speed (``wheelsink estimate``) and its agreement with the online path.
 
     The offline path solves once per ``window`` accepted samples (the window estimator also
@@ -164,9 +164,10 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
     ``n_timed`` samples and extrapolated linearly to ``target_rows`` when shorter (the window
     solves make the cost per sample constant once the window is full; the re-linearisations of
     the arrival cost grow with the segment, so a short timed stream flatters a long log).
-    ``jit``: the offline path's estimator model functions compiled to C (casadi JIT, a C compiler
-    on the PATH); the compile (once per process, wall time, in a child process) is reported
-    apart as ``build_s``.
+    ``jit``: the offline path's estimator model functions compiled to C (default: as
+    :func:`terramech.offline.estimate_stream`, where a C compiler is found); the NLP build and,
+    the first time on a machine, the compile (a child process, cached on disk) are reported
+    apart as ``build_s`` (wall).
 
     Returns
     -------
@@ -176,7 +177,7 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
         target_wall_s, target_cpu_s, timed_rows, extrapolated, pinned, segments (offline, on
         the timed stream), jit, build_s, solves (offline solves on the timed stream).
     """
-    from .estimate import SoilPrior
+    from .estimate import SoilPrior, jit_available
     from .offline import estimate_stream
     from .segments import SegmentedEstimator
     from .stream import load_schedule, simulate_stream, slip_schedule
@@ -184,6 +185,8 @@ def offline_speed(n_compare: int = 2000, n_timed: int = 20_000, target_rows: int
     pinned = _pin_one_cpu()
     soil, wheel = load_soil(soil_name), load_wheel(WHEEL)
     prior = SoilPrior.generic("sand")
+    if jit is None:
+        jit = jit_available(float(wheel.radius_m), float(wheel.width_m))
 
     def stream(n, s):
         return simulate_stream(soil, wheel, load_n=load_schedule(n, base_load_n), slip=slip_schedule(n), seed=s)[0]

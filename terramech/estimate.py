@@ -114,11 +114,16 @@ Roumeliotis (2008) on the inconsistency of estimators linearised at several poin
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import subprocess
+import tempfile
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, Iterable
 
 import casadi
@@ -152,6 +157,8 @@ __all__ = [
     "identifiability",
     "prepare_sample",
     "time_window_solve",
+    "jit_available",
+    "compiled_cache_dir",
 ]
 
 # PARAMETER_NAMES, LOG_SCALE and C_REF_PA (terramech.coordinates): the estimation coordinates are
@@ -638,19 +645,54 @@ def _sample_functions(radius_m: float, width_m: float, nodes: int, jit: bool = F
     predict = casadi.Function("predict", [th, u], [h_th, casadi.jacobian(h_th, u)])
     out = {"cost": f_cost, "gn": f_gn, "linear": f_lin, "predict": predict}
     if jit:
-        out = {key: _compiled(f) for key, f in out.items()}
+        # the cost stays symbolic: IPOPT differentiates it, and a compiled library has no derivatives
+        out.update({key: _compiled(out[key]) for key in ("gn", "linear", "predict")})
     return out
 
 
+def compiled_cache_dir() -> Path:
+    """Where the compiled model functions are kept (:func:`_compiled`): ``$TERRAMECH_CACHE_DIR``,
+    else ``$XDG_CACHE_HOME/terramech``, else ``~/.cache/terramech``."""
+    if os.environ.get("TERRAMECH_CACHE_DIR"):
+        return Path(os.environ["TERRAMECH_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "terramech"
+
+
 def _compiled(f: casadi.Function) -> casadi.Function:
-    """``f`` compiled to C through casadi's JIT (needs a C compiler on the PATH)."""
-    args = [f.sx_in(i) for i in range(f.n_in())]
+    """``f`` as C (casadi code generation), compiled to a shared library by ``$CC`` (default
+    ``cc``, ``-O1``) and loaded (:func:`casadi.external`); the library is kept in
+    :func:`compiled_cache_dir` under a hash of the code and casadi's version, so a machine
+    compiles each function once (about 10 s), not once per process. Values only: the library
+    has no derivatives. The same numbers as ``f`` (the same expression graph, in C)."""
+    gen = casadi.CodeGenerator(f"tm_{f.name()}", {"with_header": False})
+    gen.add(f)
+    source = gen.dump()
+    key = hashlib.sha256((casadi.__version__ + source).encode()).hexdigest()[:20]
+    library = compiled_cache_dir() / f"{f.name()}_{key}.so"
     try:
-        return casadi.Function(f.name() + "_jit", args, f.call(args),
-                               {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
-    except RuntimeError as exc:
-        raise TerramechError(f"jit=True: casadi could not compile {f.name()!r} ({str(exc).splitlines()[0]}); "
-                             "use jit=False") from exc
+        if not library.exists():
+            library.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+                c_file, so_file = Path(tmp) / "f.c", Path(tmp) / "f.so"
+                c_file.write_text(source)
+                subprocess.run([os.environ.get("CC", "cc"), "-O1", "-shared", "-fPIC", "-o", str(so_file),
+                                str(c_file), "-lm"], check=True, capture_output=True, timeout=600)
+                os.replace(so_file, library)  # atomic: a concurrent process sees all of it or none
+        return casadi.external(f.name(), str(library))
+    except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
+        raise TerramechError(f"jit=True: could not compile {f.name()!r} to {library.parent} "
+                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}); use jit=False") from exc
+
+
+@lru_cache(maxsize=8)
+def jit_available(radius_m: float, width_m: float, nodes: int = 8) -> bool:
+    """Can the model functions be compiled here (:func:`_compiled`: a C compiler, a writable
+    cache)? Compiles them when not cached yet."""
+    try:
+        _sample_functions(float(radius_m), float(width_m), nodes, True)
+    except TerramechError:
+        return False
+    return True
 
 
 @lru_cache(maxsize=8)
@@ -1104,9 +1146,11 @@ class WindowEstimator:
     ipopt_options : dict, optional
         Extra IPOPT options (``{"ipopt.max_iter": 50}``); the NLP is rebuilt for a new set.
     jit : bool
-        Compile the per-sample model functions to C (casadi JIT, needs a C compiler; about half
-        a second per function once per process, then the function evaluations run about 4 times
-        faster).
+        Compile the per-sample model functions but the cost (which IPOPT differentiates) to C
+        (:func:`_compiled`: needs a C compiler; about 10 s per function once per machine, kept in
+        :func:`compiled_cache_dir`), then their evaluations (the Gauss-Newton Hessian, the
+        linearisations of the window and of the arrival cost's samples, the weights) run about
+        3 times faster, to the same numbers.
     mismatch_alpha : float
         Family-wise level of the model-mismatch tests (chi-square and runs, Bonferroni over them;
         :meth:`_mismatch_tests`).
@@ -1289,7 +1333,8 @@ class WindowEstimator:
             H += np.einsum("n,nri,nrj->ij", w, Jx, Jx) - np.einsum("n,nki,nkj->ij", w, JlJx, lat_x[a:b])
             g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
             self._gn_cost += 0.5 * float(np.einsum("n,nr,nr->", w, e, e))
-            self._gn_bias += self._bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
+            if self.noise.geometry_bias_share > 0.0:  # only the consider term reads it (_consider_bias)
+                self._gn_bias += self._bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
             if noise_context is not None:
                 q, d = self._retired_readings(data[:, a:b], e[:b - a], Jl[:b - a], noise_context[a:b])
                 self._gn_noise += q

@@ -23,7 +23,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .estimate import PARAMETER_NAMES, UNITS, MeasurementNoise, SoilEstimate, SoilPrior
+from .estimate import PARAMETER_NAMES, UNITS, MeasurementNoise, SoilEstimate, SoilPrior, jit_available
 from .params import Wheel
 from .segments import Segment, SegmentedEstimator
 
@@ -83,7 +83,7 @@ def with_segment_counts(estimate: SoilEstimate, segment: Segment) -> SoilEstimat
 
 
 def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None = None, window: int = 100,
-                    solve_every: int | None = None, noise: MeasurementNoise | None = None, jit: bool = False,
+                    solve_every: int | None = None, noise: MeasurementNoise | None = None, jit: bool | None = None,
                     detect_changes: bool = True, progress: Callable[[int], None] | None = None,
                     on_solve: Callable[[float, int, SoilEstimate], None] | None = None) -> OfflineResult:
     """Filter a probe stream and estimate the soil of each segment, keeping the history.
@@ -102,9 +102,11 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
         Solve every this many accepted samples; default ``window`` (the fast offline path).
     noise : MeasurementNoise, optional
         The estimator's residual weighting.
-    jit : bool
-        Compile the estimator's model functions to C (:class:`~terramech.estimate.WindowEstimator`;
-        measured no faster here: per-call overhead, not evaluation, dominates the offline path).
+    jit : bool, optional
+        Compile the estimator's model functions to C (:class:`~terramech.estimate.WindowEstimator`,
+        the same estimates; :func:`terramech.bench.offline_speed`: the estimator's share of the
+        offline CPU time about halved). Default: where a C compiler is found and the
+        compile succeeds (:func:`terramech.estimate.jit_available`; once per machine, cached).
     detect_changes : bool
         Split the stream at detected soil changes (False: one estimator for the whole log).
     progress : callable, optional
@@ -117,6 +119,8 @@ def estimate_stream(samples: Iterable, wheel: Wheel, *, prior: SoilPrior | None 
     -------
     OfflineResult
     """
+    if jit is None:
+        jit = jit_available(float(wheel.radius_m), float(wheel.width_m))
     chain = SegmentedEstimator(wheel, prior, noise=noise, window=window,
                                solve_every=window if solve_every is None else solve_every, jit=jit,
                                detect_changes=detect_changes, offline_schedule=True)

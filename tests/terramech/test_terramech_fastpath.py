@@ -118,3 +118,47 @@ def test_fast_path_is_thread_safe():
         t.join()
     for result in results:
         np.testing.assert_array_equal(result, expected)
+
+
+def test_compiled_model_functions_give_the_symbolic_numbers(tmp_path, monkeypatch):
+    """The estimator's model functions compiled to C (terramech.estimate._compiled, the offline
+    default where a C compiler is found) against the casadi SX functions they come from, on random
+    in-domain inputs of a 100-slot window."""
+    import shutil
+
+    from terramech.estimate import _DIM, _PAD, SoilPrior, _compiled, _sample_functions
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("TERRAMECH_CACHE_DIR", str(tmp_path))
+    wheel = tm.load_wheel("probe_wheel")
+    symbolic = _sample_functions(float(wheel.radius_m), float(wheel.width_m), 8, False)
+    rng = np.random.default_rng(4)
+    size = 100
+    data = np.repeat(_PAD[:, None], size, axis=1)
+    data[0] = rng.uniform(0.2, 0.6, size)  # theta1_ref
+    data[2] = rng.uniform(0.05, 0.5, size)  # slip
+    data[3] = rng.uniform(0.0, 0.2, size)  # theta2
+    data[9:12] = rng.uniform(1.0, 60.0, (3, size))
+    data[[12, 16, 20]] = 1.0  # A = I
+    data[22] = 1.0  # weight
+    x, lat = rng.normal(0.0, 0.5, _DIM), rng.normal(0.0, 1.0, (2, size))
+    prior = SoilPrior.generic("sand")
+    # the residuals and Jacobians (the largest of them; gn and predict are compiled the same way)
+    f = symbolic["linear"].map(size, "serial")
+    g = _compiled(symbolic["linear"]).map(size, "serial")
+    for a, b in zip(f(x, prior.mean, prior.std, lat, data), g(x, prior.mean, prior.std, lat, data)):
+        np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-12, atol=1e-12)
+    assert len(list(tmp_path.glob("*.so"))) == 1  # cached where TERRAMECH_CACHE_DIR says
+
+
+def test_compile_failure_is_one_clear_error(tmp_path, monkeypatch):
+    from terramech.errors import TerramechError
+    from terramech.estimate import _compiled, _sample_functions
+
+    monkeypatch.setenv("TERRAMECH_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    wheel = tm.load_wheel("probe_wheel")
+    f = _sample_functions(float(wheel.radius_m), float(wheel.width_m), 8, False)["predict"]
+    with pytest.raises(TerramechError, match="could not compile 'predict'.*use jit=False"):
+        _compiled(f)
