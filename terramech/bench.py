@@ -245,7 +245,7 @@ def offline_speed_table(**kwargs) -> str:
          f"{r['max_sigma_diff']:.3f}", "0.1"),
         ("offline speed-up over the online path (CPU time)", f"{r['speedup_cpu']:.0f} x", ""),
     ]
-    rows.append(("offline solves on the timed rows; model functions" + (" compiled (casadi JIT)" if r["jit"] else ""),
+    rows.append(("offline solves on the timed rows; model functions" + (" compiled to C" if r["jit"] else " symbolic"),
                  f"{r['solves']}; build {r['build_s']:.1f} s wall", ""))
     lines = [f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs ({r['pinned']}), "
              f"Python {platform.python_version()}; {r['soil']} stream, probe wheel, window {r['window']}; "

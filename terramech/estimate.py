@@ -1647,10 +1647,13 @@ class WindowEstimator:
             settled = True
             if relinearised < MAX_RELINEARISE_PASSES:
                 info_it, w_it, _ = self._posterior_info(lat, lin, kh, gate)
-                if (self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a)
-                        or self._noise_moved(basis, x_slip, vc, serial[1])):
+                stale = self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a)
+                # the noise moved but not the estimate: re-whitened at the solution, without the
+                # batch Gauss-Newton steps (each one evaluates every retired sample again)
+                if stale or self._noise_moved(basis, x_slip, vc, serial[1]):
                     undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status, learned_from)
-                    x = self._relinearise(x, (data[:, :n], lat.copy(), w_it), noise=(vc.copy(), float(serial[1])))
+                    x = self._relinearise(x, (data[:, :n], lat.copy(), w_it) if stale else None,
+                                          noise=(vc.copy(), float(serial[1])))
                     relinearised += 1
                     settled = False
             if self.noise.learn_scale:
