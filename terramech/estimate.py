@@ -728,8 +728,48 @@ def _window_solver(size: int, radius_m: float, width_m: float, nodes: int, optio
             "hess_lag": hess_fn}
     opts.update(dict(options))
     solver = casadi.nlpsol(f"soil_window_{size}", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
-    return {"solver": solver, "predict": fun["predict"].map(size, "serial"),
-            "linear": fun["linear"].map(size, "serial"), "linear_one": fun["linear"]}
+    return {"solver": solver, "predict": _Buffered(fun["predict"].map(size, "serial")),
+            "linear": _Buffered(fun["linear"].map(size, "serial")), "linear_one": fun["linear"]}
+
+
+class _Buffered:
+    """A casadi Function called through its buffer interface (:meth:`casadi.Function.buffer`):
+    arguments copied into and results read from numpy arrays bound once, instead of a casadi DM
+    per argument and result (converting the DMs of the window's Jacobians to numpy cost more than
+    evaluating them compiled). Arguments broadcast to the input's shape (an (8,) column to every
+    slot of a mapped (8, N) input); results are dense numpy arrays, new at each call, with the
+    values ``f`` gives (structural zeros as 0)."""
+
+    def __init__(self, f: casadi.Function):
+        self.f = f
+        self._buf, self._run = f.buffer()
+        self._in = [np.zeros(f.size_in(i)[::-1]) for i in range(f.n_in())]  # (cols, rows): column-major
+        self._res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._out = []
+        for i in range(f.n_out()):
+            rows, cols = f.size_out(i)
+            sp = f.sparsity_out(i)
+            r, c = (np.asarray(v, int) for v in sp.get_triplet())
+            self._out.append((rows, cols, None if sp.is_dense() else c * rows + r))
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a.reshape(-1)))
+        for i, a in enumerate(self._res):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, a in zip(self._in, args):
+            a = np.asarray(a, float)
+            dst.T[...] = a[:, None] if a.ndim == 1 and dst.shape[0] > 1 and a.size == dst.shape[1] else a.reshape(dst.T.shape)
+        self._run()
+        out = []
+        for (rows, cols, index), res in zip(self._out, self._res):
+            if index is None:
+                flat = res.copy()
+            else:
+                flat = np.zeros(rows * cols)
+                flat[index] = res
+            out.append(np.ascontiguousarray(flat.reshape(cols, rows).T))  # the layout a DM's numpy copy has
+        return out
 
 
 #: IPOPT options of the window solve (Gauss-Newton Hessian given; see _window_solver).

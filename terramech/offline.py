@@ -11,7 +11,9 @@ solves before a never-solved sample would leave the window, so every sample is f
 and folded into the arrival cost at a solved point), plus the few solves of
 :class:`~terramech.segments.SegmentedEstimator` ``offline_schedule`` (the first full window,
 the change detector's trust threshold, a run of load misses), so that it gives what solving
-at every sample gives.
+at every sample gives (the force noise is learned over the whole segment, so both weight the
+samples alike). The estimator's model functions are compiled to C where a C compiler is found
+(:func:`terramech.estimate.jit_available`, once per machine).
 :func:`terramech.bench.offline_speed` measures the speed and the difference from the online path.
 """
 from __future__ import annotations

@@ -193,7 +193,7 @@ def test_offline_estimates_against_the_pre_change_code(name, tol_sigma):
     """Offline estimates of seeded streams against those the code of the golden file's commit gave
     (``tests/terramech/data/make_offline_golden.py``, run on the commit before the offline speed
     and per-segment noise work). With the noise fixed the speed work must not move them (0.01
-    sigma); with it learned the per-segment noise does, by a fraction of a sigma (0.28 on this
+    sigma); with it learned the per-segment noise does, by a fraction of a sigma (0.26 on this
     stream; the per-window noise of before is what moved the offline estimate from the online one)."""
     golden, cases, run_case = _golden()
     ref = golden["cases"][name]
