@@ -26,7 +26,8 @@ import numpy as np
 
 from .stream_study import StreamSpecError, baseline_load_n, noisy_samples, stream_from_dict
 
-__all__ = ["SeamCase", "seam_cases", "concatenated_stream", "run_seam_case", "seam_study", "soil_dissimilarity"]
+__all__ = ["SeamCase", "seam_cases", "concatenated_stream", "loop_noise", "run_seam_case", "seam_study",
+           "soil_dissimilarity"]
 
 #: frames after the seam within which a detection counts (issue 13 target: 10)
 TARGET_FRAMES = 10
@@ -68,15 +69,35 @@ def soil_dissimilarity(soil_a, soil_b, wheel) -> float:
     return max(abs(float(b) - float(a)) / max(abs(float(a)), abs(float(b)), 1e-9) for a, b in pairs)
 
 
-def _draw_settings(rng: np.random.Generator) -> dict:
-    return {"noise_scale": float(rng.uniform(0.5, 3.0)), "outlier_frac": float(rng.uniform(0.0, 0.1)),
-            "noise_model": str(rng.choice(["force", "load"])), "forces": bool(rng.random() < 0.75),
-            "slip_high": float(rng.uniform(0.2, 0.6)), "load_factor": float(rng.uniform(0.7, 1.3))}
+#: the closed loop's camera (wheelsink.uncertainty, measured on the closed loops): lag-1
+#: autocorrelation 0.4-0.9 of the frame errors, so AR(1) correlation times tau = (1 + r) / (1 - r)
+#: of 2.3-19 frames (median 7), a run-constant share of the mean square about 0.3, and per-frame
+#: 1-sigmas reported 0.5-2x off the actual ones
+LOOP_CORR_FRAMES = (2.3, 19.0)
+LOOP_BIAS_SHARE = (0.1, 0.5)
+LOOP_STD_ERROR = (0.5, 2.0)
+
+
+def _draw_settings(rng: np.random.Generator, camera: str = "white") -> dict:
+    out = {"noise_scale": float(rng.uniform(0.5, 3.0)), "outlier_frac": float(rng.uniform(0.0, 0.1)),
+           "noise_model": str(rng.choice(["force", "load"])), "forces": bool(rng.random() < 0.75),
+           "slip_high": float(rng.uniform(0.2, 0.6)), "load_factor": float(rng.uniform(0.7, 1.3)),
+           "geometry_bias_share": 0.0, "geometry_corr_frames": 0.0, "vision_std_error": 1.0}
+    if camera == "loop":
+        # drawn after the white settings, so a seed's white draws stay what they were
+        out["geometry_corr_frames"] = float(math.exp(rng.uniform(*np.log(LOOP_CORR_FRAMES))))
+        out["geometry_bias_share"] = float(rng.uniform(*LOOP_BIAS_SHARE))
+        out["vision_std_error"] = float(math.exp(rng.uniform(*np.log(LOOP_STD_ERROR))))
+    return out
 
 
 def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list | None:
     """Noisy samples of the soils ``names`` for ``counts`` frames each, one load and slip
     schedule across them, or None when a soil does not carry the loads within the sinkage range.
+
+    The noise is drawn once over the whole stream (:func:`sim.stream_study.noisy_samples` on the
+    soils' noise-free truths joined): a serially correlated camera error runs on across the seam
+    with one run-constant bias, as one camera pose does in the closed loop.
 
     Parameters
     ----------
@@ -87,7 +108,11 @@ def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list
     settings : dict
         ``noise_scale``, ``outlier_frac``, ``noise_model`` (force | load), ``forces`` (DP and T
         measured), ``slip_high`` (the slip triangle runs 0.05 to it), ``load_factor`` (times the
-        geometric mean of the soils' baseline loads).
+        geometric mean of the soils' baseline loads); optional, the camera's error character
+        (absent: white, as reported): ``geometry_bias_share`` (run-constant share of the
+        geometry errors' mean square), ``geometry_corr_frames`` (their AR(1) correlation time,
+        frames; :func:`terramech.stream.line_error`) and ``vision_std_error`` (actual over
+        reported geometry 1-sigma: the samples report their 1-sigmas divided by it).
     wheel : terramech.Wheel
     seed : int
     """
@@ -99,6 +124,8 @@ def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list
     total = int(sum(counts))
     load = load_schedule(total, base)
     slip = slip_schedule(total, low=0.05, high=settings["slip_high"])
+    camera = {"geometry_bias_share": float(settings.get("geometry_bias_share", 0.0)),
+              "geometry_corr_frames": float(settings.get("geometry_corr_frames", 0.0))}
     specs = []
     for name, soil in zip(names, soils):
         try:
@@ -106,23 +133,31 @@ def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list
                                            "slip_high": settings["slip_high"], "noise_scale": settings["noise_scale"],
                                            "outlier_frac": settings["outlier_frac"],
                                            "noise_model": settings["noise_model"], "forces": settings["forces"],
-                                           "samples": total}))
+                                           "samples": total, **camera}))
         except StreamSpecError:
             return None
     rng = np.random.default_rng(seed)
-    out, start = [], 0
-    for spec, soil, count in zip(specs, soils, counts):
+    truths, start = [], 0
+    for soil, count in zip(soils, counts):
         part = slice(start, start + count)
         _, truth = tm.simulate_stream(soil, wheel, load_n=load[part], slip=slip[part], seed=int(rng.integers(2**31)))
-        samples, _ = noisy_samples(truth, spec, rng)
-        out += [dataclasses.replace(s, time_s=(start + k) / spec["rate_hz"]) for k, s in enumerate(samples)]
+        truths.append(truth)
         start += count
-    return out
+    arrays = ("sinkage_m", "theta1_rad", "theta2_rad", "load_n", "slip", "drawbar_pull_n", "torque_nm", "outlier",
+              "dropped")
+    joined = dataclasses.replace(truths[0], time_s=np.arange(total) / specs[0]["rate_hz"],
+                                 **{a: np.concatenate([getattr(t, a) for t in truths]) for a in arrays})
+    samples, _ = noisy_samples(joined, specs[0], rng)
+    ratio = float(settings.get("vision_std_error", 1.0))
+    if ratio != 1.0:
+        samples = [dataclasses.replace(s, sinkage_std_m=s.sinkage_std_m / ratio, theta1_std_rad=s.theta1_std_rad / ratio,
+                                       theta2_std_rad=s.theta2_std_rad / ratio) for s in samples]
+    return samples
 
 
 def seam_cases(n_pairs: int = 60, n_seamless: int = 30, *, seed: int = 0, similar_pairs: int = 20,
                before: int = 200, after: int = 150, seamless_samples: int = 350,
-               wheel: str = "probe_wheel") -> list[SeamCase]:
+               wheel: str = "probe_wheel", camera: str = "white") -> list[SeamCase]:
     """Seeded seam and seamless streams (see the module docstring).
 
     Parameters
@@ -137,6 +172,12 @@ def seam_cases(n_pairs: int = 60, n_seamless: int = 30, *, seed: int = 0, simila
         Frames of the first and of the second soil.
     wheel : str
         Probe wheel (configs/wheels).
+    camera : str
+        ``"white"``: independent geometry errors with their true 1-sigmas reported; ``"loop"``:
+        the closed loop's camera, per stream an AR(1) correlation time drawn log-uniform in
+        :data:`LOOP_CORR_FRAMES`, a run-constant bias share uniform in :data:`LOOP_BIAS_SHARE`
+        and the reported 1-sigmas off by a factor log-uniform in :data:`LOOP_STD_ERROR`
+        (:func:`concatenated_stream`); run them with :func:`loop_noise`.
 
     Returns
     -------
@@ -144,6 +185,9 @@ def seam_cases(n_pairs: int = 60, n_seamless: int = 30, *, seed: int = 0, simila
         Seam streams first, then the seamless ones.
     """
     import terramech as tm
+
+    if camera not in ("white", "loop"):
+        raise ValueError(f"camera = {camera!r} is not one of ['white', 'loop']")
 
     rng = np.random.default_rng(seed)
     w = tm.load_wheel(wheel)
@@ -159,14 +203,14 @@ def seam_cases(n_pairs: int = 60, n_seamless: int = 30, *, seed: int = 0, simila
         else:
             pair = pairs[int(rng.integers(len(pairs)))]
         pair = pair if rng.random() < 0.5 else pair[::-1]
-        settings = _draw_settings(rng)
+        settings = _draw_settings(rng, camera)
         settings["seed"] = int(rng.integers(2**31))
         samples = concatenated_stream(pair, (before, after), settings, w, settings["seed"])
         if samples is not None:
             cases.append(SeamCase(soils=tuple(pair), seam_index=before, samples=samples, settings=settings))
     while len(cases) < n_pairs + n_seamless:
         name = names[int(rng.integers(len(names)))]
-        settings = _draw_settings(rng)
+        settings = _draw_settings(rng, camera)
         settings["seed"] = int(rng.integers(2**31))
         samples = concatenated_stream((name,), (seamless_samples,), settings, w, settings["seed"])
         if samples is not None:
@@ -174,9 +218,21 @@ def seam_cases(n_pairs: int = 60, n_seamless: int = 30, *, seed: int = 0, simila
     return cases
 
 
+def loop_noise():
+    """The closed loop's estimator noise model (:func:`sim.loop.run_loop`): theta1 not fused with
+    the sinkage, the camera's measured run-constant bias share considered
+    (wheelsink.uncertainty.BIAS_SHARE), serial correlation learned."""
+    from terramech.estimate import MeasurementNoise
+    from wheelsink.uncertainty import BIAS_SHARE
+
+    return MeasurementNoise(fuse_sinkage=False, geometry_bias_share=BIAS_SHARE)
+
+
 def run_seam_case(case: SeamCase, *, window: int = 100, solve_every: int = 5, detector_options: dict | None = None,
-                  max_delay: int = 50, wheel: str = "probe_wheel") -> dict:
-    """One stream through :class:`~terramech.segments.SegmentedEstimator`.
+                  max_delay: int = 50, wheel: str = "probe_wheel", noise=None) -> dict:
+    """One stream through :class:`~terramech.segments.SegmentedEstimator` (``noise``: its
+    :class:`~terramech.estimate.MeasurementNoise`, default the estimator's; :func:`loop_noise`
+    for the closed loop's).
 
     Returns
     -------
@@ -187,7 +243,7 @@ def run_seam_case(case: SeamCase, *, window: int = 100, solve_every: int = 5, de
     import terramech as tm
     from terramech.segments import SegmentedEstimator
 
-    seg = SegmentedEstimator(tm.load_wheel(wheel), window=window, solve_every=solve_every,
+    seg = SegmentedEstimator(tm.load_wheel(wheel), noise=noise, window=window, solve_every=solve_every,
                              detector_options=detector_options)
     alarms = [k for k, s in enumerate(case.samples) if seg.push(s).new_segment]
     delay = None

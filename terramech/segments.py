@@ -25,7 +25,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .estimate import PARAMETER_NAMES, MeasurementNoise, SoilEstimate, SoilPrior, WindowEstimator, prepare_sample
+from .estimate import (PARAMETER_NAMES, SERIAL_MIN_PAIRS, SERIAL_RHO_MAX, MeasurementNoise, SoilEstimate, SoilPrior,
+                       WindowEstimator, prepare_sample)
 from .filter import FilteredSample, FilteredStream
 from .params import Wheel
 from .stream import OwnRutGate
@@ -95,6 +96,27 @@ class SoilChangeDetector:
         alarms (one per 1e4 frames) would cut h by 15-18 % (20.8 / 24.4 / 27.3), so the delay
         by the same share only: a rare false alarm is cheap in delay, which is why it is set rare.
 
+    Serially correlated, mis-scaled noise (``calibrate``)
+        A camera's frame errors are correlated from frame to frame (the closed loops: lag-1
+        autocorrelation 0.4-0.9, correlation time about 7 frames) and its reported 1-sigmas are
+        0.5-2x off: read as independent frames of the stated R, a 20-frame window sum is about
+        five times as variable as V_L says and the union bound fails (on AR(1) innovations of a
+        7-frame correlation time, 57 alarms per 1000 frames at a threshold set for one). So the
+        test reads the innovations' own scale and autocorrelation off the frames it has passed:
+        each tested frame's innovation, whitened by its predictive C_k = R_k + G_k P G_k', joins
+        a history of ``history`` frames; the frames older than the window (those the current
+        windows do not hold) and not tested during a run of warnings give s2 (their robust
+        mean square per channel, at least 1) and an ARMA(1, 1) autocorrelation c rho^k
+        (:func:`_calibration`, read as :meth:`terramech.estimate.WindowEstimator._serial_factors`
+        reads the estimator's residuals), and the window variance becomes
+        V_L = s2 sum_i sum_j corr(i, j) (R_i + R_j) / 2 + (sum G) P (sum G)' (:func:`_sum_weights`),
+        which keeps T_L ~ chi2(m) and so the threshold. Until the history holds pairs of frames
+        the autocorrelation is mixed with a prior worth ``prior_frames`` pairs: the project
+        camera's 7-frame correlation time where the noise model declares a camera bias
+        (``geometry_bias_share`` > 0, :data:`CAMERA_CORRELATION_FRAMES`), independent frames
+        otherwise. The cost is delay on correlated streams, not on white ones (s2 = 1, c = 0
+        there): a shift must beat the correlated noise of its window.
+
     A change of shear strength that leaves the load alike still shows in DP and T where they
     are measured; with W only, it is invisible to any test (the load does not see it).
 
@@ -119,9 +141,20 @@ class SoilChangeDetector:
         its uncertainty; this only keeps the first few Gauss-Newton covariances out).
     nodes : int
         Gauss-Legendre nodes of the model (the estimator's default 8).
+    calibrate : bool
+        Read the innovations' scale and serial correlation off the history (above); False: the
+        model's R and independent frames.
+    history : int
+        Frames of whitened innovations kept for the calibration.
+    prior_correlation_frames : float, optional
+        Integrated correlation time tau >= 1 of the prior autocorrelation, frames
+        (rho = (tau - 1) / (tau + 1), c = 1); default as above.
+    prior_frames : float
+        Weight of that prior, in pairs of frames.
     """
 
-    def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, min_samples=20, nodes=8):
+    def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, min_samples=20, nodes=8,
+                 calibrate=True, history=100, prior_correlation_frames=None, prior_frames=20.0, own_rut="latent"):
         from scipy.stats import chi2
 
         if not (isinstance(window, int) and window >= 2):
@@ -138,6 +171,25 @@ class SoilChangeDetector:
         self.warn_levels = np.array([math.inf] + [float(chi2.ppf(0.99, m)) for m in (1, 2, 3)])
         self._clip2 = self.warn_levels.copy()  # c_m^2, the Huber radius of one frame
         self._radius = float(wheel.radius_m)
+        if not (isinstance(history, int) and history >= 0):
+            raise ValueError(f"history = {history!r} must be a whole number of frames >= 0")
+        if prior_correlation_frames is None:
+            # a declared run-constant camera bias is the camera whose errors were measured
+            # correlated (wheelsink.uncertainty: bias share 0.3, correlation time 7 frames)
+            prior_correlation_frames = CAMERA_CORRELATION_FRAMES if self.noise.geometry_bias_share > 0.0 else 1.0
+        if not (math.isfinite(prior_correlation_frames) and prior_correlation_frames >= 1.0):
+            raise ValueError(f"prior_correlation_frames = {prior_correlation_frames!r} must be finite and >= 1")
+        if not (math.isfinite(prior_frames) and prior_frames >= 0.0):
+            raise ValueError(f"prior_frames = {prior_frames!r} must be finite and >= 0")
+        if own_rut not in ("latent", "skip"):
+            raise ValueError(f"own_rut = {own_rut!r} is not one of ['latent', 'skip']")
+        self.own_rut = own_rut
+        self.calibrate, self.prior_frames = bool(calibrate), float(prior_frames)
+        self.prior_correlation_frames = float(prior_correlation_frames)
+        self._prior_rho = (self.prior_correlation_frames - 1.0) / (self.prior_correlation_frames + 1.0)
+        self._history: deque = deque(maxlen=history)
+        self._frame_no = 0
+        self.calibration = (1.0, 0.0, 0.0)  #: (s2, c, rho) the last tested frame used (:func:`_calibration`)
         self._rows: deque = deque(maxlen=window)
         self._frames: deque = deque(maxlen=window)  # (r, R, G, present) per row against _evaluated
         self._evaluated = None
@@ -156,11 +208,12 @@ class SoilChangeDetector:
         """Empty the window and the run (a new segment)."""
         self._rows.clear()
         self._frames.clear()
+        self._history.clear()
         self._evaluated = None
         self._count = 0
         self.statistic, self.threshold, self.change_frames = 0.0, math.inf, 0
 
-    def update(self, estimate, record) -> bool:
+    def update(self, estimate, record, own_rut: bool = False) -> bool:
         """True when the window's innovations reject the reference estimate's soil (an alarm).
 
         Parameters
@@ -170,6 +223,12 @@ class SoilChangeDetector:
         record : FilteredSample
             The frame's filter record (its raw geometry and readings are tested, whatever the
             filter's own gate said: that gate also rejects the informative frames of load ramps).
+        own_rut : bool
+            The frame's rear contact rides on an older, deeper rut (:class:`OwnRutGate`): with
+            ``own_rut="latent"`` it is tested with its departure angle latent under the rebound
+            prior (:func:`terramech.estimate.prepare_sample` on a NaN theta2: the measured rear
+            is the old rut floor, the front is the soil's) and kept out of the calibration
+            history; with ``own_rut="skip"`` it is not tested.
 
         Returns
         -------
@@ -179,7 +238,10 @@ class SoilChangeDetector:
         """
         if self._count == 0:
             self.reference = estimate
-        row, _ = prepare_sample(_RawRecord(record), self.noise, self._radius)
+        self._frame_no += 1
+        if own_rut and self.own_rut == "skip":
+            return False
+        row, _ = prepare_sample(_RawRecord(record, own_rut), self.noise, self._radius)
         if row is None:
             return False  # nothing to test on this frame; the run is neither broken nor extended
         self._rows.append(row)
@@ -188,12 +250,17 @@ class SoilChangeDetector:
             self._count = 0
             return False
         if self._evaluated is not ref:
+            fresh = _innovations(ref, np.array(self._rows), self.noise, self.wheel, self.nodes)
             self._frames.clear()
-            self._frames.extend(_innovations(ref, np.array(self._rows), self.noise, self.wheel, self.nodes))
+            self._frames.extend(f for f in fresh if f is not None)
             self._evaluated = ref
+            newest = fresh[-1]
         else:
-            self._frames.extend(_innovations(ref, row[None, :], self.noise, self.wheel, self.nodes))
-        g, m, length = _window_glr(list(self._frames), ref.est_covariance, self._clip2, self.thresholds)
+            newest = _innovations(ref, row[None, :], self.noise, self.wheel, self.nodes)[0]
+            if newest is not None:
+                self._frames.append(newest)
+        calibration = self.calibration = self._calibrate(newest, ref.est_covariance, own_rut)
+        g, m, length = _window_glr(list(self._frames), ref.est_covariance, self._clip2, self.thresholds, calibration)
         self.statistic, self.threshold, self.change_frames = g, float(self.thresholds[m]), length
         if g >= self.threshold:
             self.reset()
@@ -201,6 +268,32 @@ class SoilChangeDetector:
         self._count = self._count + 1 if g >= self.warn_levels[m] else 0
         return False
 
+    def _calibrate(self, newest, P, own_rut: bool) -> tuple[float, float, float]:
+        """Adds the newest frame's whitened innovation to the history and reads (s2, c, rho) off
+        the history frames older than the window (:func:`_calibration`); (1, 0, 0) when off.
+
+        Frames tested during a run of warnings are left out (they may be the new soil's: a
+        change in progress must not teach the test its own size)."""
+        if not self.calibrate:
+            return (1.0, 0.0, 0.0)
+        if newest is not None and self._count == 0 and not own_rut:
+            r, R, G, present = newest
+            C = R + G @ P @ G.T
+            C = np.where(present[:, None] & present[None, :], C, np.eye(3))
+            try:
+                d = np.linalg.solve(np.linalg.cholesky(C), r)
+            except np.linalg.LinAlgError:
+                d = None
+            if d is not None and np.all(np.isfinite(d)):
+                self._history.append((self._frame_no, d, int(present.sum())))
+        old = [h for h in self._history if h[0] <= self._frame_no - self.window]
+        return _calibration(old, self._clip2, self._prior_rho, self.prior_frames)
+
+
+#: integrated correlation time of the project camera's frame errors, frames (the vision study,
+#: wheelsink.uncertainty.CORRELATION_FRAMES): the detector's prior where the noise model declares
+#: a camera bias (:class:`SoilChangeDetector`)
+CAMERA_CORRELATION_FRAMES = 7.0
 
 #: consecutive frames that must all miss beyond the Huber radius before a frame's innovation
 #: counts in full (:func:`_window_glr`): at a 10 % outlier rate four outliers in a row occur on
@@ -212,13 +305,16 @@ class _RawRecord:
     """A filter record read by :func:`terramech.estimate.prepare_sample` as its raw measurement,
     also where the filter's gate did not update on it."""
 
-    __slots__ = ("_record",)
+    __slots__ = ("_record", "_latent_theta2")
     updated = True
 
-    def __init__(self, record):
+    def __init__(self, record, latent_theta2: bool = False):
         self._record = record
+        self._latent_theta2 = latent_theta2
 
     def __getattr__(self, name):
+        if self._latent_theta2 and name in ("raw_theta2_rad", "theta2_rad"):
+            return NAN
         return getattr(self._record, name)
 
 
@@ -240,7 +336,8 @@ def _predictor(radius_m: float, width_m: float, nodes: int):
 
 def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     """Per prepared sample row (:data:`terramech.estimate._ROW`): (r (3), R (3, 3), G (3, 8),
-    present (3,)) against ``estimate``, zero rows and columns for the channels not measured.
+    present (3,)) against ``estimate``, zero rows and columns for the channels not measured;
+    None for a row whose innovation is not finite.
 
     R = Sigma_y + H Sigma_u H' with Sigma_y from the nominal variances of the row scaled by the
     estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`)."""
@@ -264,12 +361,15 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     r = np.where(present, y - h, 0.0)
     G = np.where(present[:, :, None], G, 0.0)
     ok = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(R), axis=(1, 2)) & np.all(np.isfinite(G), axis=(1, 2))
-    return [(r[i], R[i], G[i], present[i]) for i in range(n) if ok[i]]
+    return [(r[i], R[i], G[i], present[i]) if ok[i] else None for i in range(n)]
 
 
-def _window_glr(frames: list, P: np.ndarray, clip2: np.ndarray, thresholds: np.ndarray) -> tuple[float, int, int]:
+def _window_glr(frames: list, P: np.ndarray, clip2: np.ndarray, thresholds: np.ndarray,
+                calibration: tuple = (1.0, 0.0, 0.0)) -> tuple[float, int, int]:
     """max over L of T_L = S_L' V_L^-1 S_L over the last L frames (see :class:`SoilChangeDetector`),
-    P the estimate's covariance, ``clip2`` and ``thresholds`` c_m^2 and h_m indexed by m.
+    P the estimate's covariance, ``clip2`` and ``thresholds`` c_m^2 and h_m indexed by m,
+    ``calibration`` (s2, c, rho) the innovations' noise scale and ARMA(1, 1) autocorrelation
+    c rho^k (:func:`_calibration`; (1, 0, 0): the model's R, independent frames).
 
     Returns (g, m, L): T_L at the window nearest its own threshold, its number of channels m,
     and its L."""
@@ -294,9 +394,9 @@ def _window_glr(frames: list, P: np.ndarray, clip2: np.ndarray, thresholds: np.n
     r = r * np.sqrt(np.minimum(1.0, radius2 / np.maximum(d2, 1e-300)))[:, None]
     # newest first: cumulative sums are the windows ending now
     r, R, G, present = r[::-1], R[::-1], G[::-1], present[::-1]
-    S, sR, sG = np.cumsum(r, axis=0), np.cumsum(R, axis=0), np.cumsum(G, axis=0)
+    S, sG = np.cumsum(r, axis=0), np.cumsum(G, axis=0)
     seen = np.logical_or.accumulate(present, axis=0)  # channels measured in each window
-    V = sR + np.einsum("nip,pq,njq->nij", sG, P, sG)
+    V = np.einsum("li,inj->lnj", _sum_weights(len(frames), *calibration), R) + np.einsum("nip,pq,njq->nij", sG, P, sG)
     V = np.where(seen[:, :, None] & seen[:, None, :], V, eye)
     T = np.einsum("ni,ni->n", S, np.linalg.solve(V, S[:, :, None])[:, :, 0])
     T = np.where(np.isfinite(T), T, 0.0)
@@ -305,6 +405,77 @@ def _window_glr(frames: list, P: np.ndarray, clip2: np.ndarray, thresholds: np.n
     score = T / thresholds[np.maximum(m, 1)]
     best = int(np.argmax(score))
     return float(T[best]), int(m[best]), best + 1
+
+
+@lru_cache(maxsize=64)
+def _sum_weights_cached(n: int, s2: float, c: float, rho: float) -> np.ndarray:
+    k = np.arange(n)
+    lag = np.abs(k[:, None] - k[None, :])
+    corr = np.where(lag == 0, 1.0, c * rho ** lag)
+    # W[L - 1, i] = s2 sum_{j < L} corr(i, j) for i < L, else 0 (frames newest first)
+    inside = k[None, :] <= k[:, None]
+    cum = np.cumsum(corr, axis=1)  # cum[i, L - 1] = sum_{j < L} corr(i, j)
+    return s2 * np.where(inside, cum.T, 0.0)
+
+
+def _sum_weights(n: int, s2: float, c: float, rho: float) -> np.ndarray:
+    """(n, n) weights W with Var(S_L) ~ sum_i W[L - 1, i] R_i for the window sums of the newest
+    L frames (index 0 newest), when the whitened innovations have variance s2 and the
+    autocorrelation c rho^k at lag k >= 1 (an ARMA(1, 1), Box & Jenkins 1976, sec. 3.4.3).
+
+    Cov(r_i, r_j) = s2 c rho^|i-j| (R_i R_j)^(1/2) is taken as s2 c rho^|i-j| (R_i + R_j) / 2 (the
+    frames' covariances vary slowly within a window), so Var(S_L) = s2 sum_i R_i sum_{j < L}
+    corr(i, j); for c = 0 this is s2 sum R_i."""
+    return _sum_weights_cached(int(n), round(float(s2), 3), round(float(c), 3), round(float(rho), 3))
+
+
+def _calibration(history: list, clip2: np.ndarray, prior_rho: float, prior_frames: float) -> tuple[float, float, float]:
+    """(s2, c, rho) of the whitened innovations ``history`` [(frame number, d (3,), m)], each d
+    r C^-1/2 of one frame against the reference of its time (C = R + G P G').
+
+    s2: the median of |d|^2 over the median of chi2(m) (robust to the gross geometry outliers),
+    floored at 1 (the test is never made bolder than the noise model says). The lag-k
+    autocorrelations r_k (k = 1, 2) are pooled over the channels and the pairs of frames k apart,
+    each d first shrunk to the norm sqrt(s2 c_m^2) (Huber 1964), then each shrunk by its iid
+    standard error 1 / sqrt(m_k) (Bartlett 1946) and floored at 0, as the window estimator reads
+    its residuals (:meth:`terramech.estimate.WindowEstimator._serial_factors`): rho = r_2 / r_1
+    within [r_1, 0.95], c = r_1 / rho. With few pairs the reading is mixed with ``prior_rho``
+    (c = 1) worth ``prior_frames`` pairs."""
+    from scipy.stats import chi2
+
+    if history:
+        frame = np.array([h[0] for h in history])
+        d = np.array([h[1] for h in history])
+        m = np.array([h[2] for h in history])
+        d2 = np.einsum("ni,ni->n", d, d)
+        s2 = max(1.0, float(np.median(d2 / chi2.ppf(0.5, np.maximum(m, 1)))))
+        radius2 = s2 * clip2[m]
+        d = d * np.sqrt(np.minimum(1.0, radius2 / np.maximum(d2, 1e-300)))[:, None]
+    else:
+        frame, d, s2 = np.zeros(0, int), np.zeros((0, 3)), 1.0
+    index = {int(f): i for i, f in enumerate(frame)}
+    r, pairs = [], []
+    for k in (1, 2):
+        i = np.array([index[f] for f in frame if f + k in index], int)
+        j = np.array([index[int(frame[a]) + k] for a in i], int)
+        pairs.append(i.size)
+        if i.size < SERIAL_MIN_PAIRS:
+            r.append(0.0)
+            continue
+        a, b = d[i], d[j]
+        den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
+        r.append(max(float(np.sum(a * b)) / den - 1.0 / math.sqrt(i.size), 0.0) if den > 0.0 else 0.0)
+    r1 = min(r[0], SERIAL_RHO_MAX)
+    rho = min(max(r[1] / r1, r1), SERIAL_RHO_MAX) if r1 > 0.0 else 0.0
+    c = r1 / rho if rho > 0.0 else 0.0
+    # mixed with the prior by weight of pairs: the autocorrelation c rho^k at lag 1 and 2
+    w = pairs[0] / (pairs[0] + prior_frames) if pairs[0] >= SERIAL_MIN_PAIRS else 0.0
+    a1 = w * c * rho + (1.0 - w) * prior_rho
+    a2 = w * c * rho**2 + (1.0 - w) * prior_rho**2
+    if a1 <= 0.0:
+        return s2, 0.0, 0.0
+    rho = min(max(a2 / a1, a1), SERIAL_RHO_MAX)
+    return s2, a1 / rho, rho
 
 
 @dataclass(frozen=True, eq=False)
@@ -457,7 +628,10 @@ class SegmentedEstimator:
     Both the filter and the estimator get each sample: the estimator takes the raw sample (its
     own robust loss and gate; the filter's gate also drops the frames of fast load changes, the
     informative ones), relabelled ``own_rut`` where the gate flags it. The change detector tests
-    the frames the own-rut gate passes.
+    every frame, those the own-rut gate flags with their departure angle latent
+    (:meth:`SoilChangeDetector.update`): a change to a firmer soil lifts the wheel out of its rut
+    just as a load drop does, and skipping those frames held the test off the seam for a
+    contact length (14 frames on a closed loop).
     """
 
     def __init__(self, wheel: Wheel, prior: SoilPrior | None = None, *, noise: MeasurementNoise | None = None,
@@ -510,8 +684,8 @@ class SegmentedEstimator:
         own_rut = self.rut_gate.push(record)
         new = False
         before = self._last
-        if self.change is not None and not own_rut:
-            if self.change.update(self._last, record):
+        if self.change is not None:
+            if self.change.update(self._last, record, own_rut):
                 # the load the estimate predicts at the measured geometry has stopped matching
                 # the load cell: the soil changed under the probe; estimate it afresh
                 self._closed.append(self._open.freeze(self.change.reference))

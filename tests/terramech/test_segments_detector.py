@@ -119,3 +119,62 @@ def test_without_forces_the_test_runs_on_the_load_alone():
         seg.push(s)
     assert seg.change.threshold == pytest.approx(chi2.isf(1e-5 / 20, 1))
     assert math.isfinite(seg.change.statistic)
+
+
+def _ar1(rng, n, rho, m=3):
+    """n frames of m-channel unit-variance AR(1) innovations, lag-1 correlation rho."""
+    a = np.empty((n, m))
+    a[0] = rng.standard_normal(m)
+    for k in range(1, n):
+        a[k] = rho * a[k - 1] + math.sqrt(1.0 - rho * rho) * rng.standard_normal(m)
+    return a
+
+
+def test_calibration_reads_the_scale_and_the_correlation_of_the_innovations():
+    from terramech.segments import _calibration
+
+    det = SoilChangeDetector(WHEEL)
+    rng = np.random.default_rng(8)
+    # 100 frames of AR(1), rho 0.75 (7-frame correlation time), sigma 1.5: s2 about 2.25, and an
+    # autocorrelation c rho^k near 0.75^k at lags 1 and 2
+    d = 1.5 * _ar1(rng, 100, 0.75)
+    s2, c, rho = _calibration([(k, d[k], 3) for k in range(100)], det._clip2, 0.0, 20.0)
+    assert 1.4 <= s2 <= 3.5
+    assert 0.45 <= c * rho <= 0.85 and 0.6 <= rho <= 0.95
+    # white unit innovations: the model's scale (floored at 1) and no correlation
+    w = rng.standard_normal((100, 3))
+    s2, c, rho = _calibration([(k, w[k], 3) for k in range(100)], det._clip2, 0.0, 20.0)
+    assert s2 == pytest.approx(1.0, abs=0.15) and c * rho < 0.15
+    # no history: the prior's AR(1) (c = 1)
+    s2, c, rho = _calibration([], det._clip2, 0.75, 20.0)
+    assert (s2, c, rho) == (1.0, pytest.approx(1.0), pytest.approx(0.75))
+
+
+def _correlated_alarm_rate(rng, frames_total, det, calibrated):
+    """Alarms per frame of the GLR on AR(1) innovations (rho 0.75), with and without the
+    correlation in its window variances."""
+    R = np.diag([4.0, 1.0, 0.25])
+    root = np.sqrt(np.diag(R))
+    G, P = np.zeros((3, 8)), np.zeros((8, 8))
+    calibration = (1.0, 1.0, 0.75) if calibrated else (1.0, 0.0, 0.0)
+    alarms = frames = 0
+    while frames < frames_total:
+        noise = _ar1(rng, 200, 0.75) * root
+        window = []
+        for k in range(200):
+            window = (window + [(noise[k], R, G, np.ones(3, bool))])[-det.window:]
+            g, m, _ = _window_glr(window, P, det._clip2, det.thresholds, calibration)
+            frames += 1
+            if g >= det.thresholds[m]:
+                alarms += 1
+                window = []
+    return alarms / frames
+
+
+def test_correlated_innovations_keep_the_false_alarm_bound_only_when_modelled():
+    # a threshold for 1 alarm in 1000 frames; AR(1) frames with a 7-frame correlation time make
+    # a 20-frame sum about 5 times as variable as independent frames: read as independent, they
+    # alarm far more often than the bound, with the correlation in V they stay within it
+    det = SoilChangeDetector(WHEEL, false_alarm_frames=1000.0)
+    assert _correlated_alarm_rate(np.random.default_rng(5), 3000, det, calibrated=True) <= 2e-3
+    assert _correlated_alarm_rate(np.random.default_rng(5), 3000, det, calibrated=False) > 5e-3
