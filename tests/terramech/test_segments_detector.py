@@ -178,3 +178,52 @@ def test_correlated_innovations_keep_the_false_alarm_bound_only_when_modelled():
     det = SoilChangeDetector(WHEEL, false_alarm_frames=1000.0)
     assert _correlated_alarm_rate(np.random.default_rng(5), 3000, det, calibrated=True) <= 2e-3
     assert _correlated_alarm_rate(np.random.default_rng(5), 3000, det, calibrated=False) > 5e-3
+
+
+def test_the_loop_camera_runs_one_correlated_line_error_across_the_seam():
+    import terramech as tm
+    from sim.stream_study import baseline_load_n
+    from terramech.stream import load_schedule, simulate_stream, slip_schedule
+
+    settings = {**BASE, "noise_scale": 1.0, "outlier_frac": 0.0, "geometry_bias_share": 0.3,
+                "geometry_corr_frames": 7.0, "vision_std_error": 2.0}
+    samples = concatenated_stream((FIRM, SOFT), (150, 150), settings, WHEEL, 9)
+    assert len(samples) == 300 and samples[150].time_s == pytest.approx(15.0)
+    # the noise-free truth of each soil: the same schedule and truth seeds as concatenated_stream
+    rng = np.random.default_rng(9)
+    seeds = [int(rng.integers(2**31)) for _ in range(2)]
+    base = math.exp(np.mean([math.log(baseline_load_n(tm.load_soil(n), WHEEL)) for n in (FIRM, SOFT)]))
+    load, slip = load_schedule(300, base), slip_schedule(300, low=0.05, high=0.5)
+    truth = []
+    for i, name in enumerate((FIRM, SOFT)):
+        part = slice(150 * i, 150 * (i + 1))
+        _, t = simulate_stream(tm.load_soil(name), WHEEL, load_n=load[part], slip=slip[part], seed=seeds[i])
+        truth.append(t.sinkage_m)
+    err = np.array([s.sinkage_m for s in samples]) - np.concatenate(truth)
+    e = (err - err.mean()) / err.std()
+    # AR(1) with tau = 7 (rho 0.75) plus a bias, correlated right across the seam: one draw
+    assert 0.55 <= float(np.mean(e[:-1] * e[1:])) <= 0.95
+    assert abs(float(np.mean(err[140:150])) - float(np.mean(err[150:160]))) < 3.0 * 0.3e-3
+    # the samples report half their actual 1-sigma
+    assert samples[0].sinkage_std_m == pytest.approx(0.5 * 0.3e-3)
+
+
+def test_own_rut_frames_are_tested_with_their_departure_angle_latent():
+    from terramech.estimate import MeasurementNoise, prepare_sample
+    from terramech.segments import _RawRecord
+
+    samples = concatenated_stream((FIRM,), (30,), {**BASE, "noise_scale": 1.0, "outlier_frac": 0.0}, WHEEL, 4)
+    seg = SegmentedEstimator(WHEEL, window=50, solve_every=5)
+    record = seg.push(samples[0]).record
+    noise = MeasurementNoise()
+    row, _ = prepare_sample(_RawRecord(record), noise, float(WHEEL.radius_m))
+    latent, _ = prepare_sample(_RawRecord(record, True), noise, float(WHEEL.radius_m))
+    # the measured departure angle against the rebound prior's mean (and its wider variance)
+    assert row[2] == pytest.approx(record.raw_theta2_rad)
+    assert latent[2] == pytest.approx(noise.theta2_ratio_mean * latent[0]) and latent[5] > 10.0 * row[5]
+    # "skip" leaves such frames out altogether
+    det = SoilChangeDetector(WHEEL, own_rut="skip")
+    assert not det.update(None, record, own_rut=True) and len(det._rows) == 0
+    assert not det.update(None, record) and len(det._rows) == 1
+    with pytest.raises(ValueError, match="own_rut"):
+        SoilChangeDetector(WHEEL, own_rut="ignore")
