@@ -12,6 +12,13 @@ again. Similar pairs (the closest ones in the forces they carry at one geometry)
 purpose: a missed seam there may not matter, and :func:`seam_study` says whether the probe rover's
 verdict differs between the two soils (:class:`planner.PassabilityModel`).
 
+The camera's error character is a choice (:func:`seam_cases` ``camera``): ``"white"``, independent
+geometry errors whose 1-sigmas the samples report truly (as the stream study's default), or
+``"loop"``, the closed loop's camera (wheelsink.uncertainty): one serially correlated line error
+(an AR(1) with a run-constant bias, :func:`terramech.stream.line_error`) on the sinkage and both
+angles, running on across the seam, and 1-sigmas reported 0.5-2x off; run those with the loop's
+estimator noise (:func:`loop_noise`).
+
 Scoring (per stream): the first alarm at or after the seam and at most ``max_delay`` frames
 after it is the detection, its delay the alarm's frame index minus the seam's; every other alarm
 is a spurious segment. Seamless streams score their alarms as spurious only.

@@ -151,6 +151,10 @@ class SoilChangeDetector:
         (rho = (tau - 1) / (tau + 1), c = 1); default as above.
     prior_frames : float
         Weight of that prior, in pairs of frames.
+    own_rut : str
+        ``"latent"``: frames on an older, deeper rut are tested with theta2 latent
+        (:meth:`update`); ``"skip"``: not tested (a change to a firmer soil then goes unseen while
+        the wheel climbs out of the old soil's rut).
     """
 
     def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, min_samples=20, nodes=8,
