@@ -14,6 +14,36 @@ and a measurement is any object with wheelsink's :class:`~wheelsink.Measurement`
 The limb's side of a frame is a :class:`LimbSample`. A log row that already joins both sides (a
 :class:`terramech.ProbeSample`, as ``wheelsink estimate`` reads them) can be stepped as it is:
 ``step(sample)`` with neither ``frame`` nor ``measurement``.
+
+What the estimate has not seen
+    An estimate speaks for the ground its samples came from. Frames the estimator cannot take
+    (vision failed, implausible, the probe's own rut) leave it where it was, and the soil-change
+    detector, which tests the same frames, blind: over a stretch of such frames the soil may have
+    changed without a trace. So once the probe has travelled :data:`STALE_AFTER_M` past the last
+    sample the estimator took (:data:`STALE_AFTER_FRAMES` frames where the log has no positions),
+    the chain's assessment is UNKNOWN with that reason and P(go) NaN, until a sample is taken
+    again. The thresholds are the issue's seam target: a soil change found within 10 frames,
+    2.5-3.3 cm at the studies' 10 Hz and 2.5-3.3 cm/s (issue 13). Without this a probe that
+    stepped from a deep loose sand onto a firm loam the camera could not measure kept the
+    sand's NO_GO, P(go) 0.000, over the whole GO patch (the closed-loop study's wrong-way cases).
+
+A suspect estimate
+    The estimator learns a noise scale per force channel from its residuals; the estimator is
+    built for streams with 0.3-5x the nominal noise (issue 13). A learned scale beyond
+    :data:`SUSPECT_NOISE_SCALE` (10x: twice that range) is not noise but a window its estimate
+    does not fit, and the learned noise then hides the misfit from the estimator's own mismatch
+    test (the chi-square is taken with it). Seen after a missed change from a clayey soil to
+    HIT-LSS1: the window held only HIT-LSS1 samples, the learned load noise was 290-650x nominal,
+    the arrival cost kept the clayey soil (c 15 kPa, phi 3 deg against the true 0.25 kPa, 32 deg,
+    phi's 2-sigma +-3 deg) and P(go) was 0.000 on a GO soil, where a fresh estimator on the same
+    100 samples found the truth (noise scales 0.5-1.0, P(go) 1.000). Such an estimate is assessed
+    UNKNOWN with P(go) NaN and the reason (:func:`suspect_reasons`).
+
+The sinkage guard of the setpoint reads the frame's own entry angle, and nothing on a frame
+without one (the setpoint then holds the load): the filter's prediction on such frames runs on
+the last soil's sinkage. Fed to the guard after a step from a 31 mm sand rut onto firm loam, it
+cut the load to the 5 N floor, where the loam's 0.3 mm sinkage is below what the camera resolves,
+and the probe measured nothing for the rest of the patch.
 """
 from __future__ import annotations
 
@@ -22,12 +52,56 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES"]
+__all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
+           "SUSPECT_NOISE_SCALE", "suspect_reasons", "unknown_assessment"]
 
 NAN = float("nan")
 
 #: Samples an estimate must have used before the planner assesses it or the setpoint reads it.
 MIN_ASSESS_SAMPLES = 20
+
+#: Travel past the last sample the estimator took beyond which the estimate no longer speaks for
+#: the ground under the probe, m (module notes).
+STALE_AFTER_M = 0.03
+
+#: The same in frames, for logs without positions.
+STALE_AFTER_FRAMES = 10
+
+#: Learned noise scale (sigma over the nominal sigma, any force channel or load-proportional
+#: component) beyond which an estimate is suspect: twice the 5x the estimator is built for.
+SUSPECT_NOISE_SCALE = 10.0
+
+
+def suspect_reasons(estimate) -> tuple:
+    """Why ``estimate`` is not fit to be assessed (empty when it is).
+
+    Parameters
+    ----------
+    estimate : terramech.estimate.SoilEstimate or any object with a ``noise_scale`` mapping
+        (channel -> learned sigma / nominal sigma; empty or missing when not learned).
+
+    Returns
+    -------
+    tuple of str
+        One reason per channel whose learned noise scale exceeds :data:`SUSPECT_NOISE_SCALE`
+        (module notes, "A suspect estimate").
+    """
+    scales = getattr(estimate, "noise_scale", None) or {}
+    bad = {k: float(v) for k, v in scales.items() if math.isfinite(float(v)) and float(v) > SUSPECT_NOISE_SCALE}
+    if not bad:
+        return ()
+    listed = ", ".join(f"{k} {v:.0f}x" for k, v in sorted(bad.items(), key=lambda kv: -kv[1]))
+    return (f"UNKNOWN: suspect estimate: learned noise {listed} nominal (above {SUSPECT_NOISE_SCALE:g}x; the "
+            "estimator is built for 0.3-5x): its window does not fit it (an unseen soil change or a model error)",)
+
+
+def unknown_assessment(assessment, reasons: tuple):
+    """``assessment`` relabelled UNKNOWN with P(go) NaN, ``reasons`` first (its own after them)."""
+    from dataclasses import replace
+
+    from .passability import Verdict
+
+    return replace(assessment, verdict=Verdict.UNKNOWN, p_go=NAN, reasons=tuple(reasons) + tuple(assessment.reasons))
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,10 +157,22 @@ class ChainStep:
         The segment's latest estimate (None right after a change until it has one).
     solved : bool
         ``estimate`` is new at this frame.
+    accepted : bool
+        The estimator took this frame's sample (it passed the estimator's validation: vision
+        ``ok``, not the own rut, readings in range).
+    unseen_m : float
+        Travel since the last sample the estimator took (0 on an accepted frame), m; NaN where
+        the log has no positions or no sample was taken yet.
+    unseen_frames : int
+        Frames since the last sample the estimator took (0 on an accepted frame).
+    stale : bool
+        The probe is beyond :attr:`OnboardChain.stale_after_m` (or ``stale_after_frames``) of the
+        last sample taken: the assessment is UNKNOWN, P(go) NaN (module notes).
     assessment : Assessment or None
         The latest assessment (made every ``assess_every`` frames once the estimate has used
         :data:`MIN_ASSESS_SAMPLES` samples; it stands between them; None after a change until
-        the new segment's first); None without a passability model.
+        the new segment's first); None without a passability model. While ``stale``, that
+        assessment with verdict UNKNOWN, P(go) NaN and the reason first.
     p_go : float
         ``assessment.p_go``, NaN without one.
     command : SetpointCommand or None
@@ -106,6 +192,10 @@ class ChainStep:
     assessment: Any
     p_go: float
     command: Any
+    accepted: bool = False
+    unseen_m: float = NAN
+    unseen_frames: int = 0
+    stale: bool = False
     vision_s: float = 0.0
     estimation_s: float = 0.0
     planner_s: float = 0.0
@@ -139,11 +229,17 @@ class OnboardChain:
         Compile the estimator's model functions (:class:`terramech.WindowEstimator`).
     detect_changes : bool
         Run the soil-change detector.
+    stale_after_m : float
+        Travel past the last sample the estimator took after which the assessment is UNKNOWN, m
+        (default :data:`STALE_AFTER_M`; module notes).
+    stale_after_frames : int
+        The same in frames where positions are not logged (default :data:`STALE_AFTER_FRAMES`).
     """
 
     def __init__(self, wheel, *, prior=None, noise=None, window: int = 100, solve_every: int = 5, model=None,
                  setpoint=None, detector=None, assess_every: int = 5, slope_rad: float = 0.0, jit: bool = False,
-                 detect_changes: bool = True):
+                 detect_changes: bool = True, stale_after_m: float = STALE_AFTER_M,
+                 stale_after_frames: int = STALE_AFTER_FRAMES):
         from terramech.segments import SegmentedEstimator
         from terramech.stream import LIMB_STD_FIELDS, ProbeSample
 
@@ -151,6 +247,15 @@ class OnboardChain:
             from .errors import PlannerError
 
             raise PlannerError(f"OnboardChain assess_every = {assess_every!r} must be a positive integer")
+        if isinstance(stale_after_m, bool) or not isinstance(stale_after_m, (int, float)) or not stale_after_m > 0.0:
+            from .errors import PlannerError
+
+            raise PlannerError(f"OnboardChain stale_after_m = {stale_after_m!r} must be a positive distance in m")
+        if isinstance(stale_after_frames, bool) or not isinstance(stale_after_frames, int) or stale_after_frames < 1:
+            from .errors import PlannerError
+
+            raise PlannerError(f"OnboardChain stale_after_frames = {stale_after_frames!r} must be a positive integer")
+        self.stale_after_m, self.stale_after_frames = float(stale_after_m), stale_after_frames
         self.wheel, self.model, self.setpoint, self.detector = wheel, model, setpoint, detector
         self.assess_every, self.slope_rad = assess_every, float(slope_rad)
         self.estimation = SegmentedEstimator(wheel, prior, noise=noise, window=window, solve_every=solve_every,
@@ -159,6 +264,9 @@ class OnboardChain:
         self._limb_std_fields = LIMB_STD_FIELDS
         self._frame = 0
         self._assessment = None
+        self._stale_of = None  # (assessment, its stale version): one per assessment, not per frame
+        self._taken_x = NAN  # position of the last sample the estimator took, m
+        self._unseen_frames = None  # frames since it (None: none taken yet)
 
     @property
     def segments(self) -> list:
@@ -207,8 +315,25 @@ class OnboardChain:
             measurement = self.detector.measure(frame)
         t1 = time.perf_counter()
         sample = limb if measurement is None and hasattr(limb, "theta1_rad") else self.join(limb, measurement)
+        before = self.estimation.estimator
+        rejected_before = sum(before.rejected.values())
         seg = self.estimation.push(sample)
         t2 = time.perf_counter()
+        # the sample was taken when the validation count of the estimator that got it did not
+        # grow (after a change that is the new segment's estimator, which starts from none)
+        after = self.estimation.estimator
+        accepted = sum(after.rejected.values()) == (rejected_before if after is before else 0)
+        x = getattr(sample, "x_m", None)
+        x = float(x) if x is not None else NAN
+        if accepted:
+            self._taken_x, self._unseen_frames = x, 0
+        elif self._unseen_frames is not None:
+            self._unseen_frames += 1
+        unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
+        if math.isfinite(unseen_m):
+            stale = unseen_m > self.stale_after_m
+        else:
+            stale = self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames
         est = seg.estimate
         trusted = est if est is not None and est.samples_used >= MIN_ASSESS_SAMPLES else None
         if self.model is not None:
@@ -216,26 +341,49 @@ class OnboardChain:
             # must not flip between the frames that have one and those that do not
             if trusted is not None and self._frame % self.assess_every == 0:
                 self._assessment = self.model.assess(trusted, self.slope_rad)
+                suspect = suspect_reasons(trusted)
+                if suspect:
+                    self._assessment = unknown_assessment(self._assessment, suspect)
             elif est is None:
                 self._assessment = None
+        a = self._assessment
+        if stale and a is not None:
+            a = self._stale(a, unseen_m)
         command = None
         if self.setpoint is not None:
             # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
-            # the entry angle gives the sinkage below the undisturbed soil ahead. The guard acts
-            # on this frame's own angle where it has one: on the filter's, which ran on upwards
-            # after each load drop, it cut the load again (a 20-45 N cycle on the DLR simulant)
-            th1 = seg.record.frame_theta1_rad
+            # the entry angle gives the sinkage below the undisturbed soil ahead. The guard reads
+            # this frame's own angle and nothing where the frame has none (the setpoint holds the
+            # load): the filter's, which ran on upwards after each load drop, cut the load again
+            # (a 20-45 N cycle on the DLR simulant), and on frames the vision lost after a soil
+            # change it carried the last soil's sinkage (module notes)
+            r = seg.record
+            th1 = float(r.raw_theta1_rad) if r.status == "ok" else NAN
             radius = float(self.wheel.radius_m)
-            probe_sinkage = radius * (1.0 - math.cos(th1)) if math.isfinite(th1) else NAN
+            probe_sinkage = radius * (1.0 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else NAN
             command = self.setpoint.update(sample.time_s, probe_sinkage_m=probe_sinkage, estimate=trusted,
-                                           assessment=self._assessment, load_n=sample.load_n)
+                                           assessment=a, load_n=sample.load_n)
         t3 = time.perf_counter()
         self._frame += 1
-        a = self._assessment
         return ChainStep(measurement=measurement, sample=sample, record=seg.record, own_rut=seg.own_rut,
                          segment=seg.segment, new_segment=seg.new_segment, estimate=est, solved=seg.solved,
                          assessment=a, p_go=float(a.p_go) if a is not None else NAN, command=command,
+                         accepted=accepted, unseen_m=unseen_m,
+                         unseen_frames=self._unseen_frames if self._unseen_frames is not None else 0, stale=stale,
                          vision_s=t1 - t0, estimation_s=t2 - t1, planner_s=t3 - t2)
+
+    def _stale(self, assessment, unseen_m: float):
+        """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
+        if self._stale_of is None or self._stale_of[0] is not assessment:
+            limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
+                     else f"{self.stale_after_frames} frames")
+            p = float(assessment.p_go)
+            said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
+            reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "
+                      f"(frames failed, implausible or on the own rut); the estimate is of the ground behind "
+                      f"it ({said})")
+            self._stale_of = (assessment, unknown_assessment(assessment, (reason,)))
+        return self._stale_of[1]
 
     def close(self, *, solve_pending: bool = False):
         """The last segment's final estimate (:meth:`terramech.segments.SegmentedEstimator.close`);

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from planner import ForceSetpoint, PassabilityModel, PlannerError, SetpointConfig, load_rover
-from planner.onboard import MIN_ASSESS_SAMPLES, LimbSample, OnboardChain
+from planner.onboard import (MIN_ASSESS_SAMPLES, SUSPECT_NOISE_SCALE, LimbSample, OnboardChain, suspect_reasons,
+                             unknown_assessment)
 from terramech import load_soil, load_wheel
 from terramech.estimate import MeasurementNoise, SoilPrior
 from terramech.segments import SegmentedEstimator
@@ -101,20 +102,133 @@ def test_assessment_cadence_and_setpoint_inputs(stream):
         m, limb = _split(s)
         step = chain.step(limb, measurement=m)
         est = step.estimate
-        if step.assessment is not previous:
+        if step.stale:  # the standing assessment relabelled UNKNOWN (a new one may be made meanwhile)
+            previous = "stale"
+        elif step.assessment is not previous:
             # a new assessment only on the cadence and from an estimate on enough samples
-            assert k % 4 == 0 and est.samples_used >= MIN_ASSESS_SAMPLES
+            assert previous == "stale" or (k % 4 == 0 and est.samples_used >= MIN_ASSESS_SAMPLES)
             first = k if first is None else first
-        previous = step.assessment
+            previous = step.assessment
         if step.assessment is not None:
-            assert step.p_go == pytest.approx(float(step.assessment.p_go))
-        th1 = step.record.frame_theta1_rad
-        z = float(WHEEL.radius_m) * (1 - math.cos(th1)) if math.isfinite(th1) else math.nan
+            assert _same(step.p_go, float(step.assessment.p_go))
+        # the guard reads the frame's own entry angle, nothing on a frame without one
+        th1 = s.theta1_rad if s.status == "ok" else math.nan
+        z = float(WHEEL.radius_m) * (1 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else math.nan
         trusted = est if est is not None and est.samples_used >= MIN_ASSESS_SAMPLES else None
         cmd = replay.update(s.time_s, probe_sinkage_m=z, estimate=trusted, assessment=step.assessment,
                             load_n=s.load_n)
         assert (step.command.force_n, step.command.mode) == (cmd.force_n, cmd.mode)
     assert first is not None and first <= 40
+
+
+def _lost(sample, status="no_boundary"):
+    """The sample with the frame lost: no geometry, the limb's readings as they were."""
+    return dataclasses.replace(sample, status=status, sinkage_m=math.nan, theta1_rad=math.nan,
+                               theta2_rad=math.nan)
+
+
+@pytest.mark.parametrize("positions", [True, False])
+def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions):
+    samples, _ = stream
+    head = [s if positions else dataclasses.replace(s, x_m=math.nan) for s in samples[:50]]
+    model = PassabilityModel(load_rover("probe_rover"))
+    chain = OnboardChain(WHEEL, window=50, solve_every=5, model=model, assess_every=1)
+    for s in head:
+        step = chain.step(s)
+    assert step.accepted and not step.stale and step.assessment is not None
+    decided = step.assessment
+    x0 = head[-1].x_m
+    # frames the vision lost, the probe moving on 9.5 mm a frame
+    limit = 3 if positions else 10  # STALE_AFTER_M = 3 cm (3 x 9.5 mm inside it), STALE_AFTER_FRAMES = 10
+    for k in range(1, limit + 3):
+        lost = _lost(head[-1])
+        lost = dataclasses.replace(lost, time_s=head[-1].time_s + 0.1 * k,
+                                   x_m=x0 + 0.0095 * k if positions else math.nan)
+        step = chain.step(lost)
+        assert not step.accepted and step.unseen_frames == k
+        if positions:
+            assert step.unseen_m == pytest.approx(0.0095 * k)
+        else:
+            assert math.isnan(step.unseen_m)
+        # the estimate stands; only what it is said to speak for changes
+        assert step.estimate is not None
+        if k <= limit:
+            assert not step.stale and step.assessment.verdict == decided.verdict
+            assert step.p_go == decided.p_go and step.assessment.reasons == decided.reasons
+        else:
+            assert step.stale and step.assessment.verdict.name == "UNKNOWN" and math.isnan(step.p_go)
+            assert "past the last sample" in step.assessment.reasons[0]
+            assert step.assessment.reasons[1:] == decided.reasons
+    # a frame the estimator takes again: the estimate speaks for the ground again
+    back = dataclasses.replace(samples[50], x_m=x0 + 0.0095 * (limit + 3) if positions else math.nan)
+    step = chain.step(back)
+    assert step.accepted and not step.stale and step.unseen_frames == 0
+    assert step.assessment.verdict.name != "UNKNOWN" or math.isfinite(step.p_go)
+
+
+def test_guard_holds_the_load_on_a_frame_without_its_own_angle(stream):
+    samples, _ = stream
+    rover = load_rover("probe_rover")
+    # a guard that acts on the stream's sinkage (its limit just above the sinkage the stream has)
+    z_max = max(s.sinkage_m for s in samples[:30])
+    config = SetpointConfig(probe_sinkage_limit_m=1.2 * z_max)
+    chain = OnboardChain(WHEEL, window=50, solve_every=5, model=PassabilityModel(rover),
+                         setpoint=ForceSetpoint.for_rover(rover, float(WHEEL.radius_m), float(WHEEL.width_m), config,
+                                                          initial_force_n=60.0))
+    for s in samples[:30]:
+        step = chain.step(s)
+    force = step.command.force_n
+    # the filter still predicts the last sinkage on a lost frame; the guard must not act on it
+    step = chain.step(dataclasses.replace(_lost(samples[30]), load_n=samples[29].load_n))
+    assert math.isfinite(step.record.theta1_rad)
+    assert step.command.mode == "sinkage_unknown" and step.command.force_n <= force + 1e-9
+
+
+def test_suspect_reasons_from_the_learned_noise_scales():
+    assert suspect_reasons(SimpleNamespace(noise_scale={})) == ()
+    assert suspect_reasons(SimpleNamespace()) == ()
+    # up to 5x nominal is what the estimator is built for; 10x is the line
+    assert suspect_reasons(SimpleNamespace(noise_scale={"W": 5.0, "DP": 0.05, "T_load": SUSPECT_NOISE_SCALE})) == ()
+    (reason,) = suspect_reasons(SimpleNamespace(noise_scale={"W": 290.7, "DP": 49.5, "T": 2.0}))
+    assert reason.startswith("UNKNOWN: suspect estimate") and "W 291x, DP 50x" in reason and "T " not in reason
+
+
+def test_a_window_its_estimate_does_not_fit_is_assessed_unknown():
+    # a clayey soil (NO_GO for the rover) then HIT-LSS1 (GO), the change not looked for: the
+    # window fills with HIT-LSS1 while the arrival cost holds the clay, and the learned noise
+    # grows to take up the misfit (as in the closed-loop study's run 34: 290-650x on W)
+    model = PassabilityModel(load_rover("probe_rover"))
+    soils = [load_soil("shibly2005_clayey_soil"), load_soil("hit_lss1_ding2015")]
+    assert [bool(model.predict(s).go) for s in soils] == [False, True]
+    n = 60
+    parts = [simulate_stream(soil, WHEEL, load_n=load_schedule(n, 45.0), slip=slip_schedule(n), seed=3 + i)[0]
+             for i, soil in enumerate(soils)]
+    samples = [dataclasses.replace(s, time_s=s.time_s + i * (parts[0][-1].time_s + 0.1), x_m=0.003 * (k + i * n))
+               for i, part in enumerate(parts) for k, s in enumerate(part)]
+    chain = OnboardChain(WHEEL, window=30, solve_every=5, model=model, detect_changes=False, assess_every=5)
+    steps = [chain.step(s) for s in samples]
+    first, second = steps[:n], steps[n:]
+    assert not any(s.estimate is not None and suspect_reasons(s.estimate) for s in first)
+    assert any(s.assessment is not None and s.assessment.verdict.name == "NO_GO" for s in first)
+    last = second[-1]
+    assert max(last.estimate.noise_scale.values()) > SUSPECT_NOISE_SCALE
+    assert last.assessment.verdict.name == "UNKNOWN" and math.isnan(last.p_go)
+    assert last.assessment.reasons[0].startswith("UNKNOWN: suspect estimate")
+    # never a decided verdict from a suspect estimate (assessments are made every 5th frame)
+    made = [s for k, s in enumerate(steps) if k % 5 == 0 and s.estimate is not None
+            and s.estimate.samples_used >= MIN_ASSESS_SAMPLES and suspect_reasons(s.estimate)]
+    assert made and all(s.assessment.verdict.name == "UNKNOWN" for s in made)
+
+
+def test_unknown_assessment_keeps_the_reasons_after_its_own(stream):
+    samples, _ = stream
+    chain = OnboardChain(WHEEL, window=50, solve_every=5, model=PassabilityModel(load_rover("probe_rover")))
+    for s in samples[:50]:
+        step = chain.step(s)
+    assert step.assessment is not None
+    a = unknown_assessment(step.assessment, ("why",))
+    assert a.verdict.name == "UNKNOWN" and math.isnan(a.p_go) and a.reasons == ("why",) + step.assessment.reasons
+    assert a.margins == step.assessment.margins
 
 
 def test_limb_std_fields_reach_the_sample_where_it_has_them():
@@ -132,3 +246,7 @@ def test_bad_use_is_a_planner_error():
         OnboardChain(WHEEL).step(LimbSample(0.0, 40.0, 0.2), frame=np.zeros((2, 2)))
     with pytest.raises(PlannerError, match="assess_every"):
         OnboardChain(WHEEL, assess_every=0)
+    with pytest.raises(PlannerError, match="stale_after_m"):
+        OnboardChain(WHEEL, stale_after_m=0.0)
+    with pytest.raises(PlannerError, match="stale_after_frames"):
+        OnboardChain(WHEEL, stale_after_frames=0)
