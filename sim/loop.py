@@ -16,7 +16,13 @@ the same object a rover runs:
 
 A change of soil under the probe is not told to the estimator: it shows as a load the estimate's
 soil does not carry at the measured geometry. Each estimator segment is tagged with the probe's
-positions, so the per-patch summary compares a patch's truth with the segment that lay in it.
+positions, so the per-patch summary compares a patch's truth with the estimate the chain made
+from that patch's samples (:func:`_patch_estimate`): a segment that lay in a patch without
+measuring it (the camera lost the soil line there) or ran on into it (the change unseen) carries
+the soil before it, so the patch has no estimate of its own and its verdict is UNKNOWN; and a
+segment that ran on past a patch is scored there with the estimate it had as it left it, not
+with one made on the soils after it. A suspect estimate (:func:`planner.onboard.suspect_reasons`)
+is UNKNOWN there as in the chain.
 """
 from __future__ import annotations
 
@@ -128,14 +134,15 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             "meas_theta1_std_rad", "meas_theta2_std_rad", "meas_line_residual_px",
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
-            "true_torque_nm", "torque_nm", "true_slip", "slip", "own_rut", "setpoint_n", "setpoint_mode", "p_go",
-            "p_go_true", "segment", "new_segment")
+            "true_torque_nm", "torque_nm", "true_slip", "slip", "own_rut", "accepted", "stale", "setpoint_n",
+            "setpoint_mode", "p_go", "p_go_true", "segment", "new_segment")
     frames = {c: [] for c in cols}
     est_cols = ["time_s", "x_m", "patch", "segment", "samples_used", "solver_status"]
     names = None  # the estimate's parameter names, from the first estimate
     estimates = {c: [] for c in est_cols}
     overlay_frames = set(np.linspace(5, sc.n_frames - 1, n_overlays).astype(int).tolist()) if n_overlays else set()
     overlays = []
+    held = {}  # (patch, segment) -> the estimate the chain held at its last frame there
     split = {"physics_s": 0.0, "render_s": 0.0, "vision_s": 0.0, "estimation_s": 0.0, "planner_s": 0.0}
     force_cmd = setpoint.force_n
     wall0 = time.perf_counter()
@@ -157,6 +164,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 torque_nm=truth.torque_nm * (1.0 + _FORCE_NOISE * rng.standard_normal()), x_m=truth.x_m)
             step = chain.step(limb, frame=frame)
             m, record, est, cmd = step.measurement, step.record, step.estimate, step.command
+            held[(truth.patch_name, step.segment)] = est
             if step.solved:
                 if names is None:
                     names = tuple(est.names)
@@ -195,7 +203,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                        true_load_n=truth.load_n, load_n=limb.load_n, true_drawbar_pull_n=truth.drawbar_pull_n,
                        drawbar_pull_n=limb.drawbar_pull_n, true_torque_nm=truth.torque_nm,
                        torque_nm=limb.torque_nm, true_slip=truth.slip, slip=limb.slip, own_rut=step.own_rut,
-                       setpoint_n=cmd.force_n, setpoint_mode=cmd.mode, p_go=step.p_go,
+                       accepted=step.accepted, stale=step.stale, setpoint_n=cmd.force_n, setpoint_mode=cmd.mode,
+                       p_go=step.p_go,
                        p_go_true=1.0 if bool(vt.go) else 0.0, segment=step.segment, new_segment=step.new_segment)
             for c in cols:
                 frames[c].append(row[c])
@@ -221,7 +230,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     wall = time.perf_counter() - wall0
     result = LoopResult(frames=frames, estimates=estimates, segments=segments, overlays=overlays,
                         truth_by_patch=truth_by_patch)
-    result.summary = _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover)
+    result.summary = _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held)
     return result
 
 
@@ -250,36 +259,74 @@ def _vision_stats(frames: dict, sel: np.ndarray) -> dict:
             "max_angle_err_deg": r(np.max(ang)) if ang.size else None}
 
 
-def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover) -> dict:
+def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, held: dict, name: str,
+                    segments: list) -> tuple:
+    """The chain's estimate of one patch: (segment, estimate, samples taken on the patch, note).
+
+    The patch's segment is the one whose estimator took most samples on it among those whose
+    samples came mostly from it (a segment that ran on from the patch before, its change unseen,
+    is that patch's). Its estimate is the segment's own (for a closed segment the one from
+    before the change) where the segment ends on the patch or within
+    :data:`planner.onboard.STALE_AFTER_FRAMES` frames past it (a change found in time), else the
+    estimate the chain held at the segment's last frame on the patch (a segment that ran on into
+    the next soils: its later estimates are theirs). None, with the reason, where no segment's
+    samples came mostly from the patch.
+    """
+    from planner.onboard import STALE_AFTER_FRAMES
+
+    taken = {int(k): int(np.sum(sel & accepted & (seg_of == k))) for k in np.unique(seg_of[sel])}
+    home = {k: n for k, n in taken.items() if n > 0 and 2 * n > int(np.sum(accepted & (seg_of == k)))}
+    if not home:
+        best = max(taken, key=lambda k: (taken[k], k)) if taken else None
+        what = f"segment {best}'s estimator took {taken[best]} of its samples here" if best is not None else ""
+        return best, None, taken.get(best, 0), ("no estimate of this patch of its own: no segment's samples "
+                                                 f"came mostly from it ({what})")
+    seg = max(home, key=lambda k: (home[k], k))
+    frames_of = np.flatnonzero(seg_of == seg)
+    last_here = int(np.flatnonzero(sel & (seg_of == seg))[-1])
+    if int(frames_of[-1]) - last_here <= STALE_AFTER_FRAMES:
+        return seg, segments[seg].estimate, home[seg], ""
+    return seg, held.get((name, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
+
+
+def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held) -> dict:
+    from planner.onboard import MIN_ASSESS_SAMPLES, suspect_reasons
     from planner.passability import Verdict
     from terramech.estimate import TOLERANCES, within_tolerance
 
     patch_of = np.asarray(frames["patch"])
     x = np.asarray(frames["x_m"], float)
     seg_of = np.asarray(frames["segment"])
+    accepted = np.asarray(frames["accepted"], dtype=bool)
     patches = []
     for p in sc.patches:
         sel = patch_of == p.soil_name
         info = {"name": p.soil_name, "from_m": p.from_m, "to_m": p.to_m, "vision": _vision_stats(frames, sel)}
-        # the segment that spent most frames on this patch, and its last estimate
-        segs, counts = np.unique(seg_of[sel], return_counts=True) if sel.any() else (np.array([]), np.array([]))
-        est = None
-        if segs.size:
-            seg = int(segs[np.argmax(counts)])
-            est = segments[seg].estimate
+        est, note = None, "no estimate for this patch"
+        if sel.any():
+            seg, est, taken, why = _patch_estimate(sel, seg_of, accepted, held, p.soil_name, segments)
             info["segment"] = seg
-            info["segment_frames_on_patch"] = int(counts.max())
+            info["segment_frames_on_patch"] = int(np.sum(sel & (seg_of == seg)))
+            info["samples_from_patch"] = taken
+            note = why
+            if est is not None and taken < MIN_ASSESS_SAMPLES:
+                est, note = None, (f"no estimate of this patch: segment {seg}'s estimator took {taken} of its "
+                                   f"samples here (needs {MIN_ASSESS_SAMPLES})")
         vt = verdict_true[p.soil_name]
         info["verdict_truth"] = "GO" if bool(vt.go) else "NO_GO"
         info["true_binding"] = ("traction", "sinkage", "torque")[int(vt.binding)]
+        if note:
+            info["note"] = note
         if est is None:
             info["verdict_estimate"] = "UNKNOWN"
-            info["note"] = "no estimate for this patch"
         else:
             a = model.assess(est, 0.0)
-            info["verdict_estimate"] = Verdict(a.verdict).name
-            info["p_go"] = round(float(a.p_go), 4)
-            info["estimate_reasons"] = list(a.reasons)
+            suspect = suspect_reasons(est)
+            # a suspect estimate is UNKNOWN with no P(go), as the chain assesses it (planner.onboard)
+            info["verdict_estimate"] = "UNKNOWN" if suspect else Verdict(a.verdict).name
+            if not suspect:
+                info["p_go"] = round(float(a.p_go), 4)
+            info["estimate_reasons"] = list(suspect) + list(a.reasons)
             params = {}
             true = truth_by_patch[p.soil_name]
             for name in (n for n in est.names if n in true):  # n1 where the estimator has it

@@ -6,7 +6,11 @@ import math
 import pytest
 import yaml
 
-from sim.loop import run_loop, write_outputs
+from types import SimpleNamespace
+
+import numpy as np
+
+from sim.loop import _patch_estimate, run_loop, write_outputs
 from sim.scenario import default_scenario_path
 
 
@@ -23,6 +27,45 @@ def _short_scenario(tmp_path, duration_s=2.0, name="short.yaml", **changes):
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data))
     return path
+
+
+def _frames(spec):
+    """Per-frame arrays from runs of (patch, segment, accepted, frames)."""
+    patch, seg, acc = [], [], []
+    for p, k, a, n in spec:
+        patch += [p] * n
+        seg += [k] * n
+        acc += [a] * n
+    return np.array(patch), np.array(seg), np.array(acc, dtype=bool)
+
+
+def test_a_patch_is_scored_with_the_estimate_made_from_its_own_samples():
+    segments = [SimpleNamespace(estimate=f"final {k}") for k in range(3)]
+
+    def pick(spec, name):
+        patch, seg, acc = _frames(spec)
+        # the estimate the chain held at each (patch, segment)'s last frame
+        held = {(p, k): f"held {p}/{k}" for p, k in zip(patch, seg)}
+        return _patch_estimate(patch == name, seg, acc, held, name, segments)
+
+    # the change found 5 frames past the seam: each patch its own segment's final estimate
+    found = [("A", 0, True, 50), ("B", 0, True, 5), ("B", 1, True, 45)]
+    assert pick(found, "A") == (0, "final 0", 50, "")
+    assert pick(found, "B") == (1, "final 1", 45, "")
+    # the camera lost the second soil and the change went unseen: no estimate of B of its own
+    # (the majority of B's frames are segment 0's: that was the study's wrong-way verdict)
+    blind = [("A", 0, True, 50), ("B", 0, False, 40), ("B", 1, True, 10)]
+    seg, est, taken, note = pick(blind, "B")
+    assert (seg, est, taken) == (1, "final 1", 10)  # the caller then needs MIN_ASSESS_SAMPLES
+    blind_all = [("A", 0, True, 50), ("B", 0, False, 50)]
+    seg, est, taken, note = pick(blind_all, "B")
+    assert est is None and taken == 0 and "of its own" in note
+    # segment 0 ran on over B and C: A's estimate as it left A, not one made on B and C
+    ran_on = [("A", 0, True, 40), ("B", 0, True, 60), ("C", 0, True, 30)]
+    assert pick(ran_on, "A")[1] is None  # 40 of 130 samples: the segment is not A's
+    ran_on_a = [("A", 0, True, 90), ("B", 0, True, 30), ("C", 0, True, 20)]
+    assert pick(ran_on_a, "A") == (0, "held A/0", 90, "the segment ran on past the patch: its estimate as it left it")
+    assert pick(ran_on_a, "B")[1] is None and pick(ran_on_a, "C")[1] is None
 
 
 @pytest.mark.slow
