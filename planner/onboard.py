@@ -42,8 +42,10 @@ A suspect estimate
 The sinkage guard of the setpoint reads the frame's own entry angle, and nothing on a frame
 without one (the setpoint then holds the load): the filter's prediction on such frames runs on
 the last soil's sinkage. Fed to the guard after a step from a 31 mm sand rut onto firm loam, it
-cut the load to the 5 N floor, where the loam's 0.3 mm sinkage is below what the camera resolves,
-and the probe measured nothing for the rest of the patch.
+cut the load to the 5 N floor, where the loam sinks 0.6 mm (0.3 mm visible), and the probe stayed
+there for the rest of the patch. Held, the load stays at 22-45 N there; the loam's 1 mm of
+visible sinkage was still not measured at those camera poses (a vision limit), which the rule
+above then reports as UNKNOWN.
 """
 from __future__ import annotations
 
