@@ -39,8 +39,9 @@ A suspect estimate
     100 samples found the truth (noise scales 0.5-1.0, P(go) 1.000). Such an estimate is assessed
     UNKNOWN with P(go) NaN and the reason (:func:`suspect_reasons`).
 
-The sinkage guard of the setpoint reads the frame's own entry angle, and nothing on a frame
-without one (the setpoint then holds the load): the filter's prediction on such frames runs on
+The sinkage guard of the setpoint reads the frame's own entry angle, zero sinkage on a frame the
+vision found not in contact (the soil line at or below the rim), and nothing on a frame without
+either (the setpoint then holds the load): the filter's prediction on such frames runs on
 the last soil's sinkage. Fed to the guard after a step from a 31 mm sand rut onto firm loam, it
 cut the load to the 5 N floor, where the loam sinks 0.6 mm (0.3 mm visible), and the probe stayed
 there for the rest of the patch. Held, the load stays at 22-45 N there; the loam's 1 mm of
@@ -363,6 +364,11 @@ class OnboardChain:
             th1 = float(r.raw_theta1_rad) if r.status == "ok" else NAN
             radius = float(self.wheel.radius_m)
             probe_sinkage = radius * (1.0 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else NAN
+            if r.status == "not_in_contact":
+                # the frame's own reading: the soil line at or below the rim, a sinkage below what
+                # the camera resolves (held instead, the load stayed on the excitation's low step
+                # on a firm clay the camera could not see at it, 144 frames of a patch)
+                probe_sinkage = 0.0
             command = self.setpoint.update(sample.time_s, probe_sinkage_m=probe_sinkage, estimate=trusted,
                                            assessment=a, load_n=sample.load_n)
         t3 = time.perf_counter()

@@ -178,10 +178,14 @@ def test_guard_holds_the_load_on_a_frame_without_its_own_angle(stream):
     for s in samples[:30]:
         step = chain.step(s)
     force = step.command.force_n
+    assert step.command.mode == "sinkage_guard"  # the guard holds the load on the measured sinkage
     # the filter still predicts the last sinkage on a lost frame; the guard must not act on it
     step = chain.step(dataclasses.replace(_lost(samples[30]), load_n=samples[29].load_n))
     assert math.isfinite(step.record.theta1_rad)
     assert step.command.mode == "sinkage_unknown" and step.command.force_n <= force + 1e-9
+    # a frame the vision found out of contact reads as no sinkage: the guard lets go
+    step = chain.step(dataclasses.replace(_lost(samples[31], "not_in_contact"), load_n=samples[29].load_n))
+    assert step.command.mode not in ("sinkage_unknown", "sinkage_guard")
 
 
 def test_suspect_reasons_from_the_learned_noise_scales():
