@@ -40,13 +40,16 @@ A suspect estimate
     UNKNOWN with P(go) NaN and the reason (:func:`suspect_reasons`).
 
 The sinkage guard of the setpoint reads the frame's own entry angle, zero sinkage on a frame the
-vision found not in contact (the soil line at or below the rim), and nothing on a frame without
-either (the setpoint then holds the load): the filter's prediction on such frames runs on
-the last soil's sinkage. Fed to the guard after a step from a 31 mm sand rut onto firm loam, it
-cut the load to the 5 N floor, where the loam sinks 0.6 mm (0.3 mm visible), and the probe stayed
-there for the rest of the patch. Held, the load stays at 22-45 N there; the loam's 1 mm of
-visible sinkage was still not measured at those camera poses (a vision limit), which the rule
-above then reports as UNKNOWN.
+vision found not in contact (the soil line at or below the rim), and on a frame without a
+reading the filter's prediction only while that is below where the guard starts cutting (then
+only the guard's Bekker cap acts, as before); above it nothing, and the setpoint holds the load.
+The prediction on such frames runs on the last soil's sinkage: fed to the guard after a step from
+a 31 mm sand rut onto firm loam, it cut the load to the 5 N floor, where the loam sinks 0.6 mm
+(0.3 mm visible), and the probe stayed there for the rest of the patch. Held, the load stays at
+22-45 N there; the loam's 1 mm of visible sinkage was still not measured at those camera poses (a
+vision limit), which the rule above then reports as UNKNOWN. Holding on every frame without a
+reading was worse on a clay the camera saw only at the excitation's high step: the load stayed
+on the low one (a setpoint under a NaN sinkage takes no step up) and the patch went unmeasured.
 """
 from __future__ import annotations
 
@@ -361,14 +364,19 @@ class OnboardChain:
             # (a 20-45 N cycle on the DLR simulant), and on frames the vision lost after a soil
             # change it carried the last soil's sinkage (module notes)
             r = seg.record
-            th1 = float(r.raw_theta1_rad) if r.status == "ok" else NAN
             radius = float(self.wheel.radius_m)
-            probe_sinkage = radius * (1.0 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else NAN
-            if r.status == "not_in_contact":
-                # the frame's own reading: the soil line at or below the rim, a sinkage below what
-                # the camera resolves (held instead, the load stayed on the excitation's low step
-                # on a firm clay the camera could not see at it, 144 frames of a patch)
-                probe_sinkage = 0.0
+            if r.status == "ok":
+                th1 = float(r.raw_theta1_rad)
+            elif r.status == "not_in_contact":
+                th1 = 0.0  # the frame's own reading: the soil line at or below the rim
+            else:
+                # no reading: the filter's prediction, but only where it keeps the guard off its
+                # cut (its Bekker cap still applies); beyond the guard's start it is held
+                th1 = float(r.theta1_rad)
+                z_start = self.setpoint.config.guard_start_frac * self.setpoint.config.probe_sinkage_limit_m
+                if not radius * (1.0 - math.cos(th1)) < z_start:
+                    th1 = NAN
+            probe_sinkage = radius * (1.0 - math.cos(th1)) if 0.0 <= th1 < math.pi / 2 else NAN
             command = self.setpoint.update(sample.time_s, probe_sinkage_m=probe_sinkage, estimate=trusted,
                                            assessment=a, load_n=sample.load_n)
         t3 = time.perf_counter()

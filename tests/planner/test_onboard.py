@@ -111,9 +111,13 @@ def test_assessment_cadence_and_setpoint_inputs(stream):
             previous = step.assessment
         if step.assessment is not None:
             assert _same(step.p_go, float(step.assessment.p_go))
-        # the guard reads the frame's own entry angle, nothing on a frame without one
-        th1 = s.theta1_rad if s.status == "ok" else math.nan
-        z = float(WHEEL.radius_m) * (1 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else math.nan
+        # the guard reads the frame's own entry angle; without one the filter's below the guard's start
+        R = float(WHEEL.radius_m)
+        z_start = config.guard_start_frac * config.probe_sinkage_limit_m
+        th1 = s.theta1_rad if s.status == "ok" else step.record.theta1_rad
+        z = R * (1 - math.cos(th1)) if 0.0 < th1 < math.pi / 2 else math.nan
+        if s.status != "ok" and not z < z_start:
+            z = math.nan
         trusted = est if est is not None and est.samples_used >= MIN_ASSESS_SAMPLES else None
         cmd = replay.update(s.time_s, probe_sinkage_m=z, estimate=trusted, assessment=step.assessment,
                             load_n=s.load_n)
@@ -186,6 +190,15 @@ def test_guard_holds_the_load_on_a_frame_without_its_own_angle(stream):
     # a frame the vision found out of contact reads as no sinkage: the guard lets go
     step = chain.step(dataclasses.replace(_lost(samples[31], "not_in_contact"), load_n=samples[29].load_n))
     assert step.command.mode not in ("sinkage_unknown", "sinkage_guard")
+    # far below the guard's start the filter's prediction stands in for a lost frame (no hold)
+    wide = OnboardChain(WHEEL, window=50, solve_every=5,
+                        setpoint=ForceSetpoint.for_rover(rover, float(WHEEL.radius_m), float(WHEEL.width_m),
+                                                         SetpointConfig(probe_sinkage_limit_m=10 * z_max),
+                                                         initial_force_n=60.0))
+    for s in samples[:30]:
+        wide.step(s)
+    step = wide.step(dataclasses.replace(_lost(samples[30]), load_n=samples[29].load_n))
+    assert step.command.mode != "sinkage_unknown"
 
 
 def test_suspect_reasons_from_the_learned_noise_scales():
