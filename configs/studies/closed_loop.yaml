@@ -5,6 +5,10 @@
 # a table on stdout): 2-sigma coverage, tolerances, verdicts against the verdict from the true
 # soil, P(go) reliability, and the soil changes (seam delay in frames, spurious segments, travel
 # after a seam until the verdict is the new soil's).
+# A patch is scored with the estimate the chain made from its own samples (sim.loop._patch_estimate):
+# one it did not measure (the camera lost the soil line, a change went unseen) has none and is
+# UNKNOWN without a P(go), as is a suspect estimate (learned noise > 10x nominal,
+# planner.onboard.suspect_reasons); the reliability diagram counts the patches with a P(go).
 #
 # Soils for the probe rover (planner.PassabilityModel(load_rover("probe_rover")).predict(soil),
 # margin = smallest relative margin; -1.5 is the floor where the wheel's capacity is exceeded):
