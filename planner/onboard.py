@@ -22,10 +22,14 @@ What the estimate has not seen
     changed without a trace. So once the probe has travelled :data:`STALE_AFTER_M` past the last
     sample the estimator took (:data:`STALE_AFTER_FRAMES` frames where the log has no positions),
     the chain's assessment is UNKNOWN with that reason and P(go) NaN, until a sample is taken
-    again. The thresholds are the issue's seam target: a soil change found within 10 frames,
-    2.5-3.3 cm at the studies' 10 Hz and 2.5-3.3 cm/s (issue 13). Without this a probe that
-    stepped from a deep loose sand onto a firm loam the camera could not measure kept the
-    sand's NO_GO, P(go) 0.000, over the whole GO patch (the closed-loop study's wrong-way cases).
+    again. The threshold follows from the issue's seam targets: after a soil change the verdict
+    is to be the new soil's within 10 cm of travel, and the detector needs up to 10 frames once
+    it sees again (2.5-3.3 cm at the studies' 10 Hz and 2.5-3.3 cm/s, issue 13); blind for more
+    than the 7 cm left, the chain cannot keep that, so it says so. (The gaps of normal operation,
+    own-rut frames after the excitation's down-steps, were 3-4.5 cm on the studies' runs: a 3 cm
+    limit made the verdict flicker on every one.) Without this a probe that stepped from a deep
+    loose sand onto a firm loam the camera could not measure kept the sand's NO_GO, P(go) 0.000,
+    over the whole GO patch (three of the closed-loop study's five wrong-way cases).
 
 A suspect estimate
     The estimator learns a noise scale per force channel from its residuals; the estimator is
@@ -68,10 +72,10 @@ MIN_ASSESS_SAMPLES = 20
 
 #: Travel past the last sample the estimator took beyond which the estimate no longer speaks for
 #: the ground under the probe, m (module notes).
-STALE_AFTER_M = 0.03
+STALE_AFTER_M = 0.07
 
-#: The same in frames, for logs without positions.
-STALE_AFTER_FRAMES = 10
+#: The same in frames, for logs without positions (7 cm at the studies' 3.3 cm/s and 10 Hz).
+STALE_AFTER_FRAMES = 20
 
 #: Learned noise scale (sigma over the nominal sigma, any force channel or load-proportional
 #: component) beyond which an estimate is suspect: twice the 5x the estimator is built for.

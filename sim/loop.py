@@ -41,6 +41,9 @@ __all__ = ["LoopResult", "run_loop", "write_outputs"]
 _FORCE_NOISE = 0.02
 _SLIP_NOISE = 0.005
 
+#: A soil change found within this many frames past a seam is found in time (issue 13's target).
+SEAM_FRAMES = 10
+
 
 @dataclass
 class LoopResult:
@@ -267,13 +270,11 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
     samples came mostly from it (a segment that ran on from the patch before, its change unseen,
     is that patch's). Its estimate is the segment's own (for a closed segment the one from
     before the change) where the segment ends on the patch or within
-    :data:`planner.onboard.STALE_AFTER_FRAMES` frames past it (a change found in time), else the
+    :data:`SEAM_FRAMES` frames past it (a change found in time), else the
     estimate the chain held at the segment's last frame on the patch (a segment that ran on into
     the next soils: its later estimates are theirs). None, with the reason, where no segment's
     samples came mostly from the patch.
     """
-    from planner.onboard import STALE_AFTER_FRAMES
-
     taken = {int(k): int(np.sum(sel & accepted & (seg_of == k))) for k in np.unique(seg_of[sel])}
     home = {k: n for k, n in taken.items() if n > 0 and 2 * n > int(np.sum(accepted & (seg_of == k)))}
     if not home:
@@ -284,7 +285,7 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
     seg = max(home, key=lambda k: (home[k], k))
     frames_of = np.flatnonzero(seg_of == seg)
     last_here = int(np.flatnonzero(sel & (seg_of == seg))[-1])
-    if int(frames_of[-1]) - last_here <= STALE_AFTER_FRAMES:
+    if int(frames_of[-1]) - last_here <= SEAM_FRAMES:
         return seg, segments[seg].estimate, home[seg], ""
     return seg, held.get((name, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from planner import ForceSetpoint, PassabilityModel, PlannerError, SetpointConfig, load_rover
-from planner.onboard import (MIN_ASSESS_SAMPLES, SUSPECT_NOISE_SCALE, LimbSample, OnboardChain, suspect_reasons,
-                             unknown_assessment)
+from planner.onboard import (MIN_ASSESS_SAMPLES, STALE_AFTER_FRAMES, STALE_AFTER_M, SUSPECT_NOISE_SCALE, LimbSample,
+                             OnboardChain, suspect_reasons, unknown_assessment)
 from terramech import load_soil, load_wheel
 from terramech.estimate import MeasurementNoise, SoilPrior
 from terramech.segments import SegmentedEstimator
@@ -143,7 +143,8 @@ def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions
     decided = step.assessment
     x0 = head[-1].x_m
     # frames the vision lost, the probe moving on 9.5 mm a frame
-    limit = 3 if positions else 10  # STALE_AFTER_M = 3 cm (3 x 9.5 mm inside it), STALE_AFTER_FRAMES = 10
+    assert (STALE_AFTER_M, STALE_AFTER_FRAMES) == (0.07, 20)
+    limit = 7 if positions else 20  # STALE_AFTER_M = 7 cm (7 x 9.5 mm inside it), STALE_AFTER_FRAMES = 20
     for k in range(1, limit + 3):
         lost = _lost(head[-1])
         lost = dataclasses.replace(lost, time_s=head[-1].time_s + 0.1 * k,
