@@ -325,14 +325,9 @@ class OnboardChain:
             measurement = self.detector.measure(frame)
         t1 = time.perf_counter()
         sample = limb if measurement is None and hasattr(limb, "theta1_rad") else self.join(limb, measurement)
-        before = self.estimation.estimator
-        rejected_before = sum(before.rejected.values())
         seg = self.estimation.push(sample)
         t2 = time.perf_counter()
-        # the sample was taken when the validation count of the estimator that got it did not
-        # grow (after a change that is the new segment's estimator, which starts from none)
-        after = self.estimation.estimator
-        accepted = sum(after.rejected.values()) == (rejected_before if after is before else 0)
+        accepted = seg.accepted
         x = getattr(sample, "x_m", None)
         x = float(x) if x is not None else NAN
         if accepted:

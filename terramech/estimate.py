@@ -1947,6 +1947,16 @@ class WindowEstimator:
         sample's own variance), the learned ones (:attr:`_vc`) on the others."""
         return np.where(np.asarray(channels)[:, None], np.array([1.0, 0.0])[None, :], self._vc)
 
+    def _predict(self, theta, u):
+        """The window's mapped force prediction at (theta1, s, theta2) rows ``u`` (n, 3), n at
+        most the window (padded): h (n, 3) and dh/du (n, 3, 3), at the parameters ``theta``."""
+        n = u.shape[0]
+        U = np.empty((3, self.window))
+        U[:] = _PAD[[0, 2, 3]][:, None]
+        U[:, :n] = u.T
+        h, G = self._nlp["predict"](theta, U)
+        return np.array(h)[:, :n].T, np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)
+
     def _declared_residuals(self, rows, present, data, lat, channels):
         """Force residuals at the solution whitened at the declared 1-sigma (n, 3).
 
@@ -1955,17 +1965,12 @@ class WindowEstimator:
         the solve), Sigma_y the declared variance on the declared ``channels`` (3,) and the
         learned one (:attr:`_vc`) on the others; 0 where a channel is missing.
         """
-        n = rows.shape[0]
         theta = self.prior.mean + self.prior.std * self._x
         col = {name: i for i, name in enumerate(_DATA)}
-        U = np.empty((3, self.window))
-        U[:] = _PAD[[0, 2, 3]][:, None]
-        U[0, :n] = data[col["theta1_ref"]] + data[col["theta1_scale"]] * lat[:, 0]
-        U[1, :n] = data[col["slip"]]
-        U[2, :n] = data[col["theta2_meas"]] + data[col["theta2_scale"]] * lat[:, 1]
-        h, G = self._nlp["predict"](theta, U)
-        h = np.array(h)[:, :n].T
-        g_s = np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)[:, :, 1]
+        u = np.column_stack([data[col["theta1_ref"]] + data[col["theta1_scale"]] * lat[:, 0], data[col["slip"]],
+                             data[col["theta2_meas"]] + data[col["theta2_scale"]] * lat[:, 1]])
+        h, G = self._predict(theta, u)
+        g_s = G[:, :, 1]
         var_y = np.einsum("nck,ck->nc", self._noise_basis(rows, present), self._declared_components(channels))
         var_y = np.where(present, var_y, 1.0)
         mask = present[:, :, None] & present[:, None, :]
@@ -2194,13 +2199,7 @@ class WindowEstimator:
         channel's variance (n, 3). Missing channels get zero rows and columns.
         """
         n = rows.shape[0]
-        U = np.empty((3, self.window))
-        U[:] = _PAD[[0, 2, 3]][:, None]
-        U[:, :n] = rows[:, 0:3].T
-        theta = self.prior.mean + self.prior.std * x
-        h, G = self._nlp["predict"](theta, U)
-        h = np.array(h)[:, :n].T  # (n, 3)
-        G = np.array(G)[:, :3 * n].reshape(3, n, 3).transpose(1, 0, 2)  # (n, 3, 3): dh/du
+        h, G = self._predict(self.prior.mean + self.prior.std * x, rows[:, 0:3])
         var_u = rows[:, 3:6]
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]

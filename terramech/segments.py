@@ -502,6 +502,9 @@ class SegmentStep:
         until the restarted estimator has one.
     solved : bool
         ``estimate`` is new at this sample (a solve used new samples).
+    accepted : bool
+        The estimator took the sample: its segment's estimator counted no new rejection over
+        this push (after a change, the new segment's estimator, which starts from none).
     """
 
     record: FilteredSample
@@ -510,6 +513,7 @@ class SegmentStep:
     new_segment: bool
     estimate: SoilEstimate | None
     solved: bool
+    accepted: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -688,6 +692,7 @@ class SegmentedEstimator:
         own_rut = self.rut_gate.push(record)
         new = False
         before = self._last
+        rejected_before = sum(self._open.estimator.rejected.values())
         if self.change is not None:
             if self.change.update(self._last, record, own_rut):
                 # the load the estimate predicts at the measured geometry has stopped matching
@@ -695,6 +700,7 @@ class SegmentedEstimator:
                 self._closed.append(self._open.freeze(self.change.reference))
                 self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
                 self._last = before = None
+                rejected_before = 0
                 new = True
             elif (self.offline_schedule and not self._refreshed and self.change.run_length >= 2
                   and self.change.statistic >= 0.5 * self.change.threshold):
@@ -720,8 +726,9 @@ class SegmentedEstimator:
                 self._solve_pending()
         self._open.add(record.time_s, record.x_m)
         solved = self._last is not before
+        accepted = sum(estimator.rejected.values()) == rejected_before
         return SegmentStep(record=record, own_rut=own_rut, segment=self._open.index, new_segment=new,
-                           estimate=self._last, solved=solved)
+                           estimate=self._last, solved=solved, accepted=accepted)
 
     def _solve_pending(self) -> SoilEstimate | None:
         """Solve the current segment's window if it holds unused samples; the new estimate or None."""
