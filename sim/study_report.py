@@ -34,7 +34,7 @@ from planner.report import _png, _table, fmt_number, label_with_unit, write_page
 
 __all__ = ["write_study_report", "study_summary", "patch_records", "calibration_records", "binomial_interval",
            "reliability", "coverage_table", "verdict_stats", "segment_stats", "breakdown", "calibration_text",
-           "COVERAGE_TARGET", "SEAM_FRAMES", "VERDICT_TRAVEL_M"]
+           "decision_stats", "COVERAGE_TARGET", "SEAM_FRAMES", "VERDICT_TRAVEL_M", "DECISION_TRAVEL_TARGETS_M"]
 
 #: (parameter, label, factor for plotting, tolerance line or None)
 _ERRORS = (("k_eq", "k_eq error (%)", 100.0, 5.0), ("n", "n error", 1.0, 0.05), ("c", "c error (Pa)", 1.0, None),
@@ -321,6 +321,9 @@ _TOLERANCE_TARGETED = ("n", "c", "phi_deg")
 _ORDER = ("k_eq", "n", "n1", "c", "phi_deg", "K", "c1", "c2")
 SEAM_FRAMES = 10
 VERDICT_TRAVEL_M = 0.10
+#: Travel from a patch's start to a lasting correct verdict on clear cases: median and 95th
+#: percentile targets, m (issue 17).
+DECISION_TRAVEL_TARGETS_M = (0.03, 0.08)
 _BINS = 10
 
 
@@ -498,6 +501,61 @@ def segment_stats(rows: list[dict]) -> dict:
             "median_travel_m": float(np.median(np.where(np.isfinite(t), t, np.inf))) if t.size else math.nan}
 
 
+def decision_stats(rows: list[dict]) -> dict:
+    """Closed loop: how soon and how rightly each patch was decided (``sim.study_runner._decision_metrics``).
+
+    Over the patches reached: frames decided the wrong way more than one contact length past the
+    patch's start (target 0), and the share of patches whose k_eq was within 5 % by 15 s. Over
+    the clear cases (|true margin| > 10 %) that the probe crossed by at least the 95th-percentile
+    target: the travel from the patch's start to a lasting correct verdict, a patch never decided
+    counted as infinite travel (so it fails both percentiles rather than leaving the sample).
+    """
+    ok = [r for r in rows if r.get("status") == "ok"]
+    wrong = patches = wrong_patches = 0
+    travel, k_in, k_n, k_none = [], 0, 0, 0
+    for r in ok:
+        for i in range(_patch_count([r])):
+            p = f"p{i}."
+            w = _f(r.get(p + "wrong_way_past_contact_frames"))
+            if not math.isfinite(w):
+                continue
+            patches += 1
+            wrong += int(w)
+            wrong_patches += w > 0
+            k = _flag(r.get(p + "k_eq_within_5pct_by_15s"))
+            if k is None:
+                k_none += 1
+            else:
+                k_n += 1
+                k_in += k
+            if _flag(r.get(p + "clear_case")) and _f(r.get(p + "travel_in_patch_m")) >= DECISION_TRAVEL_TARGETS_M[1]:
+                t = _f(r.get(p + "decision_travel_m"))
+                travel.append(t if math.isfinite(t) else math.inf)
+    t = np.array(travel, float)
+    pct = (lambda q: float(np.percentile(t, q, method="inverted_cdf"))) if t.size else (lambda q: math.nan)
+    return {"patches": patches, "wrong_way_frames": wrong, "wrong_way_patches": wrong_patches,
+            "clear_crossed": int(t.size), "never_decided": int(np.sum(~np.isfinite(t))),
+            "median_travel_m": pct(50), "p95_travel_m": pct(95), "k_eq_within": k_in, "k_eq_cases": k_n,
+            "k_eq_no_estimate": k_none}
+
+
+def _decision_rows(d: dict) -> list[list]:
+    lo, hi = DECISION_TRAVEL_TARGETS_M
+
+    def cm(v):
+        return "never" if v == math.inf else f"{100 * v:.1f}" if math.isfinite(v) else "-"
+
+    return [["patches reached", d["patches"]],
+            ["frames decided the wrong way > one contact length into a patch (target 0)",
+             f"{d['wrong_way_frames']} (in {d['wrong_way_patches']} patches)"],
+            [f"clear cases crossed by >= {100 * hi:.0f} cm (never decided)",
+             f"{d['clear_crossed']} ({d['never_decided']})"],
+            [f"travel to a lasting correct verdict (cm): median (target <= {100 * lo:.0f}) / "
+             f"95th percentile (target <= {100 * hi:.0f})", f"{cm(d['median_travel_m'])} / {cm(d['p95_travel_m'])}"],
+            ["k_eq within 5 % by 15 s into the patch (no estimate by then)",
+             f"{_pct(d['k_eq_within'], d['k_eq_cases'])} ({d['k_eq_no_estimate']})"]]
+
+
 def breakdown(records: list[dict], key: str) -> list[dict]:
     """Coverage of the targeted parameters and the clear-case verdict agreement per value of ``key``
     (``soil`` or ``noise_model``)."""
@@ -606,6 +664,8 @@ def calibration_text(rows: list[dict], kind: str = "closed_loop") -> str:
     parts.append(_format_text(_verdict_rows(verdict_stats(recs)), ["verdicts", ""]))
     if kind != "streams":
         parts.append(_format_text(_segment_rows(segment_stats(rows)), ["soil changes", ""]))
+        if decision_stats(rows)["patches"]:
+            parts.append(_format_text(_decision_rows(decision_stats(rows)), ["decisions", ""]))
     return "\n".join(parts)
 
 
@@ -723,6 +783,8 @@ def _calibration_parts(study, rows: list[dict]) -> list[str]:
     parts.append(_table(rel_rows, ["P(go) bin", "cases", "mean P(go)", "share GO by truth"]))
     if kind != "streams":
         parts.append("<h3>Soil changes</h3>" + _table(_segment_rows(segment_stats(rows)), ["quantity", "value"]))
+        if decision_stats(rows)["patches"]:
+            parts.append("<h3>Decisions</h3>" + _table(_decision_rows(decision_stats(rows)), ["quantity", "value"]))
     keys = ["soil", "noise_model"] if kind == "streams" else ["soil"]
     for key in keys:
         body, header = _breakdown_rows(breakdown(recs, key), key)

@@ -76,10 +76,14 @@ def _cell(v):
     return v
 
 
-def _flatten(summary: dict, frames: dict, scenario: dict | None = None, model=None) -> dict:
-    """A closed-loop run's flat metrics: run, vision, per patch (``p<i>.``) and the soil-change
+def _flatten(summary: dict, frames: dict, scenario: dict | None = None, model=None, estimates: dict | None = None,
+             radius_m: float | None = None, truth_by_patch: dict | None = None) -> dict:
+    """A closed-loop run's flat metrics: run, vision, per patch (``p<i>.``), the soil-change
     metrics (:func:`_seam_metrics`, with the scenario dict's patch bounds and ``model``, a
-    :class:`planner.PassabilityModel`, for the patches' true margins)."""
+    :class:`planner.PassabilityModel`, for the patches' true margins) and, with the run's
+    ``estimates`` log, the probe wheel's ``radius_m`` and the true parameters per soil
+    (``truth_by_patch``, :attr:`sim.loop.LoopResult.truth_by_patch`), the decision metrics
+    (:func:`_decision_metrics`)."""
     run, vision = summary["run"], summary["vision"]
     row = {"frames": run["frames"], "frames_ok": vision["frames_ok"], "simulated_s": run["simulated_s"],
            "segments": run["segments"], "mean_abs_dz_mm": vision["mean_abs_sinkage_err_mm"],
@@ -116,7 +120,86 @@ def _flatten(summary: dict, frames: dict, scenario: dict | None = None, model=No
                 row[f"{pre}{name}_within_tol"] = e["within_tolerance"]
     if scenario is not None and model is not None:
         row.update(_seam_metrics(summary, frames, scenario, model))
+        if estimates is not None and radius_m is not None and truth_by_patch is not None:
+            row.update(_decision_metrics(frames, estimates, scenario, model, radius_m, truth_by_patch))
     return {k: _cell(v) for k, v in row.items()}
+
+
+#: Time from a patch's start within which k_eq is to be within :data:`KEQ_DECISION_TOL` (s; issue 17).
+KEQ_DECISION_S = 15.0
+#: Relative k_eq tolerance of that check.
+KEQ_DECISION_TOL = 0.05
+
+
+def _patch_index(scenario: dict, x: np.ndarray) -> np.ndarray:
+    """Index of the patch under each wheel-centre position (as :meth:`sim.scenario.Scenario.patch_index`)."""
+    patches = scenario["soil_bin"]["patches"]
+    edges = np.array([float(p["to_m"]) for p in patches])
+    return np.minimum(np.searchsorted(edges, x, side="right"), len(patches) - 1)
+
+
+def _decision_metrics(frames: dict, estimates: dict, scenario: dict, model, radius_m: float,
+                      truth_by_patch: dict) -> dict:
+    """How soon and how rightly a closed-loop run decided each patch, from its frames and estimates.
+
+    Per patch ``p<i>.`` reached:
+
+    * ``wrong_way_past_contact_frames``: frames whose verdict (:func:`planner.passability.verdict_codes`
+      of the frame's P(go)) is the opposite of the patch's true verdict although the wheel centre
+      is more than one contact length past the patch's start. The contact length is the frame's
+      true R sin(theta1): the front of the contact reaches the new soil that far ahead of the
+      centre, so a frame within it still has the old soil under most of the wheel. The first
+      patch's start is the run's first position (the probe starts on it).
+    * ``decision_travel_m``: travel from the patch's start until the verdict is the true one and
+      stays so to the end of the patch; None when it never does (``travel_in_patch_m`` says how far
+      the probe got).
+    * ``k_eq_err_at_15s``: k_eq / truth - 1 of the last estimate made on the patch within
+      :data:`KEQ_DECISION_S` of its first frame; ``k_eq_within_5pct_by_15s``: within
+      :data:`KEQ_DECISION_TOL` (None when the patch had no estimate by then).
+
+    Per run: ``wrong_way_past_contact_frames``, their sum.
+    """
+    from planner.passability import Verdict, verdict_codes
+    from terramech import load_soil
+
+    patches = scenario["soil_bin"]["patches"]
+    x = np.asarray(frames["x_m"], float)
+    t = np.asarray(frames["time_s"], float)
+    th1 = np.asarray(frames["true_theta1_rad"], float)
+    code = verdict_codes(np.asarray(frames["p_go"], float))
+    pidx = _patch_index(scenario, x)
+    e_t = np.asarray(estimates.get("time_s", []), float)
+    e_x = np.asarray(estimates.get("x_m", []), float)
+    e_k = np.asarray(estimates.get("k_eq", []), float)
+    e_pidx = _patch_index(scenario, e_x) if e_x.size else np.zeros(0, int)
+    out, total = {}, 0
+    for i, p in enumerate(patches):
+        sel = np.flatnonzero(pidx == i)
+        if not sel.size:
+            continue
+        pre = f"p{i}."
+        soil = load_soil(p["soil"])
+        truth = Verdict.GO if bool(model.predict(soil, 0.0).go) else Verdict.NO_GO
+        start = float(x[sel[0]]) if i == 0 else float(p["from_m"])
+        contact = radius_m * np.sin(np.clip(np.nan_to_num(th1[sel]), 0.0, np.pi / 2))
+        opposite = Verdict.NO_GO if truth == Verdict.GO else Verdict.GO
+        wrong_way = int(np.sum((x[sel] - start > contact) & (code[sel] == opposite)))
+        out[pre + "wrong_way_past_contact_frames"] = wrong_way
+        total += wrong_way
+        out[pre + "travel_in_patch_m"] = round(float(x[sel[-1]]) - start, 5)
+        not_right = np.flatnonzero(code[sel] != truth)
+        if not not_right.size:
+            out[pre + "decision_travel_m"] = round(max(float(x[sel[0]]) - start, 0.0), 5)
+        elif not_right[-1] + 1 < sel.size:
+            out[pre + "decision_travel_m"] = round(float(x[sel[not_right[-1] + 1]]) - start, 5)
+        k_true = float(truth_by_patch.get(p["soil"], {}).get("k_eq", math.nan))
+        by = np.flatnonzero((e_pidx == i) & (e_t <= float(t[sel[0]]) + KEQ_DECISION_S))
+        if by.size and math.isfinite(k_true) and k_true > 0:
+            err = float(e_k[by[-1]]) / k_true - 1.0
+            out[pre + "k_eq_err_at_15s"] = float(f"{err:.6g}")
+            out[pre + "k_eq_within_5pct_by_15s"] = abs(err) <= KEQ_DECISION_TOL
+    out["wrong_way_past_contact_frames"] = total
+    return out
 
 
 def _seam_metrics(summary: dict, frames: dict, scenario: dict, model) -> dict:
@@ -235,7 +318,9 @@ def _run_closed_loop(spec: RunSpec) -> dict:
     finally:
         _HOOK.perturb = None
     model = PassabilityModel(load_rover(spec.rover))
-    return {"status": "ok", "reason": None, **_flatten(result.summary, result.frames, spec.scenario, model)}
+    return {"status": "ok", "reason": None,
+            **_flatten(result.summary, result.frames, spec.scenario, model, result.estimates,
+                       float(sc.wheel.radius_m), result.truth_by_patch)}
 
 
 # -- results table --------------------------------------------------------------------------------------

@@ -15,9 +15,11 @@ from sim.study_report import (
     calibration_records,
     calibration_text,
     coverage_table,
+    decision_stats,
     reliability,
     verdict_stats,
 )
+from sim.study_runner import _decision_metrics
 from sim.sweep import StudyError, _seam_metrics, _Table, load_study, read_results
 from wheelsink.cli import main
 
@@ -129,6 +131,43 @@ def test_seam_metrics_on_synthetic_frames():
     frames["segment"] = [0] * 60
     out = _seam_metrics({"run": {"segments": 1}}, frames, {"soil_bin": {"patches": patches}}, model)
     assert out["p1.seam_found"] is False and "p1.seam_delay_frames" not in out and out["spurious_segments"] == 0
+
+
+def test_decision_metrics_on_synthetic_frames():
+    # a GO soil, then a NO_GO one from x = 0.1 m, then more of it; wheel radius 0.1 m and a true
+    # entry angle of 0.3 rad: the contact reaches 0.1 sin 0.3 = 2.955 cm ahead of the centre
+    patches = [{"soil": "hit_lss1_ding2015", "from_m": -0.4, "to_m": 0.1},
+               {"soil": "shibly2005_dry_sand", "from_m": 0.1, "to_m": 0.2},
+               {"soil": "shibly2005_dry_sand", "from_m": 0.2, "to_m": 1.0}]
+    x = np.arange(60) * 0.005
+    p_go = np.full(60, 1.0)
+    p_go[28:] = 0.0                                 # GO until frame 27 (x 13.5 cm), NO_GO from 14 cm
+    frames = {"x_m": x.tolist(), "time_s": (np.arange(60) * 0.1).tolist(), "p_go": p_go.tolist(),
+              "true_theta1_rad": [0.3] * 60}
+    estimates = {"time_s": [1.0, 2.5, 3.9], "x_m": [0.05, 0.125, 0.195], "k_eq": [1100.0, 2500.0, 2050.0]}
+    truth = {"hit_lss1_ding2015": {"k_eq": 1000.0}, "shibly2005_dry_sand": {"k_eq": 2000.0}}
+    model = _Model({"hit_lss1_ding2015": 0.15, "shibly2005_dry_sand": -1.5})
+    scenario = {"soil_bin": {"patches": patches}}
+    out = _decision_metrics(frames, estimates, scenario, model, 0.1, truth)
+    # GO frames past the seam by more than 2.955 cm: x = 13.0 and 13.5 cm (12.5 cm is within)
+    assert out["p1.wrong_way_past_contact_frames"] == 2 and out["wrong_way_past_contact_frames"] == 2
+    assert out["p0.wrong_way_past_contact_frames"] == 0 and out["p2.wrong_way_past_contact_frames"] == 0
+    assert out["p1.decision_travel_m"] == pytest.approx(0.04)
+    assert out["p0.decision_travel_m"] == 0.0 and out["p2.decision_travel_m"] == 0.0
+    # k_eq by 15 s: patch 0 10 % off (its only estimate), patch 1's last one 2.5 %, patch 2 none
+    assert out["p0.k_eq_err_at_15s"] == pytest.approx(0.1) and out["p0.k_eq_within_5pct_by_15s"] is False
+    assert out["p1.k_eq_err_at_15s"] == pytest.approx(0.025) and out["p1.k_eq_within_5pct_by_15s"] is True
+    assert "p2.k_eq_err_at_15s" not in out
+    row = {"status": "ok", **{f"p{i}.soil": p["soil"] for i, p in enumerate(patches)},
+           **_seam_metrics({"run": {"segments": 2}}, {**frames, "segment": [0] * 20 + [1] * 40}, scenario, model),
+           **out}
+    d = decision_stats([{k: str(v) for k, v in row.items()}])
+    assert (d["patches"], d["wrong_way_frames"], d["wrong_way_patches"]) == (3, 2, 1)
+    # clear cases crossed by >= 8 cm: patch 0 (from the first frame, 9.5 cm) and patch 2 (9.5 cm);
+    # patch 1 spans 9.5 cm too: decided at 0, 4 and 0 cm
+    assert d["clear_crossed"] == 3 and d["never_decided"] == 0
+    assert d["median_travel_m"] == 0.0 and d["p95_travel_m"] == pytest.approx(0.04)
+    assert (d["k_eq_within"], d["k_eq_cases"], d["k_eq_no_estimate"]) == (1, 2, 1)
 
 
 def test_results_table_widens_for_new_parameter_columns(tmp_path):
