@@ -8,7 +8,7 @@ Public surface (SI units inside; slopes in rad, ``*_deg`` only at the CLI)::
 
 Submodules load on first access so ``import planner`` stays light (no casadi, no terramech
 until used): ``planner.rover``, ``planner.passability``, ``planner.map``, ``planner.setpoint``,
-``planner.estimate_file``, ``planner.bench``, ``planner.onboard``. The ``wheelsink`` commands
+``planner.estimate_file``, ``planner.bench``, ``planner.onboard``, ``planner.excitation``. The ``wheelsink`` commands
 over these (``assess``, ``passability``) are in :mod:`wheelsink.cli`.
 """
 from __future__ import annotations
@@ -28,10 +28,12 @@ _EXPORTS = {
     "baseline_load": "setpoint", "ForceMPC": "setpoint", "AdmittanceController": "setpoint",
     "ControllerLimits": "setpoint", "simulate_force_tracking": "setpoint",
     "time_queries": "bench", "time_controller_step": "bench",
+    "ExcitationDesign": "excitation", "DesignChoice": "excitation",
     "belief_from_json": "estimate_file", "mixture_from_json": "estimate_file",
     "OnboardChain": "onboard", "LimbSample": "onboard", "ChainStep": "onboard",
 }
-_SUBMODULES = ("rover", "passability", "map", "setpoint", "estimate_file", "bench", "errors", "onboard")
+_SUBMODULES = ("rover", "passability", "map", "setpoint", "estimate_file", "bench", "errors", "onboard",
+               "excitation")
 
 __all__ = ["PlannerError", "RoverConfigError", *_EXPORTS]
 

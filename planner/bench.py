@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-__all__ = ["time_queries", "time_controller_step"]
+__all__ = ["time_queries", "time_controller_step", "excitation_stream", "excitation_comparison", "policy_bound"]
 
 
 def _filled_map(shape, seed):
@@ -80,6 +80,166 @@ def time_controller_step(n_steps: int = 500, seed: int = 0, solver: str = "qpoas
     out["setpoint_update_ms_median"] = float(np.median(times))
     out["mpc_solver"] = solver
     return out
+
+
+#: The generated stream of the excitation comparison: HIT-LSS1 (the default scenario's first patch)
+#: under the probe wheel's baseline for the reference rover, 200 samples at 10 Hz.
+EXCITATION_SOIL = "hit_lss1_ding2015"
+EXCITATION_SAMPLES = 200
+
+
+def _gaussian_estimate(x, cov, width_m):
+    """A stand-in for a SoilEstimate at coordinates x with covariance cov: what the setpoint and the
+    design read. Every parameter is reported open, so every policy excites over the whole stream."""
+    from types import SimpleNamespace
+
+    from terramech.coordinates import PARAMETER_NAMES, from_estimation
+
+    values = from_estimation(np.asarray(x, float))
+    return SimpleNamespace(names=PARAMETER_NAMES, identifiable=np.zeros(len(PARAMETER_NAMES), bool),
+                           std_ratio=np.ones(len(PARAMETER_NAMES)), est_values=np.asarray(x, float),
+                           est_covariance=np.asarray(cov, float), values=values, width_m=float(width_m),
+                           noise_scale={}, value=lambda name: float(values[PARAMETER_NAMES.index(name)]))
+
+
+def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_name: str = EXCITATION_SOIL,
+                      rover_name: str = "reference_rover", n_samples: int = EXCITATION_SAMPLES,
+                      rate_hz: float = 10.0, step_fraction: float = 0.5, dwell_s: float = 3.0) -> dict:
+    """The (load, slip) sequence a setpoint policy commands on a generated stream, and its cost.
+
+    The probe wheel on ``soil_name`` (truth x*), the setpoint of the reference rover
+    (``excitation``, ``slip_control``; rate limits, guard and band as in :class:`SetpointConfig`)
+    stepped at ``rate_hz``. Each sample is taken at the commanded load and at the slip the limb
+    commands or, under ``schedule``, :func:`terramech.stream.slip_schedule`'s triangle (0.05-0.5);
+    its sinkage is the model's at the truth. The estimate the setpoint reads is the Gaussian at x*
+    whose covariance is the default prior's updated with the design's per-sample information of
+    the samples so far, (P0^-1 + sum_k M_k)^-1 (the linearised posterior at the truth, as the
+    information bound takes it), refreshed at every frame.
+
+    Returns
+    -------
+    dict
+        ``load_n``, ``slip`` (arrays, n_samples), ``posterior`` (8 x 8, after all samples),
+        ``prior`` (8 x 8), ``truth`` (x*), ``step_ms`` (setpoint update per frame), ``design_ms``
+        (the design solves at the decision points), ``design`` (the ExcitationDesign),
+        ``estimate`` (the final stand-in).
+    """
+    import time as _time
+
+    import terramech as tm
+    from terramech.estimate import DEFAULT_PRIOR_STD, _to_estimation, _true_values
+    from terramech.stream import simulate_stream, slip_schedule
+
+    from .excitation import design_for
+    from .rover import load_rover
+    from .setpoint import ForceSetpoint, SetpointConfig
+
+    rover = load_rover(rover_name)
+    wheel = tm.load_wheel("probe_wheel")
+    soil = tm.load_soil(soil_name)
+    _, truth = simulate_stream(soil, wheel, load_n=np.full(2, 45.0), slip=np.full(2, 0.2), seed=0)
+    x = _to_estimation(_true_values(truth))
+    radius, width = float(wheel.radius_m), float(wheel.width_m)
+    cfg = SetpointConfig(excitation=excitation, slip_control=slip_control, step_fraction=step_fraction,
+                         dwell_s=dwell_s, probe_sinkage_limit_m=0.55 * radius)
+    design = design_for(wheel, rover)
+    from .setpoint import baseline_load
+
+    base = baseline_load(rover, radius, width)
+    sp = ForceSetpoint(base, cfg, initial_force_n=base,
+                       design=design if excitation.startswith("optimal") else None)
+    schedule = slip_schedule(n_samples)
+    P0 = np.diag(DEFAULT_PRIOR_STD**2)
+    info = np.linalg.inv(P0)
+    loads, slips, step_ms, design_ms = [], [], [], []
+    est = _gaussian_estimate(x, P0, width)
+    slip = float(schedule[0]) if slip_control == "schedule" else cfg.slip_baseline
+    force = base
+    for k in range(n_samples):
+        th1 = float(design.entry_angle(x, force, slip))
+        z = radius * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
+        before = sp.last_design
+        t0 = _time.perf_counter()
+        cmd = sp.update(k / rate_hz, probe_sinkage_m=z, estimate=est, load_n=force, slip=slip)
+        step_ms.append((_time.perf_counter() - t0) * 1e3)
+        if sp.last_design is not before and sp.last_design is not None:
+            design_ms.append(sp.last_design.solve_ms)
+        # the sample of this frame: the load the limb holds, the slip the drive holds
+        loads.append(force)
+        slips.append(slip)
+        M, _ = design.information(x, force, slip)
+        info = info + np.nan_to_num(M[0])
+        est = _gaussian_estimate(x, np.linalg.inv(info), width)
+        force = cmd.force_n
+        slip = float(schedule[min(k + 1, n_samples - 1)]) if slip_control == "schedule" else cmd.slip
+    return {"load_n": np.array(loads), "slip": np.array(slips), "posterior": np.linalg.inv(info), "prior": P0,
+            "truth": x, "step_ms": np.array(step_ms), "design_ms": np.array(design_ms), "design": design,
+            "estimate": est}
+
+
+def policy_bound(loads_n, slips, soil_name: str = EXCITATION_SOIL) -> dict:
+    """:func:`terramech.bench.information_bound` (the window estimator's Gauss-Newton posterior at
+    the truth) of a (load, slip) sequence instead of its fixed schedules.
+
+    information_bound draws its stream's loads and slips from :func:`terramech.stream.load_schedule`
+    and :func:`terramech.stream.slip_schedule`; for the call they return the given sequences.
+    """
+    from unittest import mock
+
+    import terramech.stream as stream
+    from terramech.bench import information_bound
+
+    loads = np.asarray(loads_n, float)
+    slips = np.asarray(slips, float)
+    with mock.patch.object(stream, "load_schedule", lambda n, base, **kw: loads[:n]), \
+            mock.patch.object(stream, "slip_schedule", lambda n, **kw: slips[:n]):
+        return information_bound(soil_name, float(np.median(loads)), n_samples=loads.size)
+
+
+def excitation_comparison(slip_control: str = "schedule", *, with_bound: bool = True) -> dict:
+    """The fixed +-50 % steps against the optimal policies on one generated stream (:func:`excitation_stream`).
+
+    For each policy: the linearised posterior sd of ln k_eq, the parameters criterion (sum of
+    k_eq, n, c, phi variances in tolerance units), the margin's sd (the c-criterion, at the
+    reference rover's binding margin), the setpoint's step times and the design solves; with
+    ``with_bound`` the information bound of the same sequence through the window estimator
+    (:func:`policy_bound`).
+    """
+    out = {}
+    policies = (("fixed", "until_resolved"), ("optimal_parameters", "optimal_until_resolved"),
+                ("optimal_margin", "optimal"))
+    for name, excitation in policies:
+        r = excitation_stream(excitation, slip_control=slip_control)
+        design, est, post = r["design"], r["estimate"], r["posterior"]
+        q = design.parameter_weights(est)
+        g, limit = design.margin_gradient(est)
+        row = {"excitation": excitation, "sigma_ln_k_eq": float(math.sqrt(post[0, 0])),
+               "parameters_criterion": float(np.dot(q, np.diag(post))), "margin_sd": float(math.sqrt(g @ post @ g)),
+               "margin_limit": limit, "load_n": r["load_n"], "slip": r["slip"], "step_ms": r["step_ms"],
+               "design_ms": r["design_ms"]}
+        if with_bound:
+            row["bound"] = policy_bound(r["load_n"], r["slip"])
+        out[name] = row
+    return out
+
+
+def format_excitation(slip_control: str = "schedule") -> str:
+    """:func:`excitation_comparison` as a Markdown table (step times, design solves, bounds)."""
+    rows = excitation_comparison(slip_control)
+    lines = [f"Excitation policies on a generated HIT-LSS1 stream ({EXCITATION_SAMPLES} samples at 10 Hz, "
+             f"slip: {slip_control}; fixed = +-50 % steps of 3 s):", "",
+             "| policy | setpoint step median / p95 / max ms | design solve median / max ms | "
+             "sd ln k_eq (design) | k_eq bound (window estimator) | parameters criterion | margin sd |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        st, ds = r["step_ms"], r["design_ms"]
+        dtxt = f"{np.median(ds):.1f} / {np.max(ds):.1f}" if ds.size else "-"
+        b = r.get("bound")
+        btxt = f"{100 * b['sigma_ln_k_eq']:.1f} % (P within 5 %: {b['p_k_eq']:.0%})" if b else "-"
+        lines.append(f"| {name} ({r['excitation']}) | {np.median(st):.4f} / {np.percentile(st, 95):.4f} / "
+                     f"{np.max(st):.2f} | {dtxt} | {100 * r['sigma_ln_k_eq']:.1f} % | {btxt} | "
+                     f"{r['parameters_criterion']:.2f} | {r['margin_sd']:.4f} ({r['margin_limit']}) |")
+    return "\n".join(lines)
 
 
 def format_bench(seed: int = 0) -> str:

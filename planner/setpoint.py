@@ -50,6 +50,29 @@ constant load the window constrains only a ridge of (k_eq, n, c, phi) and the es
 the estimation tolerances (``SoilEstimate.resolved``: k_eq 5 %, n 0.05, phi 1 deg, c
 max(20 %, 150 Pa)) where the estimate offers that, else the ``std_ratio`` test above.
 
+``"optimal"`` (the verdict's question) and ``"optimal_until_resolved"`` (characterisation) run
+while ``"verdict"`` and ``"until_resolved"`` would (with a slip the limb commands, K, c1, c2 and
+n1 count as open parameters too: slip steps resolve them), but the target is chosen, not fixed:
+at each decision point (the start of the excitation and every ``dwell_s`` after it, not every
+frame) :class:`planner.excitation.ExcitationDesign` takes, from 7 loads within
+baseline x (1 +- ``step_fraction``) (the envelope of the fixed steps) and, when the limb sets
+the slip, 4 slips in [``slip_min``, ``slip_max``], the candidate whose samples over the next
+dwell most shrink the variance of the verdict's binding margin (c-optimal) or the posterior
+variances of k_eq, n, c, phi in tolerance units (weighted A-optimal); the criteria, the
+measurement model and the references are in :mod:`planner.excitation`. Candidates beyond the
+sinkage guard (predicted sinkage above its start, or above its Bekker cap) are excluded, and
+the rate limits count: a candidate reached after a ramp of tau seconds gets the dwell's samples
+times (1 - tau / dwell_s). The guard, the band and the rate limits below still act on every
+frame. A failed design (no candidate carried) holds the baseline, with the reason.
+
+Slip command
+------------
+``slip_control="schedule"`` (default): the command's ``slip`` is NaN, the scenario's schedule
+drives the slip. ``"limb"``: the command carries a slip in [``slip_min``, ``slip_max``], moving
+at most ``slip_rate_per_s``: ``slip_baseline`` when not exciting; with the fixed steps the slip
+alternates between ``slip_min`` and ``slip_max`` every second dwell, so the four (load, slip)
+corners of a 2 x 2 factorial design are visited; with the optimal policies the design's choice.
+
 Force controller
 ----------------
 :class:`ForceMPC`: a condensed QP (horizon 20, casadi ``conic`` with qpOASES, about 0.3 ms a
@@ -107,8 +130,17 @@ def baseline_load(rover: RoverConfig, probe_radius_m: float, probe_width_m: floa
     return rover.wheel_load_n * (bp / rover.wheel_width_m) * math.sqrt(rp / rover.wheel_radius_m)
 
 
-#: when load steps run (module docstring)
-EXCITATION_MODES = ("verdict", "until_resolved")
+#: when load steps run and how their targets are chosen (module docstring)
+EXCITATION_MODES = ("verdict", "until_resolved", "optimal", "optimal_until_resolved")
+#: who sets the slip (module docstring, "Slip command")
+SLIP_CONTROLS = ("schedule", "limb")
+#: Parameters slip steps separate (counted as open by the optimal policies when the limb sets the slip).
+SLIP_RESOLVABLE = ("K", "c1", "c2", "n1")
+#: Load levels of the optimal policies' candidate set, fractions of ``step_fraction``.
+_DESIGN_LOAD_LEVELS = np.linspace(-1.0, 1.0, 7)
+_DESIGN_SLIP_LEVELS = 4
+#: samples per second assumed until the setpoint has seen its own update rate (the camera's 10 Hz)
+_DEFAULT_RATE_HZ = 10.0
 
 
 @dataclass(frozen=True)
@@ -126,11 +158,29 @@ class SetpointConfig:
     resolve_ratio: float = 0.5
     min_share: float = 0.15
     excitation: str = "verdict"
+    slip_control: str = "schedule"
+    slip_min: float = 0.05
+    slip_max: float = 0.5
+    slip_rate_per_s: float = 0.1
+    slip_baseline: float = 0.2
 
     def __post_init__(self) -> None:
         w = "SetpointConfig"
         if self.excitation not in EXCITATION_MODES:
             raise PlannerError(f"{w}.excitation = {self.excitation!r} must be one of {', '.join(EXCITATION_MODES)}")
+        if self.slip_control not in SLIP_CONTROLS:
+            raise PlannerError(f"{w}.slip_control = {self.slip_control!r} must be one of {', '.join(SLIP_CONTROLS)}")
+        for key in ("slip_min", "slip_max", "slip_baseline"):
+            v = _positive(w, key, getattr(self, key), allow_zero=True)
+            if v >= 0.95:  # the driving branch the scene and the model take
+                raise PlannerError(f"{w}.{key} = {v!r} must be in [0, 0.95)")
+            object.__setattr__(self, key, v)
+        object.__setattr__(self, "slip_rate_per_s", _positive(w, "slip_rate_per_s", self.slip_rate_per_s))
+        if self.slip_max <= self.slip_min:
+            raise PlannerError(f"{w}.slip_max = {self.slip_max} must exceed slip_min = {self.slip_min}")
+        if not self.slip_min <= self.slip_baseline <= self.slip_max:
+            raise PlannerError(f"{w}.slip_baseline = {self.slip_baseline} must be in [slip_min, slip_max] = "
+                               f"[{self.slip_min}, {self.slip_max}]")
         for key in ("force_min_n", "force_max_n", "rate_up_n_per_s", "rate_down_n_per_s", "probe_sinkage_limit_m",
                     "dwell_s", "resolve_ratio"):
             object.__setattr__(self, key, _positive(w, key, getattr(self, key)))
@@ -145,7 +195,8 @@ class SetpointConfig:
 
 @dataclass(frozen=True)
 class SetpointCommand:
-    """One setpoint: ``force_n`` is what the limb controller tracks."""
+    """One setpoint: ``force_n`` is what the limb controller tracks; ``slip`` the slip command
+    (NaN: the scenario's schedule drives the slip, ``SetpointConfig.slip_control="schedule"``)."""
 
     t_s: float
     force_n: float
@@ -153,6 +204,7 @@ class SetpointCommand:
     baseline_n: float
     mode: str  # "baseline" | "excite_up" | "excite_down" | "sinkage_guard" | "sinkage_unknown"
     reason: str
+    slip: float = math.nan
 
 
 class ForceSetpoint:
@@ -167,13 +219,25 @@ class ForceSetpoint:
         The load the limb applies when the setpoint takes over (clipped into the force band);
         default ``config.force_min_n``, the limb coming down onto the soil from light contact.
         Until a sinkage is measured the setpoint never rises above it.
+    design : planner.excitation.ExcitationDesign, optional
+        The design of the optimal policies (needed with ``excitation`` ``optimal*``;
+        :meth:`for_rover` builds one for the probe wheel and the rover).
+
+    Attributes
+    ----------
+    last_design : planner.excitation.DesignChoice or None
+        The optimal policies' last choice (its scores and solve time).
     """
 
     def __init__(self, baseline_n: float, config: SetpointConfig = SetpointConfig(),
-                 initial_force_n: float | None = None):
+                 initial_force_n: float | None = None, design: Any = None):
         if not isinstance(config, SetpointConfig):
             raise PlannerError(f"config must be a SetpointConfig, got {type(config).__name__}")
+        if config.excitation.startswith("optimal") and design is None:
+            raise PlannerError(f"SetpointConfig.excitation = {config.excitation!r} needs a design "
+                               "(ForceSetpoint.for_rover, or design=planner.excitation.ExcitationDesign(...))")
         self.config = config
+        self.design = design
         self.baseline_n = min(max(_positive("ForceSetpoint", "baseline_n", baseline_n), config.force_min_n),
                               config.force_max_n)
         if initial_force_n is not None:
@@ -184,7 +248,17 @@ class ForceSetpoint:
     @classmethod
     def for_rover(cls, rover: RoverConfig, probe_radius_m: float, probe_width_m: float,
                   config: SetpointConfig = SetpointConfig(), initial_force_n: float | None = None) -> ForceSetpoint:
-        return cls(baseline_load(rover, probe_radius_m, probe_width_m), config, initial_force_n)
+        """The setpoint of a probe wheel (radius, width, m) for a rover; with an optimal policy its
+        design is for that (smooth) wheel and the rover's passability model."""
+        design = None
+        if config.excitation.startswith("optimal"):
+            import terramech as tm
+
+            from .excitation import design_for
+
+            design = design_for(tm.Wheel(radius_m=_positive("probe", "radius_m", probe_radius_m),
+                                         width_m=_positive("probe", "width_m", probe_width_m)), rover)
+        return cls(baseline_load(rover, probe_radius_m, probe_width_m), config, initial_force_n, design)
 
     def reset(self) -> None:
         cfg = self.config
@@ -192,6 +266,16 @@ class ForceSetpoint:
         self._force = min(max(float(f0), cfg.force_min_n), cfg.force_max_n)
         self._t: float | None = None
         self._excite_t0: float | None = None
+        self._slip = cfg.slip_baseline
+        self._decision_t: float | None = None
+        self._design_target: tuple[float, float, str] | None = None
+        self._rate_hz = _DEFAULT_RATE_HZ
+        self.last_design = None
+
+    @property
+    def slip(self) -> float:
+        """The current slip command (NaN when the schedule drives the slip)."""
+        return self._slip if self.config.slip_control == "limb" else math.nan
 
     @property
     def force_n(self) -> float:
@@ -214,8 +298,11 @@ class ForceSetpoint:
                 bad = bad or not math.isfinite(r) or r >= cfg.resolve_ratio
             if bad:
                 unresolved.add(name)
-        load_open = [n for n in LOAD_RESOLVABLE if n in unresolved]
-        if cfg.excitation == "until_resolved":
+        optimal = cfg.excitation.startswith("optimal")
+        # the optimal policies with a commanded slip can also resolve what slip steps separate
+        resolvable = LOAD_RESOLVABLE + (SLIP_RESOLVABLE if optimal and cfg.slip_control == "limb" else ())
+        load_open = [n for n in resolvable if n in unresolved]
+        if cfg.excitation in ("until_resolved", "optimal_until_resolved"):
             resolved = getattr(estimate, "resolved", None)
             if callable(resolved):  # to the estimation tolerances, not just against the prior
                 load_open = [n for n in LOAD_RESOLVABLE if n in names and not resolved(n)]
@@ -239,11 +326,14 @@ class ForceSetpoint:
 
     # ----------------------------------------------------------------- update
     def update(self, t_s: float, *, probe_sinkage_m: float, estimate: Any = None,
-               assessment: Assessment | None = None, load_n: float = math.nan) -> SetpointCommand:
+               assessment: Assessment | None = None, load_n: float = math.nan,
+               slip: float = math.nan) -> SetpointCommand:
         """Next setpoint at time ``t_s`` from the measured probe sinkage and the latest estimate.
 
         ``load_n`` is the load the sinkage was measured under (the limb's force sensor), N; NaN
-        takes the last command, which the force controller tracks.
+        takes the last command, which the force controller tracks. ``slip`` is the measured slip
+        (the optimal policies design for it when the schedule drives the slip; NaN: they average
+        the information over [slip_min, slip_max]).
 
         Never raises on stream values: a NaN sinkage holds the force (no increase) and a time
         that is NaN or goes backwards is treated as no time passing.
@@ -257,24 +347,38 @@ class ForceSetpoint:
             dt = 0.0
         else:
             dt = max(t - self._t, 0.0)
+            if dt > 0.0:  # the samples a dwell will bring: the update rate, smoothed
+                self._rate_hz += 0.1 * (min(max(1.0 / dt, 0.1), 1e3) - self._rate_hz)
         if math.isfinite(t) and (self._t is None or t >= self._t):
             self._t = t
-        excite, reason = self.excitation_needed(estimate, assessment)
-        target = self.baseline_n
-        mode = "baseline"
-        if excite:
-            if self._excite_t0 is None:
-                self._excite_t0 = self._t if self._t is not None else 0.0
-            phase = int(((self._t or 0.0) - self._excite_t0) // cfg.dwell_s) % 2
-            sign = 1.0 if phase == 0 else -1.0
-            target = self.baseline_n * (1.0 + sign * cfg.step_fraction)
-            mode = "excite_up" if sign > 0 else "excite_down"
-        else:
-            self._excite_t0 = None
         try:
             z = float(probe_sinkage_m)
         except (TypeError, ValueError):
             z = math.nan
+        excite, reason = self.excitation_needed(estimate, assessment)
+        target = self.baseline_n
+        slip_target = cfg.slip_baseline
+        mode = "baseline"
+        if excite:
+            now = self._t if self._t is not None else 0.0
+            if self._excite_t0 is None:
+                self._excite_t0 = now
+            if cfg.excitation.startswith("optimal"):
+                if self._decision_t is None or now - self._decision_t >= cfg.dwell_s - 1e-9:
+                    self._decision_t = now
+                    self._design_target = self._decide(estimate, assessment, z, load_n, slip)
+                target, slip_target, reason = self._design_target
+                mode = "excite_up" if target >= self.baseline_n else "excite_down"
+            else:
+                dwell = int((now - self._excite_t0) // cfg.dwell_s)
+                sign = 1.0 if dwell % 2 == 0 else -1.0
+                target = self.baseline_n * (1.0 + sign * cfg.step_fraction)
+                mode = "excite_up" if sign > 0 else "excite_down"
+                # with a commanded slip: low for two dwells, high for two (a 2 x 2 factorial)
+                slip_target = cfg.slip_min if (dwell // 2) % 2 == 0 else cfg.slip_max
+        else:
+            self._excite_t0 = None
+            self._decision_t = None
         if not math.isfinite(z):
             target = min(target, self._force)
             mode, reason = "sinkage_unknown", "probe sinkage not measured: no load increase"
@@ -302,8 +406,57 @@ class ForceSetpoint:
         step = min(max(target - self._force, -cfg.rate_down_n_per_s * dt), cfg.rate_up_n_per_s * dt)
         force = min(max(self._force + step, cfg.force_min_n), cfg.force_max_n)
         self._force = force
+        slip_target = min(max(slip_target, cfg.slip_min), cfg.slip_max)
+        ds = min(max(slip_target - self._slip, -cfg.slip_rate_per_s * dt), cfg.slip_rate_per_s * dt)
+        self._slip = min(max(self._slip + ds, cfg.slip_min), cfg.slip_max)
         return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
-                               reason=reason)
+                               reason=reason, slip=self.slip)
+
+    def _decide(self, estimate: Any, assessment: Assessment | None, z: float, load_n: float,
+                slip_meas: float) -> tuple[float, float, str]:
+        """The optimal policies' (load target, slip target, reason) at a decision point."""
+        cfg = self.config
+        criterion = "parameters" if cfg.excitation == "optimal_until_resolved" else "margin"
+        loads = self.baseline_n * (1.0 + cfg.step_fraction * _DESIGN_LOAD_LEVELS)
+        loads = np.clip(loads, cfg.force_min_n, cfg.force_max_n)
+        z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
+        if math.isfinite(z) and z > 1e-3 * z0:  # the guard's Bekker cap (update), from this sinkage
+            cap = _finite_or(load_n, self._force) * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5)
+            loads = loads[loads <= max(cap, cfg.force_min_n)]
+            if loads.size == 0:
+                loads = np.array([cfg.force_min_n])
+        limb = cfg.slip_control == "limb"
+        if limb:
+            slip_now = self._slip
+            slips = np.linspace(cfg.slip_min, cfg.slip_max, _DESIGN_SLIP_LEVELS)
+        else:
+            try:
+                m = float(slip_meas)
+            except (TypeError, ValueError):
+                m = math.nan
+            known = math.isfinite(m) and 0.0 <= m < 0.95
+            slip_now = m if known else 0.5 * (cfg.slip_min + cfg.slip_max)
+            slips = np.array([slip_now]) if known else np.linspace(cfg.slip_min, cfg.slip_max, 3)
+        L, S = (a.ravel() for a in np.meshgrid(loads, slips if limb else slips[:1]))
+        # the ramp's samples are not counted: a candidate reached after tau s gets (1 - tau / dwell)
+        tau = np.where(L >= self._force, (L - self._force) / cfg.rate_up_n_per_s,
+                       (self._force - L) / cfg.rate_down_n_per_s)
+        if limb:
+            tau = np.maximum(tau, np.abs(S - slip_now) / cfg.slip_rate_per_s)
+        samples = cfg.dwell_s * self._rate_hz * np.clip(1.0 - tau / cfg.dwell_s, 0.0, 1.0)
+        try:
+            choice = self.design.choose(estimate, L, S if limb else None, samples, criterion=criterion,
+                                        assessment=assessment, current=(self._force, slip_now),
+                                        sinkage_max_m=z0, nuisance_slips=None if limb else slips)
+        except (PlannerError, np.linalg.LinAlgError, ValueError, AttributeError) as exc:
+            self.last_design = None
+            return self.baseline_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"
+        self.last_design = choice
+        what = "binding margin's variance" if criterion == "margin" else "k_eq, n, c, phi variance (tolerance units)"
+        slip_txt = f", slip {choice.slip:.2f}" if limb else ""
+        reason = (f"{criterion}-optimal load {choice.load_n:.1f} N{slip_txt}: {what} {choice.value_now:.3g} -> "
+                  f"{choice.value:.3g} over the dwell (holding: {choice.value_hold:.3g})")
+        return choice.load_n, choice.slip if limb else cfg.slip_baseline, reason
 
 
 def _finite_or(value: Any, default: float) -> float:
