@@ -166,13 +166,14 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     held = {}  # (patch, segment) -> the estimate the chain held at its last frame there
     split = {"physics_s": 0.0, "render_s": 0.0, "vision_s": 0.0, "estimation_s": 0.0, "planner_s": 0.0}
     force_cmd = setpoint.force_n
+    slip_cmd = setpoint.slip  # NaN: the scenario's schedule drives the slip (drive.slip_control)
     wall0 = time.perf_counter()
     interrupted = False
     try:
         for k in range(sc.n_frames):
             t0 = time.perf_counter()
             for _ in range(sc.steps_per_frame):
-                scene.step(force_cmd)
+                scene.step(force_cmd, limb_slip=slip_cmd)
             t1 = time.perf_counter()
             frame = scene.render()
             truth = scene.truth()
@@ -207,6 +208,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                     estimates[name + "_lo"].append(lo)
                     estimates[name + "_hi"].append(hi)
             force_cmd = cmd.force_n
+            slip_cmd = cmd.slip
             split["physics_s"] += t1 - t0
             split["render_s"] += t2 - t1
             split["vision_s"] += step.vision_s

@@ -64,6 +64,7 @@ class Scenario:
     view_size_px: tuple[int, int]
     view_px_per_m: float
     radius_window_frac: float
+    slip_control: str = "schedule"  # planner.SetpointConfig.slip_control: schedule | limb (sim.scene.ProbeScene.step)
 
     @property
     def dt_s(self) -> float:
@@ -215,6 +216,11 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
         d.fail("slip_schedule", "expected increasing times")
     if np.any((arr[:, 1] < 0) | (arr[:, 1] >= 0.9)):
         d.fail("slip_schedule", "expected slips in [0, 0.9) (driving branch; skid is not modelled)")
+    from planner.setpoint import SLIP_CONTROLS, SetpointConfig
+
+    slip_control = d.raw("slip_control", "schedule")
+    if slip_control not in SLIP_CONTROLS:
+        d.fail("slip_control", f"expected one of {', '.join(SLIP_CONTROLS)}, got {slip_control!r}")
     d.finish()
     end_x = speed * duration
     wheel_r = wheel.radius_m
@@ -263,7 +269,9 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
         c.fail("", f"the camera cannot see the wheel: {problem}")
 
     # loads the soils cannot carry, checked at the scheduled slips (largest sinkage at the largest slip)
-    slips = np.unique(np.concatenate([arr[:, 1], [arr[:, 1].max()]]))
+    # (with the limb setting the slip, up to the setpoint's slip limit too)
+    limb_slips = [SetpointConfig().slip_max] if slip_control == "limb" else []
+    slips = np.unique(np.concatenate([arr[:, 1], [arr[:, 1].max()], limb_slips]))
     for i, p in enumerate(patches):
         sol = tm.solve_load(load_n=load, slip=slips, soil=p.soil, wheel=wheel, theta2_rad=None,
                             rebound_height_ratio=rebound)
@@ -282,4 +290,5 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
         carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step, prior=prior,
         slip_schedule=tuple(map(tuple, arr.tolist())),
         rate_hz=rate, rebound_ratio=rebound, moving_mass_kg=mass, damping_ratio=zeta, camera_rate_hz=cam_rate,
-        camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win)
+        camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win,
+        slip_control=slip_control)

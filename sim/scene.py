@@ -419,18 +419,26 @@ class ProbeScene:
         return self._state
 
     def step(self, normal_force_n: float | None = None, slip: float | None = None, *,
-             speed_m_s: float | None = None):
+             speed_m_s: float | None = None, limb_slip: float | None = None):
         """One physics step with the limb's normal force command (N) and slip command.
 
         None takes the scenario's: ``drive.normal_load_n``, the slip schedule at this time and
         ``drive.carriage_speed_m_s`` (``speed_m_s=0`` holds the carriage: a static test; the
-        wheel then does not turn either). Returns the (W, DP, T) applied in this step.
+        wheel then does not turn either). ``limb_slip`` is the limb's slip command
+        (:attr:`planner.SetpointCommand.slip`): taken where ``drive.slip_control`` is ``limb``
+        and it is finite, else the schedule drives the slip (the default policy); an explicit
+        ``slip`` overrides both. Returns the (W, DP, T) applied in this step.
         """
         import terramech as tm
 
         p, cid, sc = self.p, self.cid, self.sc
         F = sc.normal_load_n if normal_force_n is None else float(normal_force_n)
-        s_cmd = sc.slip_at(self.time_s) if slip is None else float(slip)
+        if slip is not None:
+            s_cmd = float(slip)
+        elif sc.slip_control == "limb" and limb_slip is not None and math.isfinite(float(limb_slip)):
+            s_cmd = float(limb_slip)
+        else:
+            s_cmd = sc.slip_at(self.time_s)
         if not 0.0 <= s_cmd < 0.95 or not math.isfinite(F) or F < 0:
             raise ValueError(f"step: slip command {s_cmd!r} must be in [0, 0.95) and the force {F!r} >= 0")
         self._force_cmd, self._slip_cmd = F, s_cmd
