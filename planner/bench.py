@@ -78,6 +78,8 @@ def time_controller_step(n_steps: int = 500, seed: int = 0, solver: str = "qpoas
         sp.update(i * 0.01, probe_sinkage_m=float(rng.uniform(0, 0.03)))
         times.append((time.perf_counter() - t0) * 1e3)
     out["setpoint_update_ms_median"] = float(np.median(times))
+    out["setpoint_update_ms_p95"] = float(np.percentile(times, 95))
+    out["setpoint_update_ms_max"] = float(np.max(times))
     out["mpc_solver"] = solver
     return out
 
@@ -227,7 +229,10 @@ def format_excitation(slip_control: str = "schedule") -> str:
     """:func:`excitation_comparison` as a Markdown table (step times, design solves, bounds)."""
     rows = excitation_comparison(slip_control)
     lines = [f"Excitation policies on a generated HIT-LSS1 stream ({EXCITATION_SAMPLES} samples at 10 Hz, "
-             f"slip: {slip_control}; fixed = +-50 % steps of 3 s):", "",
+             f"slip: {slip_control}; fixed = +-50 % steps of 3 s). 'sd ln k_eq (design)' is the linearised posterior "
+             "from the design's Jacobians; the bound is terramech.bench.information_bound of the same sequence, "
+             "which carries the window estimator's mismatch-test inflation of its covariance (the noise-free "
+             "stream trips the test; a factor 2-4 in sd that differs between sequences).", "",
              "| policy | setpoint step median / p95 / max ms | design solve median / max ms | "
              "sd ln k_eq (design) | k_eq bound (window estimator) | parameters criterion | margin sd |",
              "|---|---|---|---|---|---|---|"]
@@ -243,7 +248,9 @@ def format_excitation(slip_control: str = "schedule") -> str:
 
 
 def format_bench(seed: int = 0) -> str:
-    """Both planner benchmarks as a Markdown table (targets: >= 1e6 queries/s, step <= 1 ms; README, Benchmarks)."""
+    """The planner benchmarks as Markdown tables (targets: >= 1e6 queries/s, step <= 1 ms; README, Benchmarks):
+    map queries, the controllers' and the setpoint's steps, the excitation policies
+    (:func:`format_excitation`, the slip by the schedule and by the limb) and the passability model."""
     import os
     import platform
 
@@ -259,10 +266,13 @@ def format_bench(seed: int = 0) -> str:
          f"{c['mpc_step_ms_median']:.3f} / {c['mpc_step_ms_p99']:.3f} / {c['mpc_step_ms_max']:.3f} ms", "<= 1 ms"),
         ("  first MPC step (solver set-up)", f"{c['mpc_step_ms_first']:.3f} ms", ""),
         ("admittance law step, median", f"{c['admittance_step_ms_median']:.4f} ms", ""),
-        ("setpoint update, median", f"{c['setpoint_update_ms_median']:.4f} ms", "<= 1 ms"),
+        ("setpoint update (verdict policy, no estimate), median / 95th percentile / max",
+         f"{c['setpoint_update_ms_median']:.4f} / {c['setpoint_update_ms_p95']:.4f} / "
+         f"{c['setpoint_update_ms_max']:.4f} ms", "<= 1 ms"),
     ]
     lines = [f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
              f"Python {platform.python_version()}", "",
              "| step | result | target |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {t} |" for a, b, t in rows]
-    return "\n".join(lines) + "\n\n" + format_passability_bench()
+    return ("\n".join(lines) + "\n\n" + format_excitation("schedule") + "\n\n" + format_excitation("limb") + "\n\n"
+            + format_passability_bench())
