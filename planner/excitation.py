@@ -57,6 +57,15 @@ the limb sets the slip, else the slip the scenario drives. A candidate the rate 
 only after a transit of tau seconds gets m (1 - tau / dwell) samples: the samples on the ramp
 are not counted. The choice is one step ahead (a greedy sequential design, Fedorov 1972,
 ch. 4): it is re-made at every dwell boundary on the then current estimate.
+
+Check and cost
+--------------
+On a noise-free HIT-LSS1 stream the design's (P^-1 + sum M)^-1 gives the window estimator's own
+Gauss-Newton posterior at the truth (casadi derivatives, its latent elimination) to within 1 %
+in the sd of k_eq, n, c, phi once the estimator's mismatch-test inflation is divided out
+(``tests/planner/test_excitation.py``). The information of 28 candidates takes about 5 ms, a
+design solve 2-36 ms (the first per estimate includes the margin's gradient), at decision points
+only; the setpoint's per-frame step stays at 0.03-0.06 ms median (``wheelsink bench planner``).
 """
 from __future__ import annotations
 
