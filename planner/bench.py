@@ -104,6 +104,32 @@ def _gaussian_estimate(x, cov, width_m):
                            noise_scale={}, value=lambda name: float(values[PARAMETER_NAMES.index(name)]))
 
 
+class _StreamPosterior:
+    """The stand-in estimate of :func:`excitation_stream`: the Gaussian at the truth whose covariance
+    is (P0^-1 + sum_k M_k)^-1 over the samples added so far, their information computed in one
+    batch when the covariance is read (the design reads it at its decision points only)."""
+
+    def __init__(self, design, x, prior, width_m):
+        self._design, self._pending = design, []
+        self._info = np.linalg.inv(prior)
+        self._base = _gaussian_estimate(x, prior, width_m)
+
+    def add(self, load_n: float, slip: float) -> None:
+        self._pending.append((load_n, slip))
+
+    @property
+    def est_covariance(self) -> np.ndarray:
+        if self._pending:
+            loads, slips = np.array(self._pending).T
+            M, _ = self._design.information(self._base.est_values, loads, slips)
+            self._info = self._info + np.nan_to_num(M).sum(axis=0)
+            self._pending = []
+        return np.linalg.inv(self._info)
+
+    def __getattr__(self, name):
+        return getattr(self._base, name)
+
+
 def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_name: str = EXCITATION_SOIL,
                       rover_name: str = "reference_rover", n_samples: int = EXCITATION_SAMPLES,
                       rate_hz: float = 10.0, step_fraction: float = 0.5, dwell_s: float = 3.0) -> dict:
@@ -116,7 +142,7 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
     its sinkage is the model's at the truth. The estimate the setpoint reads is the Gaussian at x*
     whose covariance is the default prior's updated with the design's per-sample information of
     the samples so far, (P0^-1 + sum_k M_k)^-1 (the linearised posterior at the truth, as the
-    information bound takes it), refreshed at every frame.
+    information bound takes it), up to date whenever it is read.
 
     Returns
     -------
@@ -152,9 +178,8 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
                        design=design if excitation.startswith("optimal") else None)
     schedule = slip_schedule(n_samples)
     P0 = np.diag(DEFAULT_PRIOR_STD**2)
-    info = np.linalg.inv(P0)
     loads, slips, step_ms, design_ms = [], [], [], []
-    est = _gaussian_estimate(x, P0, width)
+    est = _StreamPosterior(design, x, P0, width)
     slip = float(schedule[0]) if slip_control == "schedule" else cfg.slip_baseline
     force = base
     for k in range(n_samples):
@@ -169,12 +194,10 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
         # the sample of this frame: the load the limb holds, the slip the drive holds
         loads.append(force)
         slips.append(slip)
-        M, _ = design.information(x, force, slip)
-        info = info + np.nan_to_num(M[0])
-        est = _gaussian_estimate(x, np.linalg.inv(info), width)
+        est.add(force, slip)
         force = cmd.force_n
         slip = float(schedule[min(k + 1, n_samples - 1)]) if slip_control == "schedule" else cmd.slip
-    return {"load_n": np.array(loads), "slip": np.array(slips), "posterior": np.linalg.inv(info), "prior": P0,
+    return {"load_n": np.array(loads), "slip": np.array(slips), "posterior": est.est_covariance, "prior": P0,
             "truth": x, "step_ms": np.array(step_ms), "design_ms": np.array(design_ms), "design": design,
             "estimate": est}
 

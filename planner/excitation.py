@@ -53,9 +53,11 @@ Candidates and limits
 ---------------------
 Loads on a grid within [force_min_n, force_max_n] (and no higher than the sinkage guard's cap and
 a predicted sinkage below the guard's start), slips on a grid within [slip_min, slip_max] when
-the limb sets the slip, else the slip the scenario drives. A candidate the rate limits reach
-only after a transit of tau seconds gets m (1 - tau / dwell) samples: the samples on the ramp
-are not counted. The choice is one step ahead (a greedy sequential design, Fedorov 1972,
+the limb sets the slip, else the slip the scenario drives. The rate limits count: a candidate's
+m samples are taken along the path the limits give it from the current (load, slip) (a ramp,
+then the hold), its information the sum over that path (4 midpoint nodes of the dwell), so a far
+target that the ramp reaches late gets its samples where the ramp is, not at the target. The
+choice is one step ahead (a greedy sequential design, Fedorov 1972,
 ch. 4): it is re-made at every dwell boundary on the then current estimate.
 
 Check and cost
@@ -109,7 +111,9 @@ class DesignChoice:
         phi after the dwell at the current (load, slip) (NaN when the current point is not a
         candidate, e.g. beyond the guard).
     loads_n, slips, values : ndarray
-        Every candidate and its phi (inf where excluded).
+        Every candidate (the end of its path) and its phi (inf where excluded).
+    index : int
+        The chosen candidate's row.
     solve_ms : float
         Wall time of the design solve, ms.
     """
@@ -123,6 +127,7 @@ class DesignChoice:
     loads_n: np.ndarray
     slips: np.ndarray
     values: np.ndarray
+    index: int
     solve_ms: float
 
 
@@ -348,21 +353,24 @@ class ExcitationDesign:
         estimate : terramech.estimate.SoilEstimate
             The current estimate (``est_values``, ``est_covariance``, ``values``, ``width_m``;
             ``noise_scale`` scales the force noise where present).
-        loads_n : array_like
-            Candidate loads, N.
+        loads_n : array_like, (C,) or (C, J)
+            Candidate loads, N; a row of J entries is the candidate's path over the dwell (its
+            samples spread over the path's nodes), its last entry the target.
         slips : array_like or None
-            Candidate slips (broadcast with the loads); None: the slip is not ours to set, and
-            each load's information is the mean over ``nuisance_slips`` (the slips the drive may
+            Candidate slips, broadcast with ``loads_n``; None: the slip is not ours to set, and
+            each point's information is the mean over ``nuisance_slips`` (the slips the drive may
             take; the expected information over them, Chaloner & Verdinelli 1995, sec. 2.2).
         samples : array_like
-            Effective samples each candidate would get in the dwell (broadcast with the loads).
+            Samples at each entry of ``loads_n`` (broadcast with it).
         criterion : {"margin", "parameters"}
         assessment : planner.Assessment, optional
             Picks the riskiest limit for ``margin``.
         current : (float, float), optional
-            The current (load, slip), for ``value_hold`` (it gets the most samples any candidate gets).
+            The current (load, slip), for ``value_hold`` (held for as many samples as the most
+            any candidate gets).
         sinkage_max_m : float
-            Candidates whose predicted sinkage exceeds this (at any of their slips) are excluded, m.
+            Candidates whose predicted sinkage anywhere on their path (at any of its slips)
+            exceeds this are excluded, m.
         nuisance_slips : array_like, optional
             Needed when ``slips`` is None.
 
@@ -373,47 +381,57 @@ class ExcitationDesign:
             soil carries within ``sinkage_max_m``.
         """
         t0 = time.perf_counter()
+        loads = np.asarray(loads_n, float)
+        loads = loads.reshape(-1, 1) if loads.ndim < 2 else loads
         if slips is None:
             if nuisance_slips is None or np.size(nuisance_slips) == 0:
                 raise PlannerError("ExcitationDesign.choose: slips=None needs nuisance_slips")
             nuisance = np.atleast_1d(np.asarray(nuisance_slips, float)).ravel()
-            loads, m = (np.atleast_1d(v).astype(float).ravel()
-                        for v in np.broadcast_arrays(np.asarray(loads_n, float), np.asarray(samples, float)))
-            slips_b = np.full(loads.size, np.nan)
+            path_slips = np.full(loads.shape, np.nan)
         else:
             nuisance = None
-            loads, slips_b, m = (np.atleast_1d(v).astype(float).ravel()
-                                 for v in np.broadcast_arrays(np.asarray(loads_n, float), np.asarray(slips, float),
-                                                              np.asarray(samples, float)))
+            path_slips = np.asarray(slips, float)
+            path_slips = np.broadcast_to(path_slips.reshape(-1, 1) if path_slips.ndim < 2 else path_slips,
+                                         loads.shape)
+        m = np.broadcast_to(np.asarray(samples, float).reshape(-1, 1) if np.ndim(samples) == 1
+                            else np.asarray(samples, float), loads.shape)
+        if current is not None:
+            hold_m = m.sum(axis=1).max(initial=0.0) / loads.shape[1]
+            loads = np.vstack([loads, np.full((1, loads.shape[1]), float(current[0]))])
+            path_slips = np.vstack([path_slips, np.full((1, loads.shape[1]),
+                                                        float(current[1]) if nuisance is None else np.nan)])
+            m = np.vstack([m, np.full((1, loads.shape[1]), hold_m)])
         x = np.asarray(estimate.est_values, float)
         P = np.asarray(estimate.est_covariance, float)
         precision = np.linalg.inv(0.5 * (P + P.T) + 1e-12 * np.eye(P.shape[0]))
         Q = self.criterion_matrix(estimate, criterion, assessment)
-        cand_loads, cand_slips = loads, slips_b
-        if current is not None:
-            cand_loads = np.append(loads, float(current[0]))
-            cand_slips = np.append(slips_b, float(current[1]) if nuisance is None else np.nan)
         noise_scale = getattr(estimate, "noise_scale", None)
         if nuisance is None:
-            M, z = self.information(x, cand_loads, cand_slips, noise_scale)
+            M, z = self.information(x, loads.ravel(), path_slips.ravel(), noise_scale)
         else:
-            L, S = np.meshgrid(cand_loads, nuisance, indexing="ij")
+            L, S = np.meshgrid(loads.ravel(), nuisance, indexing="ij")
             M, z = self.information(x, L.ravel(), S.ravel(), noise_scale)
-            M = M.reshape(cand_loads.size, nuisance.size, *M.shape[1:]).mean(axis=1)
-            z = z.reshape(cand_loads.size, nuisance.size).max(axis=1)  # NaN anywhere: not carried
-        m_all = np.append(m, m.max(initial=0.0)) if current is not None else m
-        values = self.posterior_value(Q, precision, M, m_all)
+            M = M.reshape(loads.size, nuisance.size, *M.shape[1:]).mean(axis=1)
+            z = z.reshape(loads.size, nuisance.size).max(axis=1)  # NaN anywhere: not carried
+        d = x.size
+        M = np.nan_to_num(M).reshape(*loads.shape, d, d)
+        total = np.einsum("cj,cjab->cab", m, M)  # the path's information
+        z = z.reshape(loads.shape).max(axis=1)  # NaN anywhere on the path: not carried
+        values = self.posterior_value(Q, precision, total, 1.0)
         excluded = ~np.isfinite(z) | (z > sinkage_max_m) | ~np.isfinite(values)
         values = np.where(excluded, np.inf, values)
+        n_cand = loads.shape[0] - (current is not None)
         hold = float(values[-1]) if current is not None else math.nan
-        values = values[:loads.size]
+        values = values[:n_cand]
         now = float(np.einsum("ij,ji->", Q, P))
         if not np.any(np.isfinite(values)):
             raise PlannerError("ExcitationDesign.choose: no candidate is carried within the sinkage limit")
         k = int(np.argmin(values))
-        return DesignChoice(load_n=float(loads[k]), slip=float(slips_b[k]), criterion=criterion,
+        ends_l, ends_s = loads[:n_cand, -1].copy(), path_slips[:n_cand, -1].copy()
+        return DesignChoice(load_n=float(ends_l[k]), slip=float(ends_s[k]), criterion=criterion,
                             value=float(values[k]), value_now=now, value_hold=hold if math.isfinite(hold) else math.nan,
-                            loads_n=loads, slips=slips_b, values=values, solve_ms=(time.perf_counter() - t0) * 1e3)
+                            loads_n=ends_l, slips=ends_s, values=values, index=k,
+                            solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
 def design_for(wheel: Any, rover: Any = None, **kwargs) -> ExcitationDesign:

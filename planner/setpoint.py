@@ -61,9 +61,9 @@ dwell most shrink the variance of the verdict's binding margin (c-optimal) or th
 variances of k_eq, n, c, phi in tolerance units (weighted A-optimal); the criteria, the
 measurement model and the references are in :mod:`planner.excitation`. Candidates beyond the
 sinkage guard (predicted sinkage above its start, or above its Bekker cap) are excluded, and
-the rate limits count: a candidate reached after a ramp of tau seconds gets the dwell's samples
-times (1 - tau / dwell_s). The guard, the band and the rate limits below still act on every
-frame. A failed design (no candidate carried) holds the baseline, with the reason.
+the rate limits count: a candidate's samples are spread over the path the load and slip rate
+limits give it over the dwell (the ramp, then the hold). The guard, the band and the rate
+limits below still act on every frame. A failed design (no candidate carried) holds the baseline, with the reason.
 
 Slip command
 ------------
@@ -139,6 +139,8 @@ SLIP_RESOLVABLE = ("K", "c1", "c2", "n1")
 #: Load levels of the optimal policies' candidate set, fractions of ``step_fraction``.
 _DESIGN_LOAD_LEVELS = np.linspace(-1.0, 1.0, 7)
 _DESIGN_SLIP_LEVELS = 4
+#: nodes along a candidate's path over the dwell (the ramp under the rate limits, then the hold)
+_DESIGN_PATH_NODES = 4
 #: samples per second assumed until the setpoint has seen its own update rate (the camera's 10 Hz)
 _DEFAULT_RATE_HZ = 10.0
 
@@ -438,14 +440,16 @@ class ForceSetpoint:
             slip_now = m if known else 0.5 * (cfg.slip_min + cfg.slip_max)
             slips = np.array([slip_now]) if known else np.linspace(cfg.slip_min, cfg.slip_max, 3)
         L, S = (a.ravel() for a in np.meshgrid(loads, slips if limb else slips[:1]))
-        # the ramp's samples are not counted: a candidate reached after tau s gets (1 - tau / dwell)
-        tau = np.where(L >= self._force, (L - self._force) / cfg.rate_up_n_per_s,
-                       (self._force - L) / cfg.rate_down_n_per_s)
-        if limb:
-            tau = np.maximum(tau, np.abs(S - slip_now) / cfg.slip_rate_per_s)
-        samples = cfg.dwell_s * self._rate_hz * np.clip(1.0 - tau / cfg.dwell_s, 0.0, 1.0)
+        # each candidate's path under the rate limits, at the dwell's midpoint nodes: the ramp's
+        # samples count where the ramp is
+        t_nodes = (np.arange(_DESIGN_PATH_NODES) + 0.5) / _DESIGN_PATH_NODES * cfg.dwell_s
+        dl = (L - self._force)[:, None]
+        path_l = self._force + np.clip(dl, -cfg.rate_down_n_per_s * t_nodes, cfg.rate_up_n_per_s * t_nodes)
+        path_s = slip_now + np.clip((S - slip_now)[:, None], -cfg.slip_rate_per_s * t_nodes,
+                                    cfg.slip_rate_per_s * t_nodes)
+        samples = cfg.dwell_s * self._rate_hz / _DESIGN_PATH_NODES
         try:
-            choice = self.design.choose(estimate, L, S if limb else None, samples, criterion=criterion,
+            choice = self.design.choose(estimate, path_l, path_s if limb else None, samples, criterion=criterion,
                                         assessment=assessment, current=(self._force, slip_now),
                                         sinkage_max_m=z0, nuisance_slips=None if limb else slips)
         except (PlannerError, np.linalg.LinAlgError, ValueError, AttributeError) as exc:
@@ -453,10 +457,11 @@ class ForceSetpoint:
             return self.baseline_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"
         self.last_design = choice
         what = "binding margin's variance" if criterion == "margin" else "k_eq, n, c, phi variance (tolerance units)"
-        slip_txt = f", slip {choice.slip:.2f}" if limb else ""
-        reason = (f"{criterion}-optimal load {choice.load_n:.1f} N{slip_txt}: {what} {choice.value_now:.3g} -> "
+        load, slip = float(L[choice.index]), float(S[choice.index])
+        slip_txt = f", slip {slip:.2f}" if limb else ""
+        reason = (f"{criterion}-optimal load {load:.1f} N{slip_txt}: {what} {choice.value_now:.3g} -> "
                   f"{choice.value:.3g} over the dwell (holding: {choice.value_hold:.3g})")
-        return choice.load_n, choice.slip if limb else cfg.slip_baseline, reason
+        return load, slip if limb else cfg.slip_baseline, reason
 
 
 def _finite_or(value: Any, default: float) -> float:

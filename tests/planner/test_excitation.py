@@ -2,6 +2,7 @@
 fixed +-50 % steps on a generated stream, and its information against the window estimator's."""
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ import terramech as tm
 from planner import PlannerError
 from planner.bench import _gaussian_estimate, excitation_stream
 from planner.excitation import ExcitationDesign, design_for
+from planner.passability import PARAMETER_NAMES as NAMES
+from planner.passability import Verdict
 from planner.rover import load_rover
 from planner.setpoint import EXCITATION_MODES, ForceSetpoint, SetpointConfig
 from terramech.estimate import DEFAULT_PRIOR_STD, _to_estimation, _true_values
@@ -37,6 +40,12 @@ config_st = st.builds(
     st.floats(1.0, 20.0), st.floats(10.0, 150.0), st.floats(1.0, 80.0), st.floats(1.0, 120.0),
     st.floats(0.2, 4.0), st.floats(0.0, 0.8), st.floats(0.0, 0.4), st.floats(0.05, 0.5), st.floats(0.01, 0.5),
     st.sampled_from(("schedule", "limb")), st.sampled_from(EXCITATION_MODES))
+assessment_st = st.one_of(st.none(), st.builds(
+    lambda p, mu, sd: SimpleNamespace(verdict=Verdict.UNKNOWN, p_go=p, variance_shares={n: 1 / 8 for n in NAMES},
+                                      margin_mean=dict(zip(("traction", "sinkage", "torque"), mu)),
+                                      margin_std=dict(zip(("traction", "sinkage", "torque"), sd))),
+    st.floats(0.06, 0.94), st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+    st.lists(st.floats(0.01, 0.5), min_size=3, max_size=3)))
 estimate_st = st.one_of(st.none(), st.builds(
     lambda soil, shift, shrink: _gaussian_estimate(TRUTHS[soil] + 0.3 * DEFAULT_PRIOR_STD * np.asarray(shift),
                                                    np.diag((DEFAULT_PRIOR_STD * shrink) ** 2), WHEEL.width_m),
@@ -49,15 +58,15 @@ step_st = st.tuples(
 
 
 @settings(max_examples=60, deadline=None)
-@given(cfg=config_st, baseline=st.floats(5.0, 150.0), est=estimate_st,
+@given(cfg=config_st, baseline=st.floats(5.0, 150.0), est=estimate_st, assessment=assessment_st,
        steps=st.lists(step_st, min_size=1, max_size=40))
-def test_command_stays_within_limits(cfg, baseline, est, steps):
+def test_command_stays_within_limits(cfg, baseline, est, assessment, steps):
     sp = ForceSetpoint(baseline, cfg, initial_force_n=baseline, design=_DESIGN)
     z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
     t, prev, prev_slip, clock = 0.0, sp.force_n, sp.slip, None
     for dt, z, slip in steps:
         t_new = t + dt
-        cmd = sp.update(t_new, probe_sinkage_m=z, estimate=est, load_n=prev, slip=slip)
+        cmd = sp.update(t_new, probe_sinkage_m=z, estimate=est, assessment=assessment, load_n=prev, slip=slip)
         elapsed = 0.0 if clock is None else max(t_new - clock, 0.0)
         clock = t_new if clock is None else max(clock, t_new)
         assert cfg.force_min_n <= cmd.force_n <= cfg.force_max_n
@@ -100,7 +109,7 @@ def test_fixed_steps_with_a_limb_slip_visit_the_four_corners():
 def streams():
     return {(exc, ctrl): excitation_stream(exc, slip_control=ctrl)
             for exc, ctrl in (("until_resolved", "schedule"), ("optimal_until_resolved", "schedule"),
-                              ("until_resolved", "limb"), ("optimal", "limb"))}
+                              ("until_resolved", "limb"), ("optimal", "limb"), ("optimal_until_resolved", "limb"))}
 
 
 def _posterior(design, x, prior, loads, slips):
@@ -109,15 +118,21 @@ def _posterior(design, x, prior, loads, slips):
     return np.linalg.inv(np.linalg.inv(prior) + np.nan_to_num(M).sum(axis=0))
 
 
-def test_optimal_beats_fixed_steps_on_its_criterion(streams):
-    # characterising, the scenario's slip: the tolerance-weighted variances of k_eq, n, c, phi
-    fixed, opt = streams[("until_resolved", "schedule")], streams[("optimal_until_resolved", "schedule")]
+@pytest.mark.parametrize("slip_control", ["schedule", "limb"])
+def test_optimal_beats_fixed_steps_when_characterising(streams, slip_control):
+    # the tolerance-weighted variances of k_eq, n, c, phi after the same number of samples
+    fixed, opt = streams[("until_resolved", slip_control)], streams[("optimal_until_resolved", slip_control)]
     design, x, prior = fixed["design"], fixed["truth"], fixed["prior"]
     q = design.parameter_weights(fixed["estimate"])
     crit = {name: float(q @ np.diag(_posterior(design, x, prior, r["load_n"], r["slip"])))
             for name, r in (("fixed", fixed), ("optimal", opt))}
     assert len(fixed["load_n"]) == len(opt["load_n"])
-    assert crit["optimal"] < 0.95 * crit["fixed"], crit
+    assert crit["optimal"] < 0.9 * crit["fixed"], crit
+
+
+def test_optimal_beats_fixed_steps_on_the_margin(streams):
+    fixed = streams[("until_resolved", "schedule")]
+    design, x, prior = fixed["design"], fixed["truth"], fixed["prior"]
     # the verdict's margin, the limb setting the slip: c-optimal on the binding margin
     fixed, opt = streams[("until_resolved", "limb")], streams[("optimal", "limb")]
     g, _ = design.margin_gradient(fixed["estimate"])
@@ -165,3 +180,23 @@ def test_design_respects_the_sinkage_limit():
         _DESIGN.choose(est, loads, 0.2, 30.0, criterion="d-optimal")
     with pytest.raises(PlannerError, match="passability model"):
         ExcitationDesign(WHEEL).choose(est, loads, 0.2, 30.0, criterion="margin")
+
+
+def test_the_onboard_chain_runs_the_optimal_policy():
+    """probe_chain(excitation="optimal") on a generated stream: the setpoint designs at its
+    decision points (the reason names the criterion) and its commands stay in the band."""
+    from planner.onboard import probe_chain
+    from terramech.stream import load_schedule, slip_schedule
+
+    chain = probe_chain(WHEEL, load_rover("reference_rover"), prior_name="generic", geometry_bias_share=0.0,
+                        excitation="optimal_until_resolved", step_fraction=0.5)
+    samples, _ = simulate_stream(tm.load_soil("hit_lss1_ding2015"), WHEEL, load_n=load_schedule(60, 45.3),
+                                 slip=slip_schedule(60), seed=3)
+    cfg = chain.setpoint.config
+    reasons = set()
+    for s in samples:
+        cmd = chain.step(s).command
+        assert cfg.force_min_n <= cmd.force_n <= cfg.force_max_n
+        reasons.add(cmd.reason.split(":")[0])
+    assert any(r.startswith("parameters-optimal load") for r in reasons), reasons
+    assert chain.setpoint.last_design is not None and chain.setpoint.last_design.solve_ms > 0.0
