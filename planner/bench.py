@@ -119,12 +119,16 @@ class _StreamPosterior:
 
     @property
     def est_covariance(self) -> np.ndarray:
+        self.flush()
+        return np.linalg.inv(self._info)
+
+    def flush(self) -> None:
+        """Fold the pending samples' information in."""
         if self._pending:
             loads, slips = np.array(self._pending).T
             M, _ = self._design.information(self._base.est_values, loads, slips)
             self._info = self._info + np.nan_to_num(M).sum(axis=0)
             self._pending = []
-        return np.linalg.inv(self._info)
 
     def __getattr__(self, name):
         return getattr(self._base, name)
@@ -149,7 +153,8 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
     dict
         ``load_n``, ``slip`` (arrays, n_samples), ``posterior`` (8 x 8, after all samples),
         ``prior`` (8 x 8), ``truth`` (x*), ``step_ms`` (setpoint update per frame), ``design_ms``
-        (the design solves at the decision points), ``design`` (the ExcitationDesign),
+        (the design solves at the decision points), ``decision_frames`` (their frame indices),
+        ``design`` (the ExcitationDesign),
         ``estimate`` (the final stand-in).
     """
     import time as _time
@@ -178,7 +183,7 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
                        design=design if excitation.startswith("optimal") else None)
     schedule = slip_schedule(n_samples)
     P0 = np.diag(DEFAULT_PRIOR_STD**2)
-    loads, slips, step_ms, design_ms = [], [], [], []
+    loads, slips, step_ms, design_ms, decided = [], [], [], [], []
     est = _StreamPosterior(design, x, P0, width)
     slip = float(schedule[0]) if slip_control == "schedule" else cfg.slip_baseline
     force = base
@@ -186,11 +191,14 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
         th1 = float(design.entry_angle(x, force, slip))
         z = radius * (1.0 - math.cos(th1)) if math.isfinite(th1) else math.nan
         before = sp.last_design
+        if sp._decision_t is None or k / rate_hz - sp._decision_t >= dwell_s - 1e-9:
+            est.flush()  # the stand-in's bookkeeping before a decision, outside the timing
         t0 = _time.perf_counter()
         cmd = sp.update(k / rate_hz, probe_sinkage_m=z, estimate=est, load_n=force, slip=slip)
         step_ms.append((_time.perf_counter() - t0) * 1e3)
         if sp.last_design is not before and sp.last_design is not None:
             design_ms.append(sp.last_design.solve_ms)
+            decided.append(k)
         # the sample of this frame: the load the limb holds, the slip the drive holds
         loads.append(force)
         slips.append(slip)
@@ -199,6 +207,7 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
         slip = float(schedule[min(k + 1, n_samples - 1)]) if slip_control == "schedule" else cmd.slip
     return {"load_n": np.array(loads), "slip": np.array(slips), "posterior": est.est_covariance, "prior": P0,
             "truth": x, "step_ms": np.array(step_ms), "design_ms": np.array(design_ms), "design": design,
+            "decision_frames": np.array(decided, int),
             "estimate": est}
 
 
@@ -241,7 +250,8 @@ def excitation_comparison(slip_control: str = "schedule", *, with_bound: bool = 
         row = {"excitation": excitation, "sigma_ln_k_eq": float(math.sqrt(post[0, 0])),
                "parameters_criterion": float(np.dot(q, np.diag(post))), "margin_sd": float(math.sqrt(g @ post @ g)),
                "margin_limit": limit, "load_n": r["load_n"], "slip": r["slip"], "step_ms": r["step_ms"],
-               "design_ms": r["design_ms"]}
+               "design_ms": r["design_ms"],
+               "between_ms": np.delete(r["step_ms"], r["decision_frames"])}
         if with_bound:
             row["bound"] = policy_bound(r["load_n"], r["slip"])
         out[name] = row
@@ -256,16 +266,19 @@ def format_excitation(slip_control: str = "schedule") -> str:
              "from the design's Jacobians; the bound is terramech.bench.information_bound of the same sequence, "
              "which carries the window estimator's mismatch-test inflation of its covariance (the noise-free "
              "stream trips the test; a factor 2-4 in sd that differs between sequences).", "",
-             "| policy | setpoint step median / p95 / max ms | design solve median / max ms | "
-             "sd ln k_eq (design) | k_eq bound (window estimator) | parameters criterion | margin sd |",
-             "|---|---|---|---|---|---|---|"]
+             "| policy | setpoint step median / p95 / max ms | between decisions p99 / max ms | "
+             "design solve median / max ms | sd ln k_eq (design) | k_eq bound (window estimator) | "
+             "parameters criterion | margin sd |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         st, ds = r["step_ms"], r["design_ms"]
         dtxt = f"{np.median(ds):.1f} / {np.max(ds):.1f}" if ds.size else "-"
         b = r.get("bound")
         btxt = f"{100 * b['sigma_ln_k_eq']:.1f} % (P within 5 %: {b['p_k_eq']:.0%})" if b else "-"
+        bt = r["between_ms"]
         lines.append(f"| {name} ({r['excitation']}) | {np.median(st):.4f} / {np.percentile(st, 95):.4f} / "
-                     f"{np.max(st):.2f} | {dtxt} | {100 * r['sigma_ln_k_eq']:.1f} % | {btxt} | "
+                     f"{np.max(st):.2f} | {np.percentile(bt, 99):.3f} / {np.max(bt):.2f} | {dtxt} | "
+                     f"{100 * r['sigma_ln_k_eq']:.1f} % | {btxt} | "
                      f"{r['parameters_criterion']:.2f} | {r['margin_sd']:.4f} ({r['margin_limit']}) |")
     return "\n".join(lines)
 
