@@ -63,7 +63,10 @@ measurement model and the references are in :mod:`planner.excitation`. Candidate
 sinkage guard (predicted sinkage above its start, or above its Bekker cap) are excluded, and
 the rate limits count: a candidate's samples are spread over the path the load and slip rate
 limits give it over the dwell (the ramp, then the hold). The guard, the band and the rate
-limits below still act on every frame. A failed design (no candidate carried) holds the baseline, with the reason.
+limits below still act on every frame. A failed design (no candidate carried) holds the
+baseline, with the reason; where the margin does not move with the parameters (its gradient
+zero: clipped, or beyond capacity) the ``optimal`` policy takes the characterising criterion
+instead.
 
 Slip command
 ------------
@@ -452,6 +455,13 @@ class ForceSetpoint:
             choice = self.design.choose(estimate, path_l, path_s if limb else None, samples, criterion=criterion,
                                         assessment=assessment, current=(self._force, slip_now),
                                         sinkage_max_m=z0, nuisance_slips=None if limb else slips)
+            if criterion == "margin" and not choice.value_now > 0.0:
+                # the margin does not move with the parameters here (clipped, or beyond capacity):
+                # no candidate is better than another for it, so learn the soil instead
+                criterion = "parameters"
+                choice = self.design.choose(estimate, path_l, path_s if limb else None, samples,
+                                            criterion=criterion, current=(self._force, slip_now),
+                                            sinkage_max_m=z0, nuisance_slips=None if limb else slips)
         except (PlannerError, np.linalg.LinAlgError, ValueError, AttributeError) as exc:
             self.last_design = None
             return self.baseline_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"

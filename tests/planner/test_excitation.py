@@ -200,3 +200,16 @@ def test_the_onboard_chain_runs_the_optimal_policy():
         reasons.add(cmd.reason.split(":")[0])
     assert any(r.startswith("parameters-optimal load") for r in reasons), reasons
     assert chain.setpoint.last_design is not None and chain.setpoint.last_design.solve_ms > 0.0
+
+
+def test_a_flat_margin_falls_back_to_the_parameters_criterion():
+    class FlatMargin(ExcitationDesign):
+        def margin_gradient(self, estimate, assessment=None):
+            return np.zeros(len(NAMES)), "traction"
+
+    est = _gaussian_estimate(TRUTHS["hit_lss1_ding2015"], np.diag(DEFAULT_PRIOR_STD**2), WHEEL.width_m)
+    sp = ForceSetpoint(45.0, SetpointConfig(excitation="optimal"), initial_force_n=45.0, design=FlatMargin(WHEEL))
+    cmd = sp.update(0.0, probe_sinkage_m=0.01, estimate=est, load_n=45.0)
+    assert cmd.reason.startswith("parameters-optimal load") and sp.last_design.criterion == "parameters"
+    sp = ForceSetpoint(45.0, SetpointConfig(excitation="optimal"), initial_force_n=45.0, design=_DESIGN)
+    assert sp.update(0.0, probe_sinkage_m=0.01, estimate=est, load_n=45.0).reason.startswith("margin-optimal")
