@@ -213,21 +213,12 @@ def excitation_stream(excitation: str, *, slip_control: str = "schedule", soil_n
 
 def policy_bound(loads_n, slips, soil_name: str = EXCITATION_SOIL) -> dict:
     """:func:`terramech.bench.information_bound` (the window estimator's Gauss-Newton posterior at
-    the truth) of a (load, slip) sequence instead of its fixed schedules.
-
-    information_bound draws its stream's loads and slips from :func:`terramech.stream.load_schedule`
-    and :func:`terramech.stream.slip_schedule`; for the call they return the given sequences.
+    the truth, mismatch inflation taken out) of a (load, slip) sequence instead of its fixed schedules.
     """
-    from unittest import mock
-
-    import terramech.stream as stream
     from terramech.bench import information_bound
 
     loads = np.asarray(loads_n, float)
-    slips = np.asarray(slips, float)
-    with mock.patch.object(stream, "load_schedule", lambda n, base, **kw: loads[:n]), \
-            mock.patch.object(stream, "slip_schedule", lambda n, **kw: slips[:n]):
-        return information_bound(soil_name, float(np.median(loads)), n_samples=loads.size)
+    return information_bound(soil_name, float(np.median(loads)), load_n=loads, slip=np.asarray(slips, float))
 
 
 def excitation_comparison(slip_control: str = "schedule", *, with_bound: bool = True) -> dict:
@@ -263,9 +254,8 @@ def format_excitation(slip_control: str = "schedule") -> str:
     rows = excitation_comparison(slip_control)
     lines = [f"Excitation policies on a generated HIT-LSS1 stream ({EXCITATION_SAMPLES} samples at 10 Hz, "
              f"slip: {slip_control}; fixed = +-50 % steps of 3 s). 'sd ln k_eq (design)' is the linearised posterior "
-             "from the design's Jacobians; the bound is terramech.bench.information_bound of the same sequence, "
-             "which carries the window estimator's mismatch-test inflation of its covariance (the noise-free "
-             "stream trips the test; a factor 2-4 in sd that differs between sequences).", "",
+             "from the design's Jacobians; the bound is terramech.bench.information_bound of the same sequence "
+             "(the window estimator's posterior at the truth, its mismatch-test inflation taken out).", "",
              "| policy | setpoint step median / p95 / max ms | between decisions p99 / max ms | "
              "design solve median / max ms | sd ln k_eq (design) | k_eq bound (window estimator) | "
              "parameters criterion | margin sd |",

@@ -324,6 +324,7 @@ def information_bound(truth, spec: dict) -> dict:
     """
     from scipy.stats import norm
 
+    from terramech.bench import bound_sd
     from terramech.coordinates import c_to_coordinate
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import ProbeSample
@@ -355,7 +356,7 @@ def information_bound(truth, spec: dict) -> dict:
     result = None
     for start in range(0, len(samples), 10):
         result = est.update(samples[start:start + 10])
-    sd = np.sqrt(np.clip(np.diag(result.est_covariance), 0.0, None))
+    sd, _ = bound_sd(result)  # the noise-free residuals' structure is not a mismatch (terramech.bench)
     true = truth_values(truth)
     out = {"sigma_ln_k_eq": float(sd[result.names.index("k_eq")])}
     for name in result.names:

@@ -372,7 +372,20 @@ def run_estimation_bench(seed: int = 0) -> str:
     return "\n".join(lines)
 
 
-def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) -> dict:
+def bound_sd(result) -> tuple[np.ndarray, float]:
+    """1-sigmas of an information bound's posterior (a :class:`terramech.SoilEstimate` of a
+    noise-free stream at the truth) with the model-mismatch inflation taken out, and that inflation.
+
+    On a noise-free stream the residuals are the model's own smooth structure, which the runs
+    test reads as a mismatch; the covariance it inflated is then a statement about the fit, not
+    about the information in the stream (:func:`information_bound`).
+    """
+    inflation = float(result.mismatch.get("inflation", 1.0)) if result.model_mismatch else 1.0
+    return np.sqrt(np.clip(np.diag(result.est_covariance), 0.0, None) / inflation), inflation
+
+
+def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200, *, load_n=None,
+                      slip=None) -> dict:
     """The best 1-sigma any estimator can have on the :data:`ESTIMATION_STREAMS` stream of ``soil_name``.
 
     The window estimator's Gauss-Newton posterior at the truth (a noise-free stream, so the solve
@@ -381,14 +394,34 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
     Bayesian (Van Trees) bound in its Gaussian form. With a 1-sigma s on ln k_eq, even an efficient
     estimator lands within 5 % in P(|N(0, s)| <= ln 1.05) of the runs.
 
-    Returns a dict with the 1-sigma of ln k_eq, n, c (Pa), phi (deg), the sinkage range (m) and
-    the probabilities of meeting each tolerance (c: max(20 %, 150 Pa)).
+    The noise-free stream's residuals are the model's own smooth structure (quadrature, the
+    latent angles), not noise: the estimator's runs test reads them as a model mismatch and
+    inflates the covariance by its measured excess (x4.6 in variance on the default schedule), a
+    statement about a fit, not about the information. The bound takes that inflation back out.
+
+    Parameters
+    ----------
+    soil_name : str
+        Library soil.
+    base_load_n : float
+        Base load of :func:`terramech.stream.load_schedule`, N (ignored with ``load_n``).
+    n_samples : int
+        Samples in the stream (the length of ``load_n`` / ``slip`` where given).
+    load_n, slip : sequence of float, optional
+        The stream's loads (N) and slips instead of :func:`terramech.stream.load_schedule` and
+        :func:`terramech.stream.slip_schedule` (an excitation policy's sequence).
+
+    Returns a dict with the 1-sigma of ln k_eq, n, the cohesion coordinate (``sigma_u_c``: the
+    estimator's u = asinh(c / 200 Pa)), phi (deg), the sinkage range (m), the probabilities of
+    meeting each tolerance (c: max(20 %, 150 Pa), through the coordinate's local scale) and the
+    mismatch inflation taken out (``mismatch_inflation``, 1 when none).
     """
     import dataclasses
     import math
 
     from scipy.stats import norm
 
+    from .coordinates import c_to_coordinate
     from .estimate import (
         PARAMETER_NAMES,
         TOLERANCES,
@@ -400,10 +433,15 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
     )
     from .stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
 
+    if load_n is not None or slip is not None:
+        n_samples = len(load_n) if load_n is not None else len(slip)
+    loads = np.asarray(load_n, float) if load_n is not None else load_schedule(n_samples, base_load_n)
+    slips = np.asarray(slip, float) if slip is not None else slip_schedule(n_samples)
+    if loads.shape != (n_samples,) or slips.shape != (n_samples,):
+        raise ValueError(f"load_n and slip must be sequences of one length (got {loads.shape} and {slips.shape})")
     quiet = StreamNoise(sinkage_m=1e-12, angle_rad=1e-12, force_frac=1e-12, slip=1e-12, outlier_frac=0.0)
-    samples, truth = simulate_stream(load_soil(soil_name), load_wheel(WHEEL),
-                                     load_n=load_schedule(n_samples, base_load_n),
-                                     slip=slip_schedule(n_samples), seed=0, noise=quiet)
+    samples, truth = simulate_stream(load_soil(soil_name), load_wheel(WHEEL), load_n=loads, slip=slips, seed=0,
+                                     noise=quiet)
     nominal = StreamNoise()
     samples = [dataclasses.replace(s, sinkage_std_m=nominal.sinkage_m, theta1_std_rad=nominal.angle_rad,
                                    theta2_std_rad=nominal.angle_rad) for s in samples]
@@ -414,17 +452,21 @@ def information_bound(soil_name: str, base_load_n: float, n_samples: int = 200) 
                           noise=MeasurementNoise(learn_scale=False, serial_correlation=False))
     for start in range(0, n_samples, 10):
         result = est.update(samples[start:start + 10])
-    sd = np.sqrt(np.diag(result.est_covariance))
+    sd, inflation = bound_sd(result)
 
     def p_within(name):
         i = PARAMETER_NAMES.index(name)
         tol = TOLERANCES[name](float(true[i]))
+        if name == "c":  # c's sigma is on u = asinh(c / c_ref): the band [c - tol, c + tol] mapped to u
+            u, lo, hi = (float(c_to_coordinate(float(true[i]) + d)) for d in (0.0, -tol, tol))
+            return float(norm.cdf((hi - u) / sd[i]) - norm.cdf((lo - u) / sd[i]))
         half = math.log1p(tol) if name == "k_eq" else tol  # k_eq's sigma is on the log scale
         return float(2.0 * norm.cdf(half / sd[i]) - 1.0)
 
     z = np.array([s.sinkage_m for s in samples])
     return {"soil": soil_name, "base_load_n": base_load_n, "sigma_ln_k_eq": float(sd[0]), "sigma_n": float(sd[1]),
-            "sigma_c_pa": float(sd[2]), "sigma_phi_deg": math.degrees(float(sd[3])),
+            "sigma_u_c": float(sd[2]), "sigma_phi_deg": math.degrees(float(sd[3])),
+            "mismatch_inflation": inflation,
             "sinkage_range_m": (float(z.min()), float(z.max())),
             "p_k_eq": p_within("k_eq"), "p_n": p_within("n"), "p_c": p_within("c"), "p_phi": p_within("phi")}
 
@@ -437,7 +479,7 @@ def information_bound_table(streams: dict | None = None) -> str:
     for r in rows:
         lo, hi = r["sinkage_range_m"]
         lines.append(f"| {r['soil']} ({r['base_load_n']:g} N) | {lo * 1e3:.1f}-{hi * 1e3:.1f} | "
-                     f"{100 * r['sigma_ln_k_eq']:.1f} % / {r['sigma_n']:.3f} / {r['sigma_c_pa']:.0f} Pa / "
+                     f"{100 * r['sigma_ln_k_eq']:.1f} % / {r['sigma_n']:.3f} / {r['sigma_u_c']:.2f} (asinh c/200 Pa) / "
                      f"{r['sigma_phi_deg']:.2f} deg | {r['p_k_eq']:.0%} / {r['p_n']:.0%} / {r['p_c']:.0%} / "
                      f"{r['p_phi']:.0%} |")
     return "\n".join(lines)

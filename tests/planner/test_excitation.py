@@ -146,6 +146,7 @@ def test_design_information_matches_the_window_estimator(streams):
     derivatives, its own latent elimination) on a noise-free stream of the optimal sequence,
     against the design's (P0^-1 + sum M)^-1 (its covariance inflation by the mismatch test, which
     a noise-free stream trips, divided out)."""
+    from terramech.bench import bound_sd
     from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
     from terramech.stream import StreamNoise
 
@@ -158,9 +159,7 @@ def test_design_information_matches_the_window_estimator(streams):
                                    theta2_std_rad=nominal.angle_rad) for s in samples]
     est = WindowEstimator(truth.wheel, SoilPrior(mean=r["truth"], name="truth"), window=len(samples),
                           noise=MeasurementNoise(learn_scale=False, serial_correlation=False))
-    out = est.update(samples)
-    inflation = float(out.mismatch.get("inflation", 1.0))
-    sd_est = np.sqrt(np.diag(out.est_covariance) / inflation)[:4]
+    sd_est = bound_sd(est.update(samples))[0][:4]
     sd_design = np.sqrt(np.diag(_posterior(r["design"], r["truth"], r["prior"], r["load_n"], r["slip"])))[:4]
     assert sd_design == pytest.approx(sd_est, rel=0.05)
 

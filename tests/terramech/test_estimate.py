@@ -435,12 +435,10 @@ def test_tolerances_and_resolved_to_them():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("soil_name", [
-    pytest.param("shibly2005_dry_sand", marks=pytest.mark.xfail(
-        strict=True, reason="with n1 the 8th parameter and the noise held at nominal the bound's 1-sigma of ln k_eq "
-        "on the dry sand is 9.8 % while the Monte Carlo RMS was 4.1 % before the arrival cost was made consistent, "
-        "and is still below half the bound after it (LETE sand now passes): the Gauss-Newton posterior at the "
-        "truth is wider than what the estimator reaches with its prior centred near this truth (a Bayesian "
-        "bound holds on average over the prior, not at every truth)")),
+    # the dry sand was a strict xfail (Monte Carlo RMS of ln k_eq 4.1 % against a bound of 9.8 %)
+    # until the bound took the mismatch test's inflation back out (terramech.bench.bound_sd): the
+    # noise-free stream's smooth residuals failed the runs test and widened it 2.2x; it is 4.7 % since
+    "shibly2005_dry_sand",
     # LETE sand was a strict xfail (Monte Carlo RMS of ln k_eq 0.5 % below half the bound) until the
     # nominal force-proportional noise was taken at the predicted force: it passes since
     "wong2008_lete_sand"])
