@@ -56,6 +56,7 @@ STREAM_DEFAULTS = {
     "rate_hz": 10.0,
     "noise_model": "force",     # force | load (see the module docstring)
     "noise_scale": 1.0,         # times the nominal 1-sigma of every channel
+    "slip_noise_scale": None,   # times the nominal slip 1-sigma on its own (None: noise_scale's)
     "outlier_frac": 0.05,       # share of frames with a gross geometry error
     "outlier_sinkage_m": 8e-3,  # scale of the gross sinkage error (as terramech.StreamNoise)
     "load_factor": 1.0,         # load level, times the soil's baseline load
@@ -142,6 +143,8 @@ def stream_from_dict(data: Any, source: str = "<stream>", *, check_sinkage: bool
     number("samples", 10, 100_000, integer=True)
     number("rate_hz", 0.0, 1000.0, low_open=True)
     number("noise_scale", 0.0, 100.0, low_open=True)
+    if spec["slip_noise_scale"] is not None:
+        number("slip_noise_scale", 0.0, 100.0, low_open=True)
     number("outlier_frac", 0.0, 0.5)
     number("outlier_sinkage_m", 0.0, 0.1)
     number("load_factor", 0.0, 100.0, low_open=True)
@@ -243,7 +246,7 @@ def noisy_samples(truth, spec: dict, rng: np.random.Generator) -> tuple[list, np
     from terramech.stream import ProbeSample
 
     s = spec["noise_scale"]
-    f, s_slip = NOMINAL_NOISE["force_frac"] * s, NOMINAL_NOISE["slip"] * s
+    f, s_slip = NOMINAL_NOISE["force_frac"] * s, NOMINAL_NOISE["slip"] * slip_noise_scale(spec)
     s_z, s_a = NOMINAL_NOISE["sinkage_m"] * s, NOMINAL_NOISE["angle_rad"] * s
     n = truth.load_n.size
     radius = float(truth.wheel.radius_m)
@@ -330,18 +333,17 @@ def information_bound(truth, spec: dict) -> dict:
     from terramech.stream import ProbeSample
 
     s = spec["noise_scale"]
-    f = NOMINAL_NOISE["force_frac"] * s
+    f, s_slip = NOMINAL_NOISE["force_frac"] * s, NOMINAL_NOISE["slip"] * slip_noise_scale(spec)
     s_z, s_a = NOMINAL_NOISE["sinkage_m"] * s, NOMINAL_NOISE["angle_rad"] * s
     radius = float(truth.wheel.radius_m)
     if spec["noise_model"] == "force":
-        noise = MeasurementNoise(force_frac=f, slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z,
-                                 angle_std_rad=s_a, learn_scale=False,
-                                 serial_correlation=False)
+        noise = MeasurementNoise(force_frac=f, slip_std=s_slip, sinkage_std_m=s_z, angle_std_rad=s_a,
+                                 learn_scale=False, serial_correlation=False)
     else:
         w_mean = float(np.mean(truth.load_n))
         noise = MeasurementNoise(force_frac=1e-9, force_floor_n=f * w_mean, torque_floor_nm=f * w_mean * radius,
-                                 slip_std=NOMINAL_NOISE["slip"] * s, sinkage_std_m=s_z, angle_std_rad=s_a,
-                                 learn_scale=False, serial_correlation=False)
+                                 slip_std=s_slip, sinkage_std_m=s_z, angle_std_rad=s_a, learn_scale=False,
+                                 serial_correlation=False)
     nan = math.nan
     samples = [ProbeSample(time_s=float(truth.time_s[i]), sinkage_m=float(truth.sinkage_m[i]),
                            theta1_rad=float(truth.theta1_rad[i]),
@@ -380,9 +382,16 @@ def _key(name: str) -> str:
     return "phi_deg" if name == "phi" else name
 
 
+def slip_noise_scale(spec: dict) -> float:
+    """The stream's slip-noise scale: ``slip_noise_scale`` where set, else ``noise_scale``."""
+    v = spec.get("slip_noise_scale")
+    return float(spec["noise_scale"] if v is None else v)
+
+
 def stream_metric_columns(parameters) -> list[str]:
     """Every metric column of a stream run, for the estimate's ``parameters`` (``phi`` as ``phi_deg``)."""
-    cols = ["soil", "soil_category", "noise_model", "noise_scale", "baseline_load_n", "sinkage_min_frac",
+    cols = ["soil", "soil_category", "noise_model", "noise_scale", "slip_noise_scale", "baseline_load_n",
+            "sinkage_min_frac",
             "sinkage_max_frac",
             "samples", "outliers_true", "samples_used", "gated", "gated_share", "rejected", "solver_status",
             "success", "model_mismatch", "noise_scale_est", "log_evidence", "verdict_estimate", "verdict_truth",
@@ -464,7 +473,7 @@ def execute_stream_run(spec_dict: dict, rover: str, source: str = "<stream>") ->
     gated = int(est.rejected.get("gated_outlier", 0))
     frac = truth.sinkage_m / float(wheel.radius_m)
     row = {"soil": spec["soil"], "soil_category": _category(spec["soil"]), "noise_model": spec["noise_model"],
-           "noise_scale": spec["noise_scale"],
+           "noise_scale": spec["noise_scale"], "slip_noise_scale": slip_noise_scale(spec),
            "baseline_load_n": round(float(load.mean()) / spec["load_factor"], 6),
            "sinkage_min_frac": round(float(frac.min()), 5), "sinkage_max_frac": round(float(frac.max()), 5),
            "samples": len(samples), "outliers_true": int(outlier.sum()), "samples_used": int(est.samples_used),

@@ -219,6 +219,14 @@ def test_noise_models_are_what_they_say():
         dz = np.array([s.sinkage_m for s in samples]) - truth.sinkage_m
         assert np.std(dz) == pytest.approx(0.3e-3 * scale, rel=0.05)
         assert samples[0].sinkage_std_m == pytest.approx(0.3e-3 * scale)
+        # the slip noise follows noise_scale, or slip_noise_scale where set (the geometry does not)
+        for slip_scale in (None, 4.0):
+            samples, _ = noisy_samples(truth, {**spec, "noise_model": model, "noise_scale": scale,
+                                               "slip_noise_scale": slip_scale}, np.random.default_rng(1))
+            ds = np.array([s.slip for s in samples]) - truth.slip
+            assert np.std(ds) == pytest.approx(0.005 * (scale if slip_scale is None else slip_scale), rel=0.06)
+            dz = np.array([s.sinkage_m for s in samples]) - truth.sinkage_m
+            assert np.std(dz) == pytest.approx(0.3e-3 * scale, rel=0.05)
     # without forces and theta2: NaN; absent vision 1-sigma: NaN
     samples, _ = noisy_samples(truth, {**spec, "forces": False, "theta2": False, "vision_std": "absent"},
                                np.random.default_rng(1))
