@@ -128,8 +128,13 @@ class Study:
         return result_columns(self)
 
 
-def load_study(path: str | Path | None = None) -> Study:
+def load_study(path: str | Path | None = None, settings: dict | None = None) -> Study:
     """Load, expand and validate a study YAML (None: ``configs/studies/default.yaml``).
+
+    ``settings`` (dotted path -> value, ``wheelsink sweep --set``) are applied over the file's own:
+    to its ``overrides`` for a closed-loop study (scenario paths such as ``drive.excitation``), to
+    its ``stream`` mapping for a stream study; the axes still apply on top of them, so a study can
+    be re-run with one choice changed and every drawn run otherwise the same.
 
     Raises
     ------
@@ -141,7 +146,28 @@ def load_study(path: str | Path | None = None) -> Study:
         raise StudyError(f"{path}: study file not found")
     from terramech.library import read_yaml_mapping
 
-    return study_from_dict(read_yaml_mapping(path, error=StudyError), source=str(path), base_dir=path.parent)
+    data = read_yaml_mapping(path, error=StudyError)
+    if settings:
+        key = "stream" if data.get("kind") == "streams" else "overrides"
+        own = data.get(key) or {}
+        if not isinstance(own, dict):
+            _fail(str(path), key, f"expected a mapping, got {own!r}")
+        data = {**data, key: {**own, **settings}}
+    return study_from_dict(data, source=str(path), base_dir=path.parent)
+
+
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``wheelsink sweep --set`` as (key, value), the value read as YAML (numbers,
+    booleans, lists); raises :class:`StudyError` naming the argument when it has no ``=`` or key."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise StudyError(f"--set {text!r}: expected KEY=VALUE, e.g. drive.excitation=optimal_until_resolved")
+    try:
+        return key.strip(), yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise StudyError(f"--set {text!r}: the value is not valid YAML") from None
 
 
 def _fail(source: str, key: str, what: str):

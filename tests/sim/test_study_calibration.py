@@ -343,3 +343,24 @@ def test_the_calibration_studies_load_and_span_what_they_must():
     cams = np.array([[r.scenario["camera"][k] for k in ("elevation_deg", "azimuth_deg", "distance_m", "roll_deg")]
                      for r in loop.runs])
     assert np.all(cams.min(axis=0) >= [15, -10, 0.25, -3]) and np.all(cams.max(axis=0) <= [35, 10, 0.40, 3])
+
+
+def test_a_setting_changes_every_run_and_keeps_the_draws(tmp_path, capsys):
+    """``wheelsink sweep --set``: the same study with one choice changed, every drawn run otherwise equal."""
+    from pathlib import Path
+
+    from sim.study import parse_setting
+
+    path = Path(__file__).resolve().parents[2] / "configs" / "studies" / "closed_loop.yaml"
+    base = load_study(path)
+    changed = load_study(path, dict([parse_setting("drive.excitation=optimal_until_resolved")]))
+    assert [r.params for r in changed.runs] == [r.params for r in base.runs]
+    assert {r.scenario["drive"]["excitation"] for r in changed.runs} == {"optimal_until_resolved"}
+    assert {r.scenario["drive"]["excitation"] for r in base.runs} == {"until_resolved"}
+    assert parse_setting("samples=120") == ("samples", 120)
+    with pytest.raises(StudyError, match="expected KEY=VALUE"):
+        parse_setting("drive.excitation")
+    # a value the scenario refuses fails before any run, one line naming the key
+    assert main(["sweep", str(path), "--set", "drive.excitation=sometimes", "--out", str(tmp_path)]) == 2
+    msg = capsys.readouterr().err.strip()
+    assert "excitation" in msg and "\n" not in msg and not (tmp_path / "results.csv").exists()

@@ -26,6 +26,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="tcp://host:port", help="run on the Dask scheduler at this address")
     where.add_argument("--dask-local", type=int, metavar="N",
                        help="start a Dask LocalCluster of N worker processes on 127.0.0.1")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set a scenario path (closed loop, over the study's overrides) or a stream key "
+                        "(streams) for every run, e.g. drive.excitation=optimal_until_resolved; repeatable")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     return w
 
@@ -36,10 +39,11 @@ def run(args) -> int:
     import signal
     from pathlib import Path
 
+    from sim.study import parse_setting
     from sim.sweep import StudyError, load_study, open_backend, run_study
 
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, dict(parse_setting(t) for t in args.set))
     except StudyError as exc:
         return err(str(exc))
     # a closed loop renders in PyBullet; a stream study only estimates
