@@ -38,6 +38,29 @@ A suspect estimate
     the case that showed it), so the chain, ``wheelsink assess`` and the simulator's patch scores
     all see it.
 
+A suspected soil change
+    An estimate belongs to the positions of the samples it used. The soil-change detector confirms
+    a change only at 1 false alarm per 1e5 frames (3-10 frames past a seam on the studies'
+    streams), and the new segment's estimate needs :data:`MIN_ASSESS_SAMPLES` more before it is
+    assessed; until then the old estimate was applied to the probe's position, and the closed loop
+    said GO (P(go) >= 0.95) on 19 frames more than 3 cm into a NO_GO patch (issue 17). So while the
+    detector's statistic is at or above its suspect level (1 false alarm per
+    :data:`terramech.segments.SUSPECT_FRAMES` frames, :class:`terramech.segments.SoilChangeDetector`)
+    and for :data:`SUSPECT_HOLD_FRAMES` frames after it last was, the assessment at the probe's
+    position is UNKNOWN with P(go) NaN and a reason naming the statistic, the level and what the
+    segment's estimate said; after a confirmed change the new segment's own estimate decides.
+
+A decision
+    A segment is decided (:attr:`ChainStep.decided`) on a frame whose assessment is GO or NO_GO,
+    neither stale nor under a suspected change. The mismatch check is the passability model's:
+    under the estimator's ``model_mismatch`` a GO or NO_GO is only given with P(go) beyond 0.999 /
+    0.001 and a 25 % nominal margin (:meth:`planner.PassabilityModel.assess`), else UNKNOWN, so a
+    decided frame has passed it. The chain records a :class:`DecisionEvent` (:attr:`OnboardChain.decisions`)
+    where the segment is first decided (``decided``), where a decided segment turns undecided
+    (``lost``) or flips verdict (``flipped``), and where it is decided again (``redecided``): the
+    lasting decision of a segment is its last ``decided``, ``redecided`` or ``flipped`` event with
+    no ``lost`` after it (:func:`lasting_decisions`).
+
 The sinkage guard of the setpoint reads the frame's own entry angle, zero sinkage on a frame the
 vision found not in contact (the soil line at or below the rim), and on a frame without a
 reading the filter's prediction only while that is below where the guard starts cutting (then
@@ -58,7 +81,7 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
-           "unknown_assessment", "probe_chain"]
+           "SUSPECT_HOLD_FRAMES", "DecisionEvent", "lasting_decisions", "unknown_assessment", "probe_chain"]
 
 NAN = float("nan")
 
@@ -71,6 +94,66 @@ STALE_AFTER_M = 0.07
 
 #: The same in frames, for logs without positions (7 cm at the studies' 3.3 cm/s and 10 Hz).
 STALE_AFTER_FRAMES = 20
+
+#: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
+#: level (module notes, "A suspected soil change").
+SUSPECT_HOLD_FRAMES = 3
+
+#: Kinds of :class:`DecisionEvent`, in the order a segment can go through them.
+DECISION_KINDS = ("decided", "lost", "redecided", "flipped")
+
+
+@dataclass(frozen=True, slots=True)
+class DecisionEvent:
+    """A change of a segment's decision (module notes, "A decision").
+
+    Attributes
+    ----------
+    kind : str
+        ``decided`` (the segment's first decided frame), ``lost`` (a decided segment's verdict
+        turned UNKNOWN, or its assessment went away), ``redecided`` (decided again after a
+        ``lost``) or ``flipped`` (decided the other way without an undecided frame between).
+    segment : int
+        The soil segment.
+    frame : int
+        The chain's frame index (0 = the first frame stepped).
+    x_m : float
+        Carriage position at the frame, m (NaN where not logged).
+    time_s : float
+        Sample time, s.
+    verdict : str
+        ``GO`` or ``NO_GO`` (``lost``: the verdict it had).
+    p_go : float
+        P(go) at the frame (NaN on a ``lost`` frame whose assessment has none).
+    reason : str
+        Why a ``lost`` event: the assessment's first reason, or ``no assessment``; empty otherwise.
+    """
+
+    kind: str
+    segment: int
+    frame: int
+    x_m: float
+    time_s: float
+    verdict: str
+    p_go: float
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        """Plain JSON-ready dict (NaN as None)."""
+        def num(v):
+            return None if not math.isfinite(v) else round(float(v), 6)
+
+        return {"kind": self.kind, "segment": self.segment, "frame": self.frame, "x_m": num(self.x_m),
+                "time_s": num(self.time_s), "verdict": self.verdict, "p_go": num(self.p_go), "reason": self.reason}
+
+
+def lasting_decisions(events) -> dict:
+    """Segment -> its lasting decision: the last ``decided``, ``redecided`` or ``flipped``
+    :class:`DecisionEvent` with no ``lost`` after it (None where the segment ended undecided)."""
+    out: dict = {}
+    for e in events:
+        out[e.segment] = None if e.kind == "lost" else e
+    return out
 
 
 
@@ -156,6 +239,17 @@ class ChainStep:
         ``assessment.p_go``, NaN without one.
     command : SetpointCommand or None
         The force setpoint for the next frame; None without a setpoint.
+    change_suspect : bool
+        The soil-change statistic is at or above its suspect level, or was within
+        :attr:`OnboardChain.suspect_hold_frames` frames: the assessment is UNKNOWN, P(go) NaN
+        (module notes).
+    change_ratio : float
+        The statistic over the suspect level at this frame
+        (:attr:`terramech.segments.SegmentStep.change_ratio`).
+    decided : bool
+        The segment is decided at this frame (module notes, "A decision").
+    decision : DecisionEvent or None
+        The decision event of this frame, if any.
     vision_s, estimation_s, planner_s : float
         Wall time of the three stages at this frame, s.
     """
@@ -175,6 +269,10 @@ class ChainStep:
     unseen_m: float = NAN
     unseen_frames: int = 0
     stale: bool = False
+    change_suspect: bool = False
+    change_ratio: float = 0.0
+    decided: bool = False
+    decision: DecisionEvent | None = None
     vision_s: float = 0.0
     estimation_s: float = 0.0
     planner_s: float = 0.0
@@ -213,12 +311,21 @@ class OnboardChain:
         (default :data:`STALE_AFTER_M`; module notes).
     stale_after_frames : int
         The same in frames where positions are not logged (default :data:`STALE_AFTER_FRAMES`).
+    seam_aware : bool
+        UNKNOWN while a soil change is suspected (module notes); False: the old estimate's verdict
+        stands until the change is confirmed (the chain before issue 17).
+    suspect_hold_frames : int
+        Frames the suspect UNKNOWN is held after the statistic falls below the level (default
+        :data:`SUSPECT_HOLD_FRAMES`).
+    detector_options : dict, optional
+        Keyword arguments of :class:`terramech.segments.SoilChangeDetector` (e.g. ``suspect_frames``).
     """
 
     def __init__(self, wheel, *, prior=None, noise=None, window: int = 100, solve_every: int = 5, model=None,
                  setpoint=None, detector=None, assess_every: int = 5, slope_rad: float = 0.0, jit: bool = False,
                  detect_changes: bool = True, stale_after_m: float = STALE_AFTER_M,
-                 stale_after_frames: int = STALE_AFTER_FRAMES):
+                 stale_after_frames: int = STALE_AFTER_FRAMES, seam_aware: bool = True,
+                 suspect_hold_frames: int = SUSPECT_HOLD_FRAMES, detector_options: dict | None = None):
         from terramech.segments import SegmentedEstimator
         from terramech.stream import LIMB_STD_FIELDS, ProbeSample
 
@@ -234,11 +341,19 @@ class OnboardChain:
             from .errors import PlannerError
 
             raise PlannerError(f"OnboardChain stale_after_frames = {stale_after_frames!r} must be a positive integer")
+        if (isinstance(suspect_hold_frames, bool) or not isinstance(suspect_hold_frames, int)
+                or suspect_hold_frames < 0):
+            from .errors import PlannerError
+
+            raise PlannerError(f"OnboardChain suspect_hold_frames = {suspect_hold_frames!r} must be a whole number "
+                               "of frames >= 0")
         self.stale_after_m, self.stale_after_frames = float(stale_after_m), stale_after_frames
+        self.seam_aware, self.suspect_hold_frames = bool(seam_aware), suspect_hold_frames
         self.wheel, self.model, self.setpoint, self.detector = wheel, model, setpoint, detector
         self.assess_every, self.slope_rad = assess_every, float(slope_rad)
         self.estimation = SegmentedEstimator(wheel, prior, noise=noise, window=window, solve_every=solve_every,
-                                             jit=jit, detect_changes=detect_changes)
+                                             jit=jit, detect_changes=detect_changes,
+                                             detector_options=detector_options)
         self._probe_sample = ProbeSample
         self._limb_std_fields = LIMB_STD_FIELDS
         self._frame = 0
@@ -246,6 +361,12 @@ class OnboardChain:
         self._stale_of = None  # (assessment, its stale version): one per assessment, not per frame
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
+        self._hold = 0  # frames of the suspect UNKNOWN still to hold
+        self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) when last at or above it
+        self._decided = None  # the current segment's decided verdict name (None: undecided)
+        self._ever_decided = False  # the current segment has been decided once
+        #: the :class:`DecisionEvent` records so far, in frame order
+        self.decisions: list[DecisionEvent] = []
 
     @property
     def segments(self) -> list:
@@ -317,9 +438,13 @@ class OnboardChain:
                 self._assessment = self.model.assess(trusted, self.slope_rad)
             elif est is None:
                 self._assessment = None
-        a = self._assessment
+        a = own = self._assessment
         if stale and a is not None:
             a = self._stale(a, unseen_m)
+        suspect = self._suspect_step(seg)
+        if suspect and a is not None:
+            a = self._suspected(a, own)
+        decision = self._decide(seg, a, suspect or stale, sample, x) if self.model is not None else None
         command = None
         if self.setpoint is not None:
             # the visible boundary sits on the rut behind the wheel, so the image's z reads low;
@@ -351,7 +476,66 @@ class OnboardChain:
                          assessment=a, p_go=float(a.p_go) if a is not None else NAN, command=command,
                          accepted=accepted, unseen_m=unseen_m,
                          unseen_frames=self._unseen_frames if self._unseen_frames is not None else 0, stale=stale,
+                         change_suspect=suspect, change_ratio=float(seg.change_ratio),
+                         decided=self._decided is not None, decision=decision,
                          vision_s=t1 - t0, estimation_s=t2 - t1, planner_s=t3 - t2)
+
+    def _suspect_step(self, seg) -> bool:
+        """The suspect flag of this frame, with its hold (module notes); False on a new segment."""
+        if not self.seam_aware or seg.new_segment:
+            self._hold = 0
+            return False
+        if seg.change_suspect:
+            change = self.estimation.change
+            self._suspect_seen = (float(change.statistic), float(change.suspect_level))
+            self._hold = self.suspect_hold_frames
+            return True
+        if self._hold > 0:
+            self._hold -= 1
+            return True
+        return False
+
+    def _suspected(self, assessment, own):
+        """``assessment`` as UNKNOWN with P(go) NaN: a soil change is suspected under the probe;
+        ``own`` the segment's assessment before any relabelling (what its estimate said)."""
+        g, level = self._suspect_seen
+        change = self.estimation.change
+        p = float(own.p_go)
+        said = f"{own.verdict.name}, P(go) {p:.3f}" if math.isfinite(p) else own.verdict.name
+        now = (f"is {g:.1f}" if g >= level else f"was {g:.1f} within the last {self.suspect_hold_frames} frames")
+        reason = (f"UNKNOWN: the soil-change statistic {now}, at or above its suspect level {level:.1f} (1 false "
+                  f"alarm per {change.suspect_frames:g} frames; a change is confirmed at {change.threshold:.1f}): "
+                  f"the ground under the probe may no longer be segment {self.estimation.segment_index}'s soil, "
+                  f"whose estimate said {said}")
+        return unknown_assessment(assessment, (reason,))
+
+    def _decide(self, seg, a, withheld: bool, sample, x: float):
+        """The segment's decision at this frame (module notes); the :class:`DecisionEvent` of the
+        frame or None."""
+        from .passability import Verdict
+
+        if seg.new_segment:
+            self._decided, self._ever_decided = None, False
+        verdict = a.verdict if a is not None else None
+        now = verdict.name if verdict in (Verdict.GO, Verdict.NO_GO) and not withheld else None
+        before = self._decided
+        self._decided = now
+        kind = None
+        if now is not None and before is None:
+            kind = "redecided" if self._ever_decided else "decided"
+            self._ever_decided = True
+        elif now is not None and now != before:
+            kind = "flipped"
+        elif now is None and before is not None:
+            kind = "lost"
+        if kind is None:
+            return None
+        reason = "" if kind != "lost" else (a.reasons[0] if a is not None and a.reasons else "no assessment")
+        event = DecisionEvent(kind=kind, segment=seg.segment, frame=self._frame, x_m=x,
+                              time_s=float(sample.time_s), verdict=now if now is not None else before,
+                              p_go=float(a.p_go) if a is not None else NAN, reason=reason)
+        self.decisions.append(event)
+        return event
 
     def _stale(self, assessment, unseen_m: float):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
@@ -375,7 +559,7 @@ class OnboardChain:
 def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, detector=None,
                 sinkage_limit_frac: float = 0.55, excitation: str = "verdict", step_fraction: float = 0.3,
                 initial_force_n: float | None = None, window: int = 100, solve_every: int = 5,
-                assess_every: int = 5, slope_rad: float = 0.0) -> OnboardChain:
+                assess_every: int = 5, slope_rad: float = 0.0, seam_aware: bool = True) -> OnboardChain:
     """The onboard chain of a probe wheel for a rover, as the simulator and the replay run it.
 
     Parameters
@@ -395,7 +579,7 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
         model's range and the camera's view of the rim).
     excitation, step_fraction, initial_force_n
         The setpoint's (:class:`planner.SetpointConfig`, :meth:`planner.ForceSetpoint.for_rover`).
-    window, solve_every, assess_every, slope_rad
+    window, solve_every, assess_every, slope_rad, seam_aware
         The chain's (:class:`OnboardChain`).
 
     Raises
@@ -423,4 +607,4 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
     noise = MeasurementNoise(fuse_sinkage=False, geometry_bias_share=geometry_bias_share)
     return OnboardChain(wheel, prior=prior, noise=noise, window=window, solve_every=solve_every,
                         model=PassabilityModel(rover), setpoint=setpoint, detector=detector,
-                        assess_every=assess_every, slope_rad=slope_rad)
+                        assess_every=assess_every, slope_rad=slope_rad, seam_aware=seam_aware)

@@ -39,9 +39,12 @@ from .filter import FilteredSample, FilteredStream
 from .params import Wheel
 from .stream import OwnRutGate
 
-__all__ = ["SoilChangeDetector", "SegmentedEstimator", "SegmentStep", "Segment"]
+__all__ = ["SoilChangeDetector", "SegmentedEstimator", "SegmentStep", "Segment", "SUSPECT_FRAMES"]
 
 NAN = float("nan")
+
+#: 1 / alpha_s of the detector's suspect level, frames (:class:`SoilChangeDetector`, "Suspect level")
+SUSPECT_FRAMES = 500.0
 
 
 class SoilChangeDetector:
@@ -104,6 +107,25 @@ class SoilChangeDetector:
         alarms (one per 1e4 frames) would cut h by 15-18 % (20.8 / 24.4 / 27.3), so the delay
         by the same share only: a rare false alarm is cheap in delay, which is why it is set rare.
 
+    Suspect level (seam-aware verdicts, :class:`planner.onboard.OnboardChain`)
+        A second, lower level s_m = chi2_m.isf(alpha_s / M), alpha_s = 1 / ``suspect_frames``, by
+        the same union bound: g_k >= s_m on at most alpha_s of the frames of one soil. It does
+        not close the segment; it says the window has started to miss, so the estimate may
+        already be the soil behind the probe (:attr:`suspect`, :attr:`suspect_ratio`).
+        ``suspect_frames`` = 500: s = 15.1 / 18.4 / 21.1 for 1 / 2 / 3 channels, 60-66 % of h, so a
+        sustained shift reaches it in about 0.6 of the alarm's delay, and a clear change, whose
+        first frames are Huber-shrunk to c_m^2 each, on its second frame with three channels
+        (2 c_m^2 = 22.7) and its third with fewer (3 c_m^2 = 19.9 / 27.6), where the alarm takes
+        the fourth (:data:`SHRINK_RUN`; less where G P G' is not small). Measured on six seeded seamless streams of
+        300 frames (0.5-3x nominal noise, 10 % outliers, force and load noise, W alone, white and
+        loop-correlated camera errors; ``tests/terramech/test_segments_suspect.py`` keeps a short
+        one), the statistic was at or above it on 35 of 1659 tested frames (2.1 %), all on two
+        streams, 31 of them in two runs of 13-18 frames where the load first stepped to 0.7 of its
+        base, a load the window had not yet held (ratio at most 1.5, no alarm): a persistent miss
+        of the estimate, not noise, which no level between 1 per 100
+        (3.3 % of the frames) and 1 per 1000 (1.9 %) removes; the warning level chi2_m.ppf(0.99)
+        (6.6 / 9.2 / 11.3) was passed on 14 % of them, each such frame an UNKNOWN verdict.
+
     Serially correlated, mis-scaled noise (``calibrate``)
         A camera's frame errors are correlated from frame to frame (the closed loops: lag-1
         autocorrelation 0.4-0.9, correlation time about 7 frames) and its reported 1-sigmas are
@@ -144,6 +166,9 @@ class SoilChangeDetector:
         M, longest window of the GLR, frames.
     false_alarm_frames : float
         1 / alpha, the bound on the per-frame false-alarm rate above, frames.
+    suspect_frames : float or None
+        1 / alpha_s, the same bound for the suspect level (above), frames, at most
+        ``false_alarm_frames``; None: no suspect level (:attr:`suspect` always False).
     min_samples : int
         Samples the estimate must have used before it is tested against (its covariance carries
         its uncertainty; this only keeps the first few Gauss-Newton covariances out).
@@ -165,8 +190,9 @@ class SoilChangeDetector:
         the wheel climbs out of the old soil's rut).
     """
 
-    def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, min_samples=20, nodes=8,
-                 calibrate=True, history=100, prior_correlation_frames=None, prior_frames=20.0, own_rut="latent"):
+    def __init__(self, wheel, *, noise=None, window=20, false_alarm_frames=1e5, suspect_frames=SUSPECT_FRAMES,
+                 min_samples=20, nodes=8, calibrate=True, history=100, prior_correlation_frames=None,
+                 prior_frames=20.0, own_rut="latent"):
         from scipy.stats import chi2
 
         if not (isinstance(window, int) and window >= 2):
@@ -181,6 +207,14 @@ class SoilChangeDetector:
         #: alarm threshold h_m and warning level per number of channels m (index m)
         self.thresholds = np.array([math.inf] + [float(chi2.isf(alpha / window, m)) for m in (1, 2, 3)])
         self.warn_levels = np.array([math.inf] + [float(chi2.ppf(0.99, m)) for m in (1, 2, 3)])
+        if suspect_frames is not None and not (math.isfinite(suspect_frames)
+                                               and window < suspect_frames <= self.false_alarm_frames):
+            raise ValueError(f"suspect_frames = {suspect_frames!r} must be None or finite, > window and "
+                             f"<= false_alarm_frames ({self.false_alarm_frames:g})")
+        self.suspect_frames = None if suspect_frames is None else float(suspect_frames)
+        #: suspect level s_m per number of channels m (index m; inf: none)
+        self.suspect_levels = (np.full(4, math.inf) if suspect_frames is None else np.array(
+            [math.inf] + [float(chi2.isf(1.0 / self.suspect_frames / window, m)) for m in (1, 2, 3)]))
         self._clip2 = self.warn_levels.copy()  # c_m^2, the Huber radius of one frame
         self._radius = float(wheel.radius_m)
         if not (isinstance(history, int) and history >= 0):
@@ -210,6 +244,18 @@ class SoilChangeDetector:
         self.statistic = 0.0  #: g_k of the last tested frame
         self.threshold = math.inf  #: h_m of the last tested frame
         self.change_frames = 0  #: L at the maximum of the last tested frame (frames since the change, estimated)
+        self.suspect_level = math.inf  #: s_m of the last tested frame
+        self.alarm_frames = 0  #: L at the last alarm (the frames of the new soil the closed segment holds, estimated)
+
+    @property
+    def suspect_ratio(self) -> float:
+        """g_k / s_m of the last tested frame (0 before one, after an alarm and without a level)."""
+        return self.statistic / self.suspect_level if math.isfinite(self.suspect_level) else 0.0
+
+    @property
+    def suspect(self) -> bool:
+        """The last tested frame's g_k is at or above the suspect level s_m (class notes)."""
+        return self.suspect_ratio >= 1.0
 
     @property
     def run_length(self) -> int:
@@ -224,6 +270,7 @@ class SoilChangeDetector:
         self._evaluated = None
         self._count = 0
         self.statistic, self.threshold, self.change_frames = 0.0, math.inf, 0
+        self.suspect_level = math.inf
 
     def update(self, estimate, record, own_rut: bool = False) -> bool:
         """True when the window's innovations reject the reference estimate's soil (an alarm).
@@ -274,7 +321,9 @@ class SoilChangeDetector:
         calibration = self.calibration = self._calibrate(newest, ref.est_covariance, own_rut)
         g, m, length = _window_glr(list(self._frames), ref.est_covariance, self._clip2, self.thresholds, calibration)
         self.statistic, self.threshold, self.change_frames = g, float(self.thresholds[m]), length
+        self.suspect_level = float(self.suspect_levels[m])
         if g >= self.threshold:
+            self.alarm_frames = length
             self.reset()
             return True
         self._count = self._count + 1 if g >= self.warn_levels[m] else 0
@@ -515,6 +564,13 @@ class SegmentStep:
     accepted : bool
         The estimator took the sample: its segment's estimator counted no new rejection over
         this push (after a change, the new segment's estimator, which starts from none).
+    change_suspect : bool
+        The change detector's statistic is at or above its suspect level
+        (:attr:`SoilChangeDetector.suspect`): the window has started to miss the estimate's
+        soil, no change confirmed yet. False on the frame that confirms one (a new segment).
+    change_ratio : float
+        The statistic over the suspect level (:attr:`SoilChangeDetector.suspect_ratio`; 0 without
+        a detector).
     """
 
     record: FilteredSample
@@ -524,6 +580,8 @@ class SegmentStep:
     estimate: SoilEstimate | None
     solved: bool
     accepted: bool = False
+    change_suspect: bool = False
+    change_ratio: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -538,6 +596,11 @@ class Segment:
         Times of its first and last sample, s.
     x_min_m, x_max_m : float
         Span of the logged carriage positions, m; NaN where the stream has none.
+    estimate_x_min_m, estimate_x_max_m : float
+        Span of the positions the segment's ``estimate`` speaks for, m: for a segment closed by a
+        detected change, its frames before the change's estimated start (the alarm's window
+        length, :attr:`SoilChangeDetector.alarm_frames`: the frames after it are already the new
+        soil's and the estimate is the one from before them); else ``x_min_m``, ``x_max_m``.
     samples : int
         Samples pushed in the segment (all of them, rejected ones included).
     usable : int
@@ -560,6 +623,8 @@ class Segment:
     usable: int
     rejected: dict = field(default_factory=dict)
     estimate: SoilEstimate | None = None
+    estimate_x_min_m: float = NAN
+    estimate_x_max_m: float = NAN
 
     @property
     def x_span_m(self) -> tuple[float, float] | None:
@@ -567,6 +632,13 @@ class Segment:
         if math.isnan(self.x_min_m):
             return None
         return (self.x_min_m, self.x_max_m)
+
+    @property
+    def estimate_x_span_m(self) -> tuple[float, float] | None:
+        """(min, max) position the estimate speaks for, m, or None where the stream logs none."""
+        if math.isnan(self.estimate_x_min_m):
+            return None
+        return (self.estimate_x_min_m, self.estimate_x_max_m)
 
 
 class _OpenSegment:
@@ -578,25 +650,31 @@ class _OpenSegment:
         self.x_min_m, self.x_max_m = math.inf, -math.inf
         self.samples = 0
         self.filled = False  # the window has been full once (SegmentedEstimator.offline_schedule)
+        self.xs: list[float] = []  # every frame's position (NaN: none), for the estimate's span
 
     def add(self, time_s: float, x_m: float) -> None:
         if self.samples == 0:
             self.start_time_s = time_s
         self.end_time_s = time_s
         self.samples += 1
+        self.xs.append(x_m)
         if math.isfinite(x_m):
             self.x_min_m, self.x_max_m = min(self.x_min_m, x_m), max(self.x_max_m, x_m)
 
-    def freeze(self, estimate: SoilEstimate | None) -> Segment:
+    def freeze(self, estimate: SoilEstimate | None, new_soil_frames: int = 0) -> Segment:
+        """The segment as it stands; ``new_soil_frames``: its last frames, already of the next soil
+        (a change confirmed on the frame after them), left out of the estimate's span."""
         counts = Counter(self.estimator.rejected)
         validation = sum(counts.values())
         if estimate is not None and estimate.rejected.get("gated_outlier"):
             counts["gated_outlier"] = int(estimate.rejected["gated_outlier"])
         logged = math.isfinite(self.x_min_m)
+        own = [x for x in self.xs[:max(len(self.xs) - new_soil_frames, 1)] if math.isfinite(x)]
         return Segment(index=self.index, start_time_s=self.start_time_s, end_time_s=self.end_time_s,
                        x_min_m=self.x_min_m if logged else NAN, x_max_m=self.x_max_m if logged else NAN,
                        samples=self.samples, usable=self.samples - validation, rejected=dict(counts),
-                       estimate=estimate)
+                       estimate=estimate, estimate_x_min_m=min(own) if own else NAN,
+                       estimate_x_max_m=max(own) if own else NAN)
 
 
 class SegmentedEstimator:
@@ -707,7 +785,9 @@ class SegmentedEstimator:
             if self.change.update(self._last, record, own_rut):
                 # the load the estimate predicts at the measured geometry has stopped matching
                 # the load cell: the soil changed under the probe; estimate it afresh
-                self._closed.append(self._open.freeze(self.change.reference))
+                # the alarm's window ends on this frame, which opens the new segment: the
+                # closed one's last L - 1 frames are already the new soil's
+                self._closed.append(self._open.freeze(self.change.reference, self.change.alarm_frames - 1))
                 self._open = _OpenSegment(self._open.index + 1, self._new_estimator())
                 self._last = before = None
                 rejected_before = 0
@@ -737,8 +817,11 @@ class SegmentedEstimator:
         self._open.add(record.time_s, record.x_m)
         solved = self._last is not before
         accepted = sum(estimator.rejected.values()) == rejected_before
+        change = self.change
         return SegmentStep(record=record, own_rut=own_rut, segment=self._open.index, new_segment=new,
-                           estimate=self._last, solved=solved, accepted=accepted)
+                           estimate=self._last, solved=solved, accepted=accepted,
+                           change_suspect=change is not None and change.suspect,
+                           change_ratio=change.suspect_ratio if change is not None else 0.0)
 
     def _solve_pending(self) -> SoilEstimate | None:
         """Solve the current segment's window if it holds unused samples; the new estimate or None."""
