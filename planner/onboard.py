@@ -81,7 +81,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
-           "SUSPECT_HOLD_FRAMES", "DecisionEvent", "lasting_decisions", "unknown_assessment", "probe_chain"]
+           "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary", "lasting_decisions", "unknown_assessment",
+           "probe_chain"]
 
 NAN = float("nan")
 
@@ -145,6 +146,25 @@ class DecisionEvent:
 
         return {"kind": self.kind, "segment": self.segment, "frame": self.frame, "x_m": num(self.x_m),
                 "time_s": num(self.time_s), "verdict": self.verdict, "p_go": num(self.p_go), "reason": self.reason}
+
+
+def decision_summary(events) -> list[dict]:
+    """Per segment with an event, in segment order: ``segment``, ``decided_at_x_m``,
+    ``decided_at_time_s``, ``verdict`` and ``p_go`` of its first ``decided`` event, ``lasting``
+    (the :func:`lasting_decisions` event as a dict, None: it ended undecided) and ``events`` (all
+    of its :class:`DecisionEvent` records as dicts): what summary.json and the report list."""
+    by_segment: dict = {}
+    for e in events:
+        by_segment.setdefault(e.segment, []).append(e)
+    lasting = lasting_decisions(events)
+    out = []
+    for k in sorted(by_segment):
+        first = by_segment[k][0].as_dict()  # a segment's first event is always its ``decided``
+        out.append({"segment": k, "decided_at_x_m": first["x_m"], "decided_at_time_s": first["time_s"],
+                    "verdict": first["verdict"], "p_go": first["p_go"],
+                    "lasting": lasting[k].as_dict() if lasting.get(k) is not None else None,
+                    "events": [e.as_dict() for e in by_segment[k]]})
+    return out
 
 
 def lasting_decisions(events) -> dict:
@@ -434,6 +454,12 @@ class OnboardChain:
         if self.model is not None:
             # the latest assessment stands until the next one: the setpoint's excitation decision
             # must not flip between the frames that have one and those that do not
+            if seg.new_segment:
+                # the old segment's assessment does not carry into the new one: the new
+                # estimator's first estimate (one sample) is not None, so without this the old
+                # soil's verdict stood until the new estimate had MIN_ASSESS_SAMPLES (a GO 10 cm
+                # into a NO_GO patch on a generated seam stream)
+                self._assessment = None
             if trusted is not None and self._frame % self.assess_every == 0:
                 self._assessment = self.model.assess(trusted, self.slope_rad)
             elif est is None:

@@ -4,7 +4,10 @@ One point per ``estimate.json`` file (the world point, map frame, m, where the p
 it). By default the estimate is the file's top level, the last soil segment's, the one
 ``wheelsink assess`` reads (``segment=K``: segment K of every file). With ``along_track_deg=H``
 every soil segment of a file goes on the map: the file's point is where its last segment was
-measured (the middle of that segment's ``x_span_m``, the carriage positions it covers), and
+measured (the middle of that segment's ``estimate_x_span_m``, the carriage positions its estimate
+speaks for, where the file has it: a closed segment's frames before the change's estimated start,
+:attr:`terramech.segments.Segment.estimate_x_span_m`; else its ``x_span_m``, the positions it covers,
+up to the frame the change was confirmed on, some of them the next soil's), and
 segment k sits at ``at + (mid_k - mid_last) (cos H, sin H)``, H the heading of the carriage's +x
 axis in the map frame (deg from the map's x axis). A segment without ``x_span_m`` (a log without
 ``x_m``) is then an error naming it; a segment without an estimate puts nothing on the map.
@@ -112,7 +115,9 @@ def placements_from_files(paths, points, *, segment: int | None = None, along_tr
             continue
         mids = []
         for k, seg in enumerate(segments):
-            span = seg.get("x_span_m") if isinstance(seg, dict) else None
+            # the estimate's own span where the file has it: the segment's last frames before the
+            # confirmed change are the next soil's, and its estimate is not of them
+            span = (seg.get("estimate_x_span_m") or seg.get("x_span_m")) if isinstance(seg, dict) else None
             if not (isinstance(span, list) and len(span) == 2 and all(isinstance(v, (int, float)) for v in span)):
                 raise PlannerError(f"{path}: segments[{k}] has no x_span_m (the log had no x_m): "
                                    "place its segments one by one with --segment K and their own --at")

@@ -106,7 +106,8 @@ FRAME_COLUMNS = ("frame", "source", "time_s", "x_m", "status", "reason", "limb_s
                  "meas_theta2_std_rad", "meas_line_residual_px", "filt_sinkage_m", "filt_theta1_rad",
                  "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad", "filt_theta2_std_rad", "load_n",
                  "drawbar_pull_n", "torque_nm", "wheel_speed_rad_s", "carriage_speed_m_s", "slip", "own_rut",
-                 "accepted", "stale", "setpoint_n", "setpoint_mode", "p_go", "verdict", "segment", "new_segment")
+                 "accepted", "stale", "setpoint_n", "setpoint_mode", "p_go", "verdict", "segment", "new_segment",
+                 "change_suspect", "change_ratio", "decided")
 
 _AXIS = re.compile(r"^\s*([+-]?)\s*(force|torque)\.([xyz])\s*$")
 
@@ -877,7 +878,9 @@ def _row(item, t, m, step, limb, extra, limb_status) -> dict:
                 accepted=bool(step.accepted) if step else False, stale=bool(step.stale) if step else False,
                 setpoint_n=cmd.force_n if cmd else NAN, setpoint_mode=cmd.mode if cmd else "",
                 p_go=step.p_go if step else NAN, verdict=a.verdict.name if a is not None else "UNKNOWN",
-                segment=step.segment if step else -1, new_segment=bool(step.new_segment) if step else False)
+                segment=step.segment if step else -1, new_segment=bool(step.new_segment) if step else False,
+                change_suspect=bool(step.change_suspect) if step else False,
+                change_ratio=float(step.change_ratio) if step else NAN, decided=bool(step.decided) if step else False)
 
 
 def _session_map(chain, frames: dict, cfg: ReplayConfig):
@@ -885,7 +888,9 @@ def _session_map(chain, frames: dict, cfg: ReplayConfig):
 
     Each segment whose estimate has :data:`planner.onboard.MIN_ASSESS_SAMPLES` samples and is not
     suspect (:func:`planner.passability.suspect_reasons`) is fused every cell along the span of
-    positions the segment logged, at ``track_y_m``, into the cells within ``influence_radius_m``:
+    positions its estimate speaks for (:attr:`terramech.segments.Segment.estimate_x_span_m`: a
+    closed segment's frames before the change's estimated start, not the frames of the next soil
+    it held until the change was confirmed), at ``track_y_m``, into the cells within ``influence_radius_m``:
     the ground the probe rolled over, so without the map's distance inflation (spreading an
     estimate beyond its track is the map builder's, :mod:`planner.map`). Cells of two segments
     (a seam) fuse both (covariance intersection, or the mixture of two soils). The slope table
@@ -899,7 +904,7 @@ def _session_map(chain, frames: dict, cfg: ReplayConfig):
     if not np.isfinite(x).any():
         return None, "no map: the session logs no carriage positions"
     usable = [s for s in chain.segments if s.estimate is not None and s.estimate.samples_used >= MIN_ASSESS_SAMPLES
-              and not suspect_reasons(s.estimate) and math.isfinite(s.x_min_m) and math.isfinite(s.x_max_m)]
+              and not suspect_reasons(s.estimate) and s.estimate_x_span_m is not None]
     if not usable:
         return None, f"no map: no segment has an estimate of {MIN_ASSESS_SAMPLES} samples"
     res = cfg.map_resolution_m
@@ -913,8 +918,9 @@ def _session_map(chain, frames: dict, cfg: ReplayConfig):
     pmap = PassabilityMap(chain.model, (ny, nx), res, (x0, y0), frame_id=cfg.map_frame_id,
                           fusion=fusion, slope_bins_rad=bins)
     for seg in usable:
-        n = max(1, math.ceil((seg.x_max_m - seg.x_min_m) / res))
-        for xp in np.linspace(seg.x_min_m, seg.x_max_m, n + 1):
+        lo, hi = seg.estimate_x_span_m
+        n = max(1, math.ceil((hi - lo) / res))
+        for xp in np.linspace(lo, hi, n + 1):
             pmap.add_estimate(seg.estimate, float(xp), cfg.track_y_m)
     return pmap, f"{len(usable)} segment estimates fused into {pmap.known_cells} cells"
 
@@ -945,11 +951,15 @@ def _write_map(writer, topic: dict, pmap, t: float, model, cfg: ReplayConfig) ->
 
 
 def _summary_json(session, setup, summary, chain, split, limb, chain_errors, assessments, map_note, forces) -> dict:
+    from .onboard import decision_summary
+
     segments = []
     for s in chain.segments:
         a = assessments.get(s.index)
         entry = {"index": s.index, "start_time_s": round_json(s.start_time_s), "end_time_s": round_json(s.end_time_s),
                  "x_span_m": None if not math.isfinite(s.x_min_m) else [round_json(s.x_min_m), round_json(s.x_max_m)],
+                 "estimate_x_span_m": (None if s.estimate_x_span_m is None
+                                       else [round_json(v) for v in s.estimate_x_span_m]),
                  "samples": s.samples, "usable": s.usable,
                  "verdict": a.verdict.name if a is not None else "UNKNOWN",
                  "p_go": round_json(a.p_go, 4) if a is not None else None,
@@ -965,7 +975,7 @@ def _summary_json(session, setup, summary, chain, split, limb, chain_errors, ass
         "samples": limb.counts(), "frames_joined": summary.limb_joined, "skipped_messages": limb.skipped,
         "join_tolerance_s": setup.replay.join_tolerance_s}, "chain_errors": chain_errors,
         "final": {"verdict": summary.verdict, "p_go": round_json(summary.p_go, 4)}, "segments": segments,
-        "map": map_note}
+        "decisions": decision_summary(chain.decisions), "map": map_note}
 
 
 
@@ -995,7 +1005,7 @@ def _write_report(path: Path, frames: dict, estimates: dict, data: dict) -> Path
     patches = [{"name": f"segment {s['index']}", "verdict_estimate": s["verdict"], "p_go": s["p_go"],
                 "parameters": {} if s["estimate"] is None else _report_parameters(s["estimate"])}
                for s in data["segments"]]
-    summary = {"run": data["run"], "patches": patches}
+    summary = {"run": data["run"], "patches": patches, "decisions": data.get("decisions", [])}
     return write_report(path, title="wheelsink replay: the onboard chain on a recorded session", frames=plot,
                         estimates=est, summary=summary, truth_by_patch={})
 

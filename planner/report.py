@@ -192,7 +192,8 @@ def write_report(path, *, title: str, frames: dict, estimates: dict, summary: di
         (optional ``p_go_true``).
     estimates : dict of arrays, one entry per estimator solve: ``time_s``, ``patch`` and per
         parameter of :data:`PARAMETER_PLOTS` the value and ``_lo`` / ``_hi`` (2 sigma), SI.
-    summary : the run's ``summary.json`` content (``patches`` list, ``vision``, ``run``).
+    summary : the run's ``summary.json`` content (``patches`` list, ``vision``, ``run``, and
+        ``decisions``, :func:`planner.onboard.decision_summary`, listed as "decided at x").
     truth_by_patch : patch name -> {parameter: true value, SI}.
     overlays : (caption, PNG bytes) of a few frames.
     """
@@ -220,6 +221,17 @@ def write_report(path, *, title: str, frames: dict, estimates: dict, summary: di
         parts.append("<h2>Verdicts and vision per patch</h2>")
         parts.append(_table(vrows, ["patch", "verdict (estimate)", "verdict (true parameters)", "P(go)",
                                     "frames ok", "mean |dz| (mm)", "max |dz| (mm)", "mean angle error (deg)"]))
+    drows = []
+    for d in summary.get("decisions", []):
+        last = d.get("lasting")
+        where = "" if last is None or last["x_m"] is None else f" from x {fmt_number(last['x_m'])} m"
+        lasting = "undecided at its end" if last is None else f"{last['verdict']}{where}"
+        drows.append([d["segment"], d.get("decided_at_x_m", ""), d.get("decided_at_time_s", ""), d.get("verdict", ""),
+                      d.get("p_go", ""), len(d.get("events", [])), lasting])
+    if drows:
+        parts.append("<h2>Decided at x, per segment</h2>")
+        parts.append(_table(drows, ["segment", "decided at x (m)", "at time (s)", "verdict", "P(go)", "events",
+                                    "lasting decision"]))
     for caption, data in figs:
         parts.append(f"<h2>{html.escape(caption)}</h2><img src='data:image/png;base64,{data}'>")
     if overlays:

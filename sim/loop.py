@@ -156,7 +156,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
             "true_torque_nm", "torque_nm", "true_slip", "slip", "own_rut", "accepted", "stale", "setpoint_n",
-            "setpoint_mode", "p_go", "p_go_true", "segment", "new_segment")
+            "setpoint_mode", "p_go", "verdict", "p_go_true", "segment", "new_segment", "change_suspect",
+            "change_ratio", "decided")
     frames = {c: [] for c in cols}
     est_cols = ["time_s", "x_m", "patch", "segment", "samples_used", "solver_status"]
     names = None  # the estimate's parameter names, from the first estimate
@@ -229,7 +230,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                        torque_nm=limb.torque_nm, true_slip=truth.slip, slip=limb.slip, own_rut=step.own_rut,
                        accepted=step.accepted, stale=step.stale, setpoint_n=cmd.force_n, setpoint_mode=cmd.mode,
                        p_go=step.p_go,
-                       p_go_true=1.0 if bool(vt.go) else 0.0, segment=step.segment, new_segment=step.new_segment)
+                       verdict=step.assessment.verdict.name if step.assessment is not None else "UNKNOWN",
+                       p_go_true=1.0 if bool(vt.go) else 0.0, segment=step.segment, new_segment=step.new_segment,
+                       change_suspect=step.change_suspect, change_ratio=step.change_ratio, decided=step.decided)
             for c in cols:
                 frames[c].append(row[c])
             if k in overlay_frames:
@@ -264,7 +267,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     wall = time.perf_counter() - wall0
     result = LoopResult(frames=frames, estimates=estimates, segments=segments, overlays=overlays,
                         truth_by_patch=truth_by_patch)
-    result.summary = _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held)
+    result.summary = _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held,
+                              chain.decisions)
     result.summary["run"]["interrupted"] = interrupted
     return result
 
@@ -368,8 +372,25 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
     return seg, held.get((name, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
 
 
-def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held) -> dict:
-    from planner.onboard import MIN_ASSESS_SAMPLES
+def _patch_decision(frames: dict, sel: np.ndarray, truth: str, from_m: float, decisions) -> dict:
+    """When the chain's verdict on one patch was right (issue 17): ``decided_at_m`` (travel from
+    the patch's start, ``from_m``, to the first ``decided`` event on it, None: none) with its
+    ``decided_verdict``, and ``correct_lasting_from_m`` (travel to the first frame from which the
+    verdict is ``truth`` on every frame to the patch's end; None: not by its end)."""
+    rows = np.flatnonzero(sel)
+    x = np.asarray(frames["x_m"], float)
+    verdict = np.asarray(frames["verdict"])
+    wrong = rows[verdict[rows] != truth]
+    lasting = rows[rows > wrong[-1]] if wrong.size else rows
+    first = [e for e in decisions if e.kind == "decided" and rows[0] <= e.frame <= rows[-1]] if rows.size else []
+    return {"decided_at_m": round_json(first[0].x_m - from_m) if first else None,
+            "decided_verdict": first[0].verdict if first else None,
+            "correct_lasting_from_m": round_json(float(x[lasting[0]]) - from_m) if lasting.size else None}
+
+
+def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held,
+             decisions=()) -> dict:
+    from planner.onboard import MIN_ASSESS_SAMPLES, decision_summary
     from planner.passability import Verdict
     from terramech.estimate import TOLERANCES, within_tolerance
 
@@ -394,6 +415,7 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
         vt = verdict_true[p.soil_name]
         info["verdict_truth"] = "GO" if bool(vt.go) else "NO_GO"
         info["true_binding"] = ("traction", "sinkage", "torque")[int(vt.binding)]
+        info.update(_patch_decision(frames, sel, info["verdict_truth"], p.from_m, decisions))
         if note:
             info["note"] = note
         if est is None:
@@ -428,7 +450,8 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
            "real_time_factor": round(simulated / wall, 3) if wall > 0 else None,
            "segments": len(segments),
            **{k: round(v, 2) for k, v in split.items()}}
-    return {"run": run, "vision": _vision_stats(frames, np.ones(len(x), dtype=bool)), "patches": patches}
+    return {"run": run, "vision": _vision_stats(frames, np.ones(len(x), dtype=bool)), "patches": patches,
+            "decisions": decision_summary(decisions)}
 
 
 def write_outputs(result: LoopResult, out_dir) -> dict:
@@ -448,7 +471,7 @@ def write_outputs(result: LoopResult, out_dir) -> dict:
     ov.mkdir(exist_ok=True)
     for i, (_, png) in enumerate(result.overlays):
         (ov / f"overlay_{i:02d}.png").write_bytes(png)
-    frames = {k: np.asarray(v) if k in ("patch", "status", "setpoint_mode") else np.asarray(v, dtype=float)
+    frames = {k: np.asarray(v) if k in ("patch", "status", "setpoint_mode", "verdict") else np.asarray(v, dtype=float)
               for k, v in result.frames.items()}
     estimates = {k: np.asarray(v) if k in ("patch", "solver_status") else np.asarray(v, dtype=float)
                  for k, v in result.estimates.items()}
