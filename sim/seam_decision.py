@@ -1,9 +1,9 @@
 """Seam-aware verdicts and the sequential decision on generated seam streams (issue 17): the
 onboard chain's verdict per frame against the verdict of the true soil under the probe.
 
-A stream is library soils in a row (:func:`sim.seam_study.concatenated_stream`: one load and
-slip schedule across them, the noise drawn once over the whole stream), with carriage positions
-``dx_m`` apart (3.3 mm: the closed loops' 3.3 cm/s at 10 Hz). :func:`run_chain` steps an
+A stream is library soils in a row (:func:`seam_stream`: one load and slip schedule across them,
+the readings blended over a contact length after each seam), with carriage positions ``dx_m``
+apart (3.3 mm: the closed loops' 3.3 cm/s at 10 Hz). :func:`run_chain` steps an
 :class:`planner.onboard.OnboardChain` (no setpoint: the stream's load is the schedule's) over it,
 and :func:`seam_scores` reads, per patch, against ``PassabilityModel.predict(soil)``:
 
@@ -40,37 +40,67 @@ class SeamStream:
     contact_m: tuple
 
 
-def seam_stream(names, counts, *, seed: int, settings: dict | None = None, wheel=None, rover: str = "probe_rover",
-                dx_m: float = DX_M) -> SeamStream:
-    """The stream of ``names`` for ``counts`` frames each (module notes); ``settings`` as
-    :func:`sim.seam_study.concatenated_stream` (default: nominal force noise, 2 % outliers, DP
-    and T measured, slip to 0.3).
+def seam_stream(names, counts, *, seed: int, blend_frames: int | None = None, slip_high: float = 0.3,
+                wheel=None, rover: str = "probe_rover", dx_m: float = DX_M) -> SeamStream:
+    """The stream of ``names`` for ``counts`` frames each (module notes).
 
-    Raises
-    ------
-    ValueError
-        A soil that does not carry the stream's loads within the sinkage range.
+    Every soil is generated over the whole stream with one load and slip schedule and one seed
+    (:func:`terramech.simulate_stream`, its default noise: the draws are the same for every soil),
+    and each patch takes its soil's frames. Over the first ``blend_frames`` frames of a patch the
+    readings (sinkage, angles, DP, T) go linearly from the previous soil's to the patch's, weight
+    (j + 1) / (blend_frames + 1) on frame j: the contact straddling the seam for a contact length
+    (default: R sin theta1 at the seam over ``dx_m``), as the closed loop's wheel does.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Library soils in stream order.
+    counts : sequence of int
+        Frames of each.
+    seed : int
+    blend_frames : int, optional
+    slip_high : float
+        Top of the slip triangle (:func:`terramech.stream.slip_schedule`).
+    wheel : terramech.Wheel, optional
+        Default the probe wheel.
+    rover : str
+        The rover the true verdicts are for.
+    dx_m : float
+        Carriage travel per frame, m.
     """
     import terramech as tm
     from planner import PassabilityModel, load_rover
+    from terramech.stream import load_schedule, slip_schedule
 
-    from .seam_study import concatenated_stream
+    from .seam_study import baseline_load_n
 
     wheel = wheel if wheel is not None else tm.load_wheel("probe_wheel")
-    settings = settings if settings is not None else {"noise_model": "force", "forces": True, "slip_high": 0.3,
-                                                      "load_factor": 1.0, "noise_scale": 1.0, "outlier_frac": 0.02}
-    samples = concatenated_stream(tuple(names), tuple(counts), settings, wheel, seed)
-    if samples is None:
-        raise ValueError(f"soils {names!r}: one does not carry the stream's loads within the sinkage range")
-    samples = [dataclasses.replace(s, x_m=dx_m * k) for k, s in enumerate(samples)]
+    soils = [tm.load_soil(n) for n in names]
+    total = int(sum(counts))
+    base = math.exp(float(np.mean([math.log(baseline_load_n(s, wheel)) for s in soils])))
+    load, slip = load_schedule(total, base), slip_schedule(total, high=slip_high)
+    streams = [tm.simulate_stream(s, wheel, load_n=load, slip=slip, seed=seed)[0] for s in soils]
     starts = tuple(int(v) for v in np.cumsum([0, *counts[:-1]]))
-    model = PassabilityModel(load_rover(rover))
-    go = tuple(bool(model.predict(tm.load_soil(n), 0.0).go) for n in names)
     radius = float(wheel.radius_m)
-    contact = tuple(radius * math.sin(float(samples[k].theta1_rad)) if math.isfinite(samples[k].theta1_rad)
-                    else radius * math.sin(float(np.nanmedian([s.theta1_rad for s in samples[k:k + 10]])))
-                    for k in starts)
-    return SeamStream(samples=samples, names=tuple(names), starts=starts, truth_go=go, contact_m=contact)
+    samples = []
+    contact = []
+    fields = ("sinkage_m", "theta1_rad", "theta2_rad", "drawbar_pull_n", "torque_nm")
+    for i, (a, n) in enumerate(zip(starts, counts)):
+        th1 = float(np.nanmedian([s.theta1_rad for s in streams[i][a:a + 10]]))
+        contact.append(radius * math.sin(th1))
+        blend = blend_frames if blend_frames is not None else max(1, round(contact[-1] / dx_m))
+        for k in range(a, a + n):
+            s = streams[i][k]
+            j = k - a
+            if i > 0 and j < blend:
+                w = (j + 1) / (blend + 1)
+                old = streams[i - 1][k]
+                s = dataclasses.replace(old if w < 0.5 else s, **{f: (1.0 - w) * getattr(old, f) + w * getattr(s, f)
+                                                                 for f in fields})
+            samples.append(dataclasses.replace(s, x_m=dx_m * k))
+    model = PassabilityModel(load_rover(rover))
+    go = tuple(bool(model.predict(s, 0.0).go) for s in soils)
+    return SeamStream(samples=samples, names=tuple(names), starts=starts, truth_go=go, contact_m=tuple(contact))
 
 
 def run_chain(stream: SeamStream, *, seam_aware: bool = True, rover: str = "probe_rover", window: int = 100,
