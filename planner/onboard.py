@@ -367,6 +367,9 @@ class OnboardChain:
 
             raise PlannerError(f"OnboardChain suspect_hold_frames = {suspect_hold_frames!r} must be a whole number "
                                "of frames >= 0")
+        from .passability import Verdict
+
+        self._decisive = {Verdict.GO: "GO", Verdict.NO_GO: "NO_GO"}  # verdict -> its name, decided ones only
         self.stale_after_m, self.stale_after_frames = float(stale_after_m), stale_after_frames
         self.seam_aware, self.suspect_hold_frames = bool(seam_aware), suspect_hold_frames
         self.wheel, self.model, self.setpoint, self.detector = wheel, model, setpoint, detector
@@ -382,7 +385,9 @@ class OnboardChain:
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
-        self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) when last at or above it
+        self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
+        self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
+        self._suspect_prev = False  # the previous frame was suspect (or held)
         self._decided = None  # the current segment's decided verdict name (None: undecided)
         self._ever_decided = False  # the current segment has been decided once
         #: the :class:`DecisionEvent` records so far, in frame order
@@ -508,42 +513,46 @@ class OnboardChain:
 
     def _suspect_step(self, seg) -> bool:
         """The suspect flag of this frame, with its hold (module notes); False on a new segment."""
+        was, self._suspect_prev = self._suspect_prev, False
         if not self.seam_aware or seg.new_segment:
             self._hold = 0
             return False
         if seg.change_suspect:
-            change = self.estimation.change
-            self._suspect_seen = (float(change.statistic), float(change.suspect_level))
+            if not was:  # a new run of suspect frames: its statistic names the relabel
+                change = self.estimation.change
+                self._suspect_seen = (float(change.statistic), float(change.suspect_level))
+                self._suspect_of = None
             self._hold = self.suspect_hold_frames
-            return True
-        if self._hold > 0:
+        elif self._hold > 0:
             self._hold -= 1
-            return True
-        return False
+        else:
+            return False
+        self._suspect_prev = True
+        return True
 
     def _suspected(self, assessment, own):
         """``assessment`` as UNKNOWN with P(go) NaN: a soil change is suspected under the probe;
-        ``own`` the segment's assessment before any relabelling (what its estimate said)."""
-        g, level = self._suspect_seen
-        change = self.estimation.change
-        p = float(own.p_go)
-        said = f"{own.verdict.name}, P(go) {p:.3f}" if math.isfinite(p) else own.verdict.name
-        now = (f"is {g:.1f}" if g >= level else f"was {g:.1f} within the last {self.suspect_hold_frames} frames")
-        reason = (f"UNKNOWN: the soil-change statistic {now}, at or above its suspect level {level:.1f} (1 false "
-                  f"alarm per {change.suspect_frames:g} frames; a change is confirmed at {change.threshold:.1f}): "
-                  f"the ground under the probe may no longer be segment {self.estimation.segment_index}'s soil, "
-                  f"whose estimate said {said}")
-        return unknown_assessment(assessment, (reason,))
+        ``own`` the segment's assessment before any relabelling (what its estimate said). One
+        relabel per run of suspect frames and assessment, as :meth:`_stale` (the step stays cheap)."""
+        if self._suspect_of is None or self._suspect_of[0] is not assessment:
+            g, level = self._suspect_seen
+            change = self.estimation.change
+            p = float(own.p_go)
+            said = f"{own.verdict.name}, P(go) {p:.3f}" if math.isfinite(p) else own.verdict.name
+            reason = (f"UNKNOWN: the soil-change statistic reached {g:.1f}, at or above its suspect level "
+                      f"{level:.1f} (1 false alarm per {change.suspect_frames:g} frames; a change is confirmed at "
+                      f"{change.threshold:.1f}; held {self.suspect_hold_frames} frames after it falls below): the "
+                      f"ground under the probe may no longer be segment {self.estimation.segment_index}'s soil, "
+                      f"whose estimate said {said}")
+            self._suspect_of = (assessment, unknown_assessment(assessment, (reason,)))
+        return self._suspect_of[1]
 
     def _decide(self, seg, a, withheld: bool, sample, x: float):
         """The segment's decision at this frame (module notes); the :class:`DecisionEvent` of the
         frame or None."""
-        from .passability import Verdict
-
         if seg.new_segment:
             self._decided, self._ever_decided = None, False
-        verdict = a.verdict if a is not None else None
-        now = verdict.name if verdict in (Verdict.GO, Verdict.NO_GO) and not withheld else None
+        now = self._decisive.get(a.verdict) if a is not None and not withheld else None
         before = self._decided
         self._decided = now
         kind = None

@@ -167,8 +167,9 @@ class SoilChangeDetector:
     false_alarm_frames : float
         1 / alpha, the bound on the per-frame false-alarm rate above, frames.
     suspect_frames : float or None
-        1 / alpha_s, the same bound for the suspect level (above), frames, at most
-        ``false_alarm_frames``; None: no suspect level (:attr:`suspect` always False).
+        1 / alpha_s, the same bound for the suspect level (above), frames; None: no suspect level
+        (:attr:`suspect` always False). Above ``false_alarm_frames`` the level is above the
+        alarm's and a change is confirmed before it is suspected.
     min_samples : int
         Samples the estimate must have used before it is tested against (its covariance carries
         its uncertainty; this only keeps the first few Gauss-Newton covariances out).
@@ -207,10 +208,8 @@ class SoilChangeDetector:
         #: alarm threshold h_m and warning level per number of channels m (index m)
         self.thresholds = np.array([math.inf] + [float(chi2.isf(alpha / window, m)) for m in (1, 2, 3)])
         self.warn_levels = np.array([math.inf] + [float(chi2.ppf(0.99, m)) for m in (1, 2, 3)])
-        if suspect_frames is not None and not (math.isfinite(suspect_frames)
-                                               and window < suspect_frames <= self.false_alarm_frames):
-            raise ValueError(f"suspect_frames = {suspect_frames!r} must be None or finite, > window and "
-                             f"<= false_alarm_frames ({self.false_alarm_frames:g})")
+        if suspect_frames is not None and not (math.isfinite(suspect_frames) and suspect_frames > window):
+            raise ValueError(f"suspect_frames = {suspect_frames!r} must be None or finite and > window")
         self.suspect_frames = None if suspect_frames is None else float(suspect_frames)
         #: suspect level s_m per number of channels m (index m; inf: none)
         self.suspect_levels = (np.full(4, math.inf) if suspect_frames is None else np.array(

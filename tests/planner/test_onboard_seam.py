@@ -36,7 +36,8 @@ def test_verdict_is_unknown_from_the_suspect_level_to_the_confirmed_change(cross
     assert seam <= first < alarm
     for s in steps[first:alarm]:
         assert s.assessment is not None and s.assessment.verdict == Verdict.UNKNOWN and math.isnan(s.p_go)
-        assert "soil-change statistic" in s.assessment.reasons[0] and "GO, P(go)" in s.assessment.reasons[0]
+        reason = s.assessment.reasons[0]
+        assert "soil-change statistic reached" in reason and "suspect level" in reason and "said GO, P(go)" in reason
         assert not s.decided
     # and not before the seam on this clean first patch
     assert not any(s.change_suspect for s in steps[:seam])

@@ -21,7 +21,7 @@ def test_suspect_levels_are_the_stated_quantiles_between_warning_and_alarm():
         assert det.warn_levels[m] < det.suspect_levels[m] < det.thresholds[m]
     off = SoilChangeDetector(WHEEL, suspect_frames=None)
     assert np.all(np.isinf(off.suspect_levels)) and not off.suspect and off.suspect_ratio == 0.0
-    for bad in (10.0, 2e5, math.nan):
+    for bad in (10.0, math.inf, math.nan):
         with pytest.raises(ValueError, match="suspect_frames"):
             SoilChangeDetector(WHEEL, suspect_frames=bad)
 
