@@ -97,7 +97,10 @@ STALE_AFTER_M = 0.07
 STALE_AFTER_FRAMES = 20
 
 #: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
-#: level (module notes, "A suspected soil change").
+#: level (module notes, "A suspected soil change"): the suspect runs of the detector's calibration
+#: streams (:class:`terramech.segments.SoilChangeDetector`, "Suspect level") dipped below it for 1-2
+#: frames inside a run (frames 159-178 less 174-175, 256-259 less 258), which without a hold give
+#: the verdict back for those frames and take it again.
 SUSPECT_HOLD_FRAMES = 3
 
 #: Kinds of :class:`DecisionEvent`, in the order a segment can go through them.
