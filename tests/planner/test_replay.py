@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("rosbags")
 
 from planner import ros_messages as rm  # noqa: E402
+from planner.onboard import decision_summary  # noqa: E402
 from planner.replay import (  # noqa: E402
     ReplayError,
     load_replay_config,
@@ -175,6 +176,13 @@ def test_the_replay_gives_the_estimates_of_the_same_samples_stepped_directly(ses
     data = json.loads((out / "summary.json").read_text())
     assert data["run"]["frames"] == N_FRAMES and data["final"]["verdict"] == rows[-1]["verdict"]
     assert (out / "report.html").stat().st_size > 10_000 and not any("true_" in c for c in rows[0])
+    # the sequential decision: per frame and per segment, the chain's (issue 17)
+    assert [r["decided"] == "True" for r in rows] == [s.decided for s in direct]
+    assert [r["change_suspect"] == "True" for r in rows] == [s.change_suspect for s in direct]
+    events = [s.decision for s in direct if s.decision is not None]
+    assert data["decisions"] == decision_summary(events)
+    if events:
+        assert "Decided at x, per segment" in (out / "report.html").read_text()
 
 
 @pytest.mark.parametrize("form", ["ros1", "sqlite3", "mcap"])
