@@ -24,6 +24,13 @@ segment that ran on past a patch is scored there with the estimate it had as it 
 with one made on the soils after it. A suspect estimate (:func:`planner.passability.suspect_reasons`)
 is UNKNOWN there as in the chain.
 
+Decisions (issue 17): frames.csv carries the chain's ``verdict``, ``change_suspect`` (the verdict
+is UNKNOWN for a suspected soil change, :class:`planner.onboard.OnboardChain`), ``change_ratio``
+(the change statistic over its suspect level) and ``decided``; summary.json lists each segment's
+"decided at x" and lasting decision (``decisions``, :func:`planner.onboard.decision_summary`) and,
+per patch, the travel from its start to its first decision and to the correct verdict that lasts
+to its end (:func:`_patch_decision`).
+
 Frames kept for ``wheelsink measure`` (``save_frames``): every rendered frame, as the detector got
 it, goes to ``frame_<k>.png`` (lossless, k the frames.csv row from 0, five digits) and the
 detector's config to ``measure.yaml`` in the same folder (:func:`measurement_config_yaml`), so

@@ -127,6 +127,17 @@ def test_outputs_and_report(default_run, tmp_path):
     assert "src='http" not in text and text.count("data:image/png;base64,") >= 6  # self-contained
     rows = paths["frames.csv"].read_text().splitlines()
     assert len(rows) == summary["run"]["frames"] + 1
+    # decided at x (issue 17): each segment's first decided frame in frames.csv is its summary's
+    f = default_run.frames
+    first = {}
+    for x, seg, decided in zip(f["x_m"], f["segment"], f["decided"]):
+        if decided:
+            first.setdefault(seg, x)
+    assert {d["segment"]: d["decided_at_x_m"] for d in summary["decisions"]} == pytest.approx(first, abs=1e-6)
+    assert all(not d for d, s in zip(f["decided"], f["change_suspect"]) if s)
+    assert all({"decided_at_m", "decided_verdict", "correct_lasting_from_m"} <= set(p) for p in summary["patches"])
+    if first:
+        assert "Decided at x, per segment" in text
 
 
 def test_same_seed_same_logs(tmp_path):
