@@ -43,7 +43,11 @@ A suspected soil change
     a change only at 1 false alarm per 1e5 frames (3-10 frames past a seam on the studies'
     streams), and the new segment's estimate needs :data:`MIN_ASSESS_SAMPLES` more before it is
     assessed; until then the old estimate was applied to the probe's position, and the closed loop
-    said GO (P(go) >= 0.95) on 19 frames more than 3 cm into a NO_GO patch (issue 17). So while the
+    said GO (P(go) >= 0.95) on 19 frames more than 3 cm into a NO_GO patch (issue 17). On generated
+    seam streams (:mod:`sim.seam_decision`) all such frames came after the change was confirmed: the
+    old segment's assessment stood until the new estimate was assessed (the new estimator's first
+    estimate is not None), 15-40 frames of the old verdict more than 3 cm past 7 of 16 seams, none
+    since a new segment starts without an assessment. Before the confirmation, while the
     detector's statistic is at or above its suspect level (1 false alarm per
     :data:`terramech.segments.SUSPECT_FRAMES` frames, :class:`terramech.segments.SoilChangeDetector`)
     and for :data:`SUSPECT_HOLD_FRAMES` frames after it last was, the assessment at the probe's
@@ -102,10 +106,6 @@ STALE_AFTER_FRAMES = 20
 #: frames inside a run (frames 159-178 less 174-175, 256-259 less 258), which without a hold give
 #: the verdict back for those frames and take it again.
 SUSPECT_HOLD_FRAMES = 3
-
-#: Kinds of :class:`DecisionEvent`, in the order a segment can go through them.
-DECISION_KINDS = ("decided", "lost", "redecided", "flipped")
-
 
 @dataclass(frozen=True, slots=True)
 class DecisionEvent:
