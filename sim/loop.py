@@ -381,11 +381,14 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
 
 def _patch_decision(frames: dict, sel: np.ndarray, truth: str, from_m: float, decisions) -> dict:
     """When the chain's verdict on one patch was right (issue 17): ``decided_at_m`` (travel from
-    the patch's start, ``from_m``, to the first ``decided`` event on it, None: none) with its
-    ``decided_verdict``, and ``correct_lasting_from_m`` (travel to the first frame from which the
-    verdict is ``truth`` on every frame to the patch's end; None: not by its end)."""
+    the patch's start, ``from_m``, or the run's first position where the run starts inside the
+    patch, to the first ``decided`` event on it, None: none) with its ``decided_verdict``, and
+    ``correct_lasting_from_m`` (travel to the first frame from which the verdict is ``truth`` on
+    every frame to the patch's end; None: not by its end)."""
     rows = np.flatnonzero(sel)
     x = np.asarray(frames["x_m"], float)
+    if rows.size:
+        from_m = max(from_m, float(x[rows[0]]))
     verdict = np.asarray(frames["verdict"])
     wrong = rows[verdict[rows] != truth]
     lasting = rows[rows > wrong[-1]] if wrong.size else rows

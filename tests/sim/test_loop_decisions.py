@@ -13,9 +13,12 @@ def test_patch_decision_reads_the_first_decision_and_the_lasting_correct_verdict
     sel = [k >= 2 for k in range(10)]  # the patch: frames 2-9, from 0.015 m
     events = [DecisionEvent("decided", 0, 0, 0.0, 0.0, "GO", 1.0),
               DecisionEvent("decided", 1, 3, 0.03, 0.3, "NO_GO", 0.01)]
-    out = _patch_decision(frames, np.array(sel), "NO_GO", 0.015, events)
-    assert out["decided_verdict"] == "NO_GO" and abs(out["decided_at_m"] - 0.015) < 1e-12
-    # the last wrong frame is 7 (GO): the verdict lasts from frame 8, 0.08 m
-    assert abs(out["correct_lasting_from_m"] - 0.065) < 1e-12
+    # travel from the first frame on the patch (0.02 m; the patch starts 5 mm before it, or 0.4 m
+    # before it where the run starts inside the patch)
+    for from_m in (0.015, -0.4):
+        out = _patch_decision(frames, np.array(sel), "NO_GO", from_m, events)
+        assert out["decided_verdict"] == "NO_GO" and abs(out["decided_at_m"] - 0.01) < 1e-12
+        # the last wrong frame is 7 (GO): the verdict lasts from frame 8, 0.08 m
+        assert abs(out["correct_lasting_from_m"] - 0.06) < 1e-12
     none = _patch_decision(frames, np.array(sel), "GO", 0.015, [])
     assert none == {"decided_at_m": None, "decided_verdict": None, "correct_lasting_from_m": None}
