@@ -501,8 +501,9 @@ class OnboardChain:
                 if not radius * (1.0 - math.cos(th1)) < z_start:
                     th1 = NAN
             probe_sinkage = radius * (1.0 - math.cos(th1)) if 0.0 <= th1 < math.pi / 2 else NAN
+            # the measured slip: under the scenario's schedule the design scores the loads at it
             command = self.setpoint.update(sample.time_s, probe_sinkage_m=probe_sinkage, estimate=trusted,
-                                           assessment=a, load_n=sample.load_n)
+                                           assessment=a, load_n=sample.load_n, slip=sample.slip)
         t3 = time.perf_counter()
         self._frame += 1
         return ChainStep(measurement=measurement, sample=sample, record=seg.record, own_rut=seg.own_rut,
@@ -597,7 +598,8 @@ class OnboardChain:
 def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, detector=None,
                 sinkage_limit_frac: float = 0.55, excitation: str = "verdict", step_fraction: float = 0.3,
                 initial_force_n: float | None = None, window: int = 100, solve_every: int = 5,
-                assess_every: int = 5, slope_rad: float = 0.0, seam_aware: bool = True) -> OnboardChain:
+                assess_every: int = 5, slope_rad: float = 0.0, seam_aware: bool = True,
+                slip_control: str = "schedule") -> OnboardChain:
     """The onboard chain of a probe wheel for a rover, as the simulator and the replay run it.
 
     Parameters
@@ -615,8 +617,10 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
     sinkage_limit_frac : float
         The probe's sinkage limit, fraction of its radius (0.55: theta1 about 63 deg, inside the
         model's range and the camera's view of the rim).
-    excitation, step_fraction, initial_force_n
-        The setpoint's (:class:`planner.SetpointConfig`, :meth:`planner.ForceSetpoint.for_rover`).
+    excitation, step_fraction, initial_force_n, slip_control
+        The setpoint's (:class:`planner.SetpointConfig`, :class:`planner.ForceSetpoint`); an optimal
+        excitation designs for this wheel (grousers included), the rover's passability model and
+        the chain's own noise model (:func:`planner.excitation.design_for`).
     window, solve_every, assess_every, slope_rad, seam_aware
         The chain's (:class:`OnboardChain`).
 
@@ -628,8 +632,9 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
     from terramech.estimate import MeasurementNoise, SoilPrior
     from terramech.priors import PRIOR_CLASSES, class_prior
 
+    from .excitation import design_for
     from .passability import PassabilityModel
-    from .setpoint import ForceSetpoint, SetpointConfig
+    from .setpoint import ForceSetpoint, SetpointConfig, baseline_load
 
     if prior_name == "generic":
         prior = SoilPrior.generic("sand")
@@ -638,11 +643,11 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
     else:
         raise ValueError(f"prior {prior_name!r}: expected generic or one of {', '.join(PRIOR_CLASSES)}")
     radius = float(wheel.radius_m)
-    setpoint = ForceSetpoint.for_rover(
-        rover, radius, float(wheel.width_m),
-        SetpointConfig(probe_sinkage_limit_m=sinkage_limit_frac * radius, excitation=excitation,
-                       step_fraction=step_fraction), initial_force_n=initial_force_n)
     noise = MeasurementNoise(fuse_sinkage=False, geometry_bias_share=geometry_bias_share)
+    config = SetpointConfig(probe_sinkage_limit_m=sinkage_limit_frac * radius, excitation=excitation,
+                            step_fraction=step_fraction, slip_control=slip_control)
+    design = design_for(wheel, rover, noise=noise) if excitation.startswith("optimal") else None
+    setpoint = ForceSetpoint(baseline_load(rover, radius, float(wheel.width_m)), config, initial_force_n, design)
     return OnboardChain(wheel, prior=prior, noise=noise, window=window, solve_every=solve_every,
                         model=PassabilityModel(rover), setpoint=setpoint, detector=detector,
                         assess_every=assess_every, slope_rad=slope_rad, seam_aware=seam_aware)

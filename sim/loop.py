@@ -151,7 +151,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     chain = probe_chain(wheel, load_rover(rover), prior_name=sc.prior, geometry_bias_share=BIAS_SHARE, detector=det,
                         excitation=sc.excitation, step_fraction=sc.load_step_fraction,
                         initial_force_n=sc.normal_load_n, window=window, solve_every=solve_every,
-                        assess_every=assess_every)
+                        assess_every=assess_every, slip_control=sc.slip_control)
     model, setpoint = chain.model, chain.setpoint
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}
