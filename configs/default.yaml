@@ -30,3 +30,5 @@ detection:
                              # PyBullet's TinyRenderer): the 1-sigma then follows the chord's pixel staircase
   camera_on_limb: false      # true when the camera rides on the limb (the wheel stays put in the view): a
                              # circle that jumps by more than 3 % of r from the last frame's is implausible
+  boundary_cue: auto         # colour | mono | auto: the wheel/soil boundary from colour, or from intensity and
+                             # texture (mono cameras); auto takes mono when the frame has no colour

@@ -112,6 +112,10 @@ class DetectionConfig:
     #: the camera is fixed to the limb, so the wheel stays put in the view: a cold-search circle
     #: far from the last measured frame's is refused (``implausible``) until it persists
     camera_on_limb: bool = False
+    #: the wheel / soil boundary cue: ``colour`` (the colour model), ``mono`` (intensity and
+    #: texture, wheelsink.mono) or ``auto`` (mono when the frame has no colour: one channel, or
+    #: three equal ones)
+    boundary_cue: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -270,6 +274,7 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         parallel=d.boolean("parallel", True),
         hard_edged_raster=d.boolean("hard_edged_raster", False),
         camera_on_limb=d.boolean("camera_on_limb", False),
+        boundary_cue=d.choice("boundary_cue", ("auto", "colour", "mono"), "auto"),
     )
     d.finish()
     top.finish()

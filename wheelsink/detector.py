@@ -34,6 +34,7 @@ from . import geometry
 from ._stats import median
 from .calibration import ViewMapping
 from .config import Config
+from .mono import BoundaryCue  # boundary cue hook: colour or mono (intensity and texture)
 from .types import CircleFit, FrameQuality, LineFit, Measurement
 from .uncertainty import chord_raster_extent, measurement_std, view_px_per_camera_px
 from .wcp import (
@@ -46,7 +47,7 @@ from .wcp import (
     ray_directions,
     to_gray,
 )
-from .wtb import ColourModel, _soil_gaussian, colour_model, column_boundaries, fit_boundary_line
+from .wtb import ColourModel, _soil_gaussian, column_boundaries, fit_boundary_line
 
 __all__ = ["Detector", "check_frame", "MAX_CLIPPED_SHARE", "MIN_BOUNDARY_CONTRAST", "MIN_BOUNDARY_CNR",
            "MAX_JUMP_FRAC", "REACQUIRE_FRAMES", "FULL_QUALITY_EVERY",
@@ -158,6 +159,7 @@ class Detector:
         self._wheel_sample_dirs = np.stack([np.sin(ang), np.cos(ang)], axis=1)
         self._wheel_sample_radii = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)])
         self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
+        self._cue = BoundaryCue(d.boundary_cue)  # boundary cue hook: WTB samples and models
 
     def reset(self):
         """Forget the tracking state and the last circle: the next frame gets a cold search
@@ -295,18 +297,18 @@ class Detector:
             ok = (ybot - 6) > (yl + 5)
             if ok.sum() >= 4:
                 X = np.broadcast_to(xs, ys.shape)[:, ok]
-                parts.append(self.mapping.sample(frame, X, ys[:, ok]).reshape(-1, 3))
+                parts.append(self._cue.sample(self.mapping, frame, X, ys[:, ok]).reshape(-1, 3))
         if covered_rays is not None and covered_rays.any():
             D = self.directions[covered_rays]
             rr = r - np.arange(3.0, 9.0)
-            parts.append(self.mapping.sample(frame, cx + D[:, :1] * rr, cy + D[:, 1:] * rr).reshape(-1, 3))
+            parts.append(self._cue.sample(self.mapping, frame, cx + D[:, :1] * rr, cy + D[:, 1:] * rr).reshape(-1, 3))
         if fallback and sum(len(p) for p in parts) < 40:
             xs = cx + np.linspace(-0.4, 0.4, 60) * r
             ys = cy + r + np.linspace(5, 5 + 0.08 * r, 10)
             X, Y = np.meshgrid(xs, ys)
             keep = Y < vh - 1
             if keep.any():
-                parts.append(self.mapping.sample(frame, X[keep][None], Y[keep][None]).reshape(-1, 3))
+                parts.append(self._cue.sample(self.mapping, frame, X[keep][None], Y[keep][None]).reshape(-1, 3))
         return np.concatenate(parts) if parts else np.empty((0, 3))
 
     def _wheel_samples(self, frame, circle_c, r):
@@ -315,14 +317,14 @@ class Detector:
         rad = self._wheel_sample_radii[:, None] * r
         x = circle_c[0] + rad * self._wheel_sample_dirs[:, 0]
         y = circle_c[1] + rad * self._wheel_sample_dirs[:, 1]
-        return self.mapping.sample(frame, x, y).reshape(-1, 3)
+        return self._cue.sample(self.mapping, frame, x, y).reshape(-1, 3)
 
     def _columns(self, frame, xs, ys, circle_c, r):
         """BGR samples (n_rows, n_cols, 3) of columns xs at rows ys, NaN past the rim (3 px
         inside it) and outside the configured ROI."""
         X = np.broadcast_to(xs, ys.shape)
         ybot = circle_c[1] + np.sqrt(np.maximum(r * r - (xs - circle_c[0]) ** 2, 0.0)) - 3.0
-        cols = self.mapping.sample(frame, X, ys)
+        cols = self._cue.sample(self.mapping, frame, X, ys)
         invalid = ys > ybot
         roi = self.config.detection.boundary_roi_px
         if roi is not None:
@@ -438,6 +440,7 @@ class Detector:
         implausible, bad_frame and a ``reason`` for every status but ok. Never raises on bad pixels.
         """
         t0 = time.perf_counter()
+        frame_bgr = self._cue.begin(frame_bgr)  # boundary cue hook: 2-D frames as BGR, cue chosen
         reason = check_frame(frame_bgr)
         if not reason:
             size = (frame_bgr.shape[1], frame_bgr.shape[0])
@@ -573,7 +576,7 @@ class Detector:
         if seen[bottom].mean() >= 0.75:
             return self._not_in_contact(circle0, None, "rim visible at the bottom: no soil on the wheel")
         covered = bottom & ~seen
-        model = colour_model(self._soil_samples(frame, c, r, covered_rays=covered), self._wheel_samples(frame, c, r))
+        model = self._cue.model(self._soil_samples(frame, c, r, covered_rays=covered), self._wheel_samples(frame, c, r))
         if model is None:
             return Measurement(status="no_boundary", reason="too few soil or wheel colour samples in view",
                                center_px=c, radius_px=r)
@@ -647,7 +650,7 @@ class Detector:
         strip = self._soil_samples(frame, c, r, None, fallback=True)
         if len(strip) < min_samples:
             return ""
-        model = colour_model(strip, self._wheel_samples(frame, c, r))
+        model = self._cue.model(strip, self._wheel_samples(frame, c, r))
         if model is None:
             return ""
         share = float(np.mean(_wheel_like(below, model)))

@@ -62,8 +62,11 @@ def _soil_gaussian(samples: np.ndarray, *, brightness_rel_sd=0.2, floor_sd=4.0, 
     """Mean, whitener and log-determinant of the soil colour, robust to pebbles.
 
     Pebbles and stray wheel pixels are trimmed: with a ``prior`` model (tracking) those its
-    Gaussian puts beyond 5 sigma, else the 10 % farthest from the median colour.
+    Gaussian puts beyond 5 sigma, else the 10 % farthest from the median colour. A ``prior``
+    over other features than BGR (:class:`wheelsink.mono.MonoModel`) re-estimates its own soil.
     """
+    if prior is not None and hasattr(prior, "soil_gaussian"):
+        return prior.soil_gaussian(samples)
     if prior is not None:
         z = (samples - prior.soil_mean) @ prior.soil_whitener.T
         core = samples[(z * z).sum(axis=1) < 25.0]
@@ -137,6 +140,8 @@ def soil_log_ratio(colours: np.ndarray, model: ColourModel, *, max_soil_d2=16.0)
     quantile of chi-square with 3 degrees of freedom) from the soil model is never soil, even
     when it is farther still from every wheel mode (a face lit differently from the samples).
     """
+    if hasattr(model, "capped"):  # a model of other features than BGR (wheelsink.mono)
+        colours = model.capped(colours)
     # channels-first (3, N) layout: numpy reduces fast over a leading axis, slowly over a
     # trailing axis of 3
     cT = np.ascontiguousarray(colours.reshape(-1, 3).T, dtype=np.float32)
@@ -235,36 +240,43 @@ def column_boundaries(colours: np.ndarray, ys: np.ndarray, model: ColourModel, *
     n_s = raw_soil.sum(axis=1)
     cs = np.where(n_s[:, None] > 0, cs_sum / np.maximum(n_s, 1)[:, None], model.soil_mean)
     far = 0.5 * (c3 + c4)
-    step_above = ((far - c2) ** 2).sum(axis=1) > 0.25 * ((c2 - cs) ** 2).sum(axis=1)
+    # a model of other features than BGR (wheelsink.mono) says which of them draw the edge
+    # (intensity: its texture energies are window means, blurred across rows i0-5 to i0-2)
+    ch = getattr(model, "edge_channels", None)
+    e2, ef, es = (c2, far, cs) if ch is None else (c2[:, ch], far[:, ch], cs[:, ch])
+    step_above = ((ef - e2) ** 2).sum(axis=1) > 0.25 * ((e2 - es) ** 2).sum(axis=1)
     # ... but row i0-2 can also be a blend of face and soil when the smoothed classification
     # lands two rows past a blurred edge. A blend lies on the face-soil segment short of the
     # soil colour; a ring is at or beyond the soil colour along it, or off it.
-    axis = cs - far
+    axis = es - ef
     axis2 = np.maximum((axis ** 2).sum(axis=1), 1e-9)
-    along = ((c2 - far) * axis).sum(axis=1) / axis2
-    off2 = ((c2 - far - along[:, None] * axis) ** 2).sum(axis=1) / axis2
+    along = ((e2 - ef) * axis).sum(axis=1) / axis2
+    off2 = ((e2 - ef - along[:, None] * axis) ** 2).sum(axis=1) / axis2
     ring = step_above & ((along >= 0.75) | (off2 > 0.35 ** 2))
     cw = np.where(ring[:, None], c2, far)
     u = cw - cs
     norm = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2 + u[:, 2] ** 2)
     ok = cw_ok & (norm >= min_contrast)
     u = u / np.maximum(norm, 1e-9)[:, None]
-    # profile projected on the colour difference, normalised: 0 at soil, 1 at wheel;
-    # the 0.5 crossing is the edge for any symmetric blur
-    win = np.arange(-4, 4)
-    rw = np.minimum(rows[:, None] + win, n_rows - 1)
-    prof = colours[rw, cols[:, None]]
-    t = ((prof - cs[:, None, :]) @ u[:, :, None])[..., 0] / np.maximum(norm, 1e-9)[:, None]
-    yw = ys[rw, cols[:, None]]
-    # downward crossings of 0.5; the one nearest the classified edge
-    cross = (t[:, :-1] >= 0.5) & (t[:, 1:] < 0.5)
-    has_cross = cross.any(axis=1)
-    centre = np.abs(np.arange(len(win) - 1) + 0.5 - 4.0)
-    k = np.argmin(np.where(cross, centre, np.inf), axis=1)
-    r = np.arange(len(cols))
-    t0, t1 = t[r, k], t[r, k + 1]
-    frac = np.clip((t0 - 0.5) / np.where(t0 != t1, t0 - t1, 1.0), 0, 1)
-    y_sub = yw[r, k] + frac * (yw[r, k + 1] - yw[r, k])
+    if hasattr(model, "edge_positions"):  # a model of other features than BGR (wheelsink.mono)
+        y_sub, has_cross = model.edge_positions(colours, ys, rows, cols, cs, cw)
+    else:
+        # profile projected on the colour difference, normalised: 0 at soil, 1 at wheel;
+        # the 0.5 crossing is the edge for any symmetric blur
+        win = np.arange(-4, 4)
+        rw = np.minimum(rows[:, None] + win, n_rows - 1)
+        prof = colours[rw, cols[:, None]]
+        t = ((prof - cs[:, None, :]) @ u[:, :, None])[..., 0] / np.maximum(norm, 1e-9)[:, None]
+        yw = ys[rw, cols[:, None]]
+        # downward crossings of 0.5; the one nearest the classified edge
+        cross = (t[:, :-1] >= 0.5) & (t[:, 1:] < 0.5)
+        has_cross = cross.any(axis=1)
+        centre = np.abs(np.arange(len(win) - 1) + 0.5 - 4.0)
+        k = np.argmin(np.where(cross, centre, np.inf), axis=1)
+        r = np.arange(len(cols))
+        t0, t1 = t[r, k], t[r, k + 1]
+        frac = np.clip((t0 - 0.5) / np.where(t0 != t1, t0 - t1, 1.0), 0, 1)
+        y_sub = yw[r, k] + frac * (yw[r, k + 1] - yw[r, k])
     good = ok & has_cross & np.isfinite(y_sub)
     y_out[cols[good]] = y_sub[good]
     contrast[cols[good]] = norm[good]
