@@ -71,7 +71,7 @@ E5 = np.array([-1, -2, 0, 2, 1], np.float32)
 S5 = np.array([-1, 0, 2, 0, -1], np.float32)
 #: TEM window w (camera px): 5 keeps the textural edge within +-4 px of the soil line (mask
 #: half-width 2 plus the window's 2), inside the colour windows of ``column_boundaries``
-TEXTURE_WINDOW_PX = 5
+TEXTURE_WINDOW_PX = 9
 #: Log-scale of the texture features: a factor e in texture energy is 24 units; a noiseless
 #: face (TEM 0) reads 11, a sharp step of 200 grey levels 194: inside 0-255
 TEXTURE_SCALE = 24.0
@@ -171,13 +171,14 @@ class MonoModel(ColourModel):
         """Sub-pixel boundary position in the columns ``cols`` whose classified edge is at row
         ``rows`` (:func:`wheelsink.wtb.column_boundaries` on this model).
 
-        Where the intensity steps by at least :data:`MIN_INTENSITY_STEP` between the two sides
-        ``cw`` and ``cs``: the lowest peak of the intensity gradient down the column, in rows
-        ``rows - 9`` to ``rows + 1``, at least half the strongest there (the edge of a
-        symmetrically blurred step is its gradient's peak; one grey level of a mono camera
-        lies on many wheel and soil pixels, so the classification can land a row or two into
-        the soil and the 0.5 level of the colour path between classified sides would follow
-        it), refined by a parabola through the peak and its neighbours. Else the 0.5 crossing
+        Where the intensity steps by at least :data:`MIN_INTENSITY_STEP` across it: the peak of
+        the intensity gradient down the column (differences over 3 rows, so soil grain does not
+        make peaks of its own), in rows ``rows - 9`` to ``rows + 5``, refined by a parabola
+        through the peak and its neighbours. The edge of a symmetrically blurred step is its
+        gradient's peak; a mono camera's grey levels lie on wheel and soil pixels alike and its
+        texture energies are window means, so the classified edge can land a few rows off it
+        either way, and the colour path's 0.5 level between the classified sides follows it.
+        Else the 0.5 crossing
         of the linear texture energies (a window mean over a step in energy is a linear ramp
         centred on it; the log features would put it towards the smooth side), nearest the
         classified edge.
@@ -207,25 +208,25 @@ class MonoModel(ColourModel):
         frac = np.clip((t0 - 0.5) / np.where(t0 != t1, t0 - t1, 1.0), 0, 1)
         y_t = yw[r, k] + frac * (yw[r, k + 1] - yw[r, k])
         has_t = cross.any(axis=1)
-        # intensity: the lowest strong gradient peak, rows - 9 to rows + 1
+        # intensity: the strongest peak of the 3-px gradient, rows - 9 to rows + 5
         dI = cw[:, 0] - cs[:, 0]
-        rg = np.clip(rows[:, None] + np.arange(-9, 2), 0, n_rows - 1)
+        rg = np.clip(rows[:, None] + np.arange(-9, 6), 0, n_rows - 1)
         inten = colours[rg, cols[:, None], 0]
         yg = ys[rg, cols[:, None]]
-        G = -np.sign(dI)[:, None] * np.diff(inten, axis=1)  # > 0 across the wheel-to-soil step, downwards
-        G = np.where(np.isfinite(G), G, -np.inf)
-        gmax = G.max(axis=1)
-        mid = G[:, 1:-1]
-        peak = (mid >= G[:, :-2]) & (mid > G[:, 2:]) & (mid >= 0.5 * gmax[:, None]) & (mid > 0)
-        has_i = peak.any(axis=1)
-        j = mid.shape[1] - np.argmax(peak[:, ::-1], axis=1)  # index in G of the lowest peak
-        gm, g0, gp = G[r, np.maximum(j - 1, 0)], G[r, j], G[r, np.minimum(j + 1, G.shape[1] - 1)]
+        g1 = -np.sign(dI)[:, None] * np.diff(inten, axis=1)  # > 0 across the wheel-to-soil step, downwards
+        g3 = g1[:, :-2] + g1[:, 1:-1] + g1[:, 2:]  # centred on the row gaps 1 .. n - 2
+        g3 = np.where(np.isfinite(g3), g3, -np.inf)
+        j = np.argmax(g3[:, 1:-1], axis=1) + 1  # an interior maximum, with both neighbours
+        gm, g0, gp = g3[r, j - 1], g3[r, j], g3[r, j + 1]
         den = gm - 2 * g0 + gp
-        off = np.where(np.isfinite(den) & (den < 0), 0.5 * (gm - gp) / np.where(den < 0, den, -1.0), 0.0)
-        off = np.clip(off, -0.5, 0.5)
-        jj = np.minimum(j, yg.shape[1] - 2)
-        y_i = yg[r, jj] + (0.5 + off) * (yg[r, jj + 1] - yg[r, jj])
-        use_i = np.abs(dI) >= MIN_INTENSITY_STEP
+        ok_par = np.isfinite(gm) & np.isfinite(gp) & (den < 0)
+        off = np.clip(np.where(ok_par, 0.5 * (gm - gp) / np.where(ok_par, den, -1.0), 0.0), -0.5, 0.5)
+        k = j + 1  # the row gap of g3[:, j] lies between rows k and k + 1 of the window
+        y_i = yg[r, k] + (0.5 + off) * (yg[r, k + 1] - yg[r, k])
+        # the step across the peak, between the rows 2.5 px either side of it
+        step = np.abs(inten[r, np.maximum(k - 2, 0)] - inten[r, np.minimum(k + 3, inten.shape[1] - 1)])
+        has_i = np.isfinite(g0) & (g0 > 0) & np.isfinite(step)
+        use_i = np.nan_to_num(step) >= MIN_INTENSITY_STEP
         return np.where(use_i, y_i, y_t), np.where(use_i, has_i, has_t)
 
 
@@ -235,7 +236,7 @@ MIN_INTENSITY_STEP = 20.0
 #: Sensor noise floors (sd) of I and of each T, and the relative sd of the light across the
 #: soil and the face (as the colour model's 0.15-0.2): a gain g moves I by I ln g and each T by
 #: TEXTURE_SCALE ln g
-FLOOR_I, FLOOR_T, LIGHT_REL_SD = 4.0, 4.0, 0.15
+FLOOR_I, FLOOR_T, LIGHT_REL_SD = 4.0, 4.0, 0.05
 
 
 def _feature_gaussian(samples):

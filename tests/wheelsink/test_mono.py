@@ -1,0 +1,178 @@
+"""The mono boundary cue (wheelsink.mono): features against closed forms, the cue's choice and
+config key, grey frames measured against generated truth, the colour path unchanged."""
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from wheelsink import mono, synth
+from wheelsink.bench import rolling_stream
+from wheelsink.config import ConfigError, config_from_dict, load_config
+from wheelsink.detector import Detector
+from wheelsink.evaluate import config_for_camera
+
+
+def _t(tem):
+    return mono.TEXTURE_SCALE * np.log(tem + mono.NOISE_FLOOR) + mono.TEXTURE_OFFSET
+
+
+def test_features_closed_forms():
+    # correlation of a horizontal ramp A x with E5 is A sum_k E5[k] (k - 2) = 8 A, with S5 zero,
+    # and L5 sums to one: TEM_E = 8 |A|, TEM_S = 0, away from the borders
+    x = np.arange(64, dtype=np.float32)
+    A = 1.5
+    f = mono.texture_features(np.tile(20 + A * x, (40, 1)))[10:30, 10:50]
+    assert np.allclose(f[..., 0], (20 + A * x)[10:50], atol=1e-4)
+    assert np.allclose(f[..., 1], _t(8 * A), atol=1e-3)
+    assert np.allclose(f[..., 2], _t(0.0), atol=1e-3)
+    # a horizontal step (the soil line along the image rows) is no texture to either mask
+    step = np.where(np.arange(40)[:, None] < 20, 200.0, 60.0) * np.ones((1, 64))
+    g = mono.texture_features(step)
+    assert np.allclose(g[..., 1:], _t(0.0), atol=1e-3)
+    # the same step along the columns is: the masks see it wherever their window holds it
+    h = mono.texture_features(step.T)
+    assert h[:, 18:22, 1].min() > _t(0.0) + 50
+
+
+def test_patch_features_match_the_tile():
+    # the scattered-sample path (per-pixel patches) against the dense tile, at integer pixels
+    rng = np.random.default_rng(3)
+    grey = np.clip(rng.normal(120, 25, (80, 90)), 0, 255).astype(np.uint8)
+    cue = mono.BoundaryCue("mono")
+    cue.begin(grey)
+    u = rng.integers(10, 80, 50).astype(np.float32)
+    v = rng.integers(10, 70, 50).astype(np.float32)
+    tile = mono.texture_features(grey)
+    assert np.allclose(cue._patch_features(u, v), tile[v.astype(int), u.astype(int)], atol=2e-3)
+
+
+def test_is_mono():
+    rng = np.random.default_rng(0)
+    colour = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    grey = cv2.cvtColor(colour, cv2.COLOR_BGR2GRAY)
+    assert mono.is_mono(grey) and mono.is_mono(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
+    assert not mono.is_mono(colour)
+    # a grey frame through JPEG keeps its channels within a grey level or two
+    _, buf = cv2.imencode(".jpg", cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), [cv2.IMWRITE_JPEG_QUALITY, 60])
+    assert mono.is_mono(cv2.imdecode(buf, cv2.IMREAD_COLOR))
+
+
+def test_config_key():
+    assert load_config().detection.boundary_cue == "auto"
+    base = {"wheel": {"radius_m": 0.08}, "camera": {"homography": {"matrix": np.eye(3).tolist(),
+                                                                    "view_size_px": [860, 860]}},
+            "detection": {"radius_px": [350, 400]}}
+    for v in mono.CUES:
+        d = dict(base, detection={"radius_px": [350, 400], "boundary_cue": v})
+        assert config_from_dict(d).detection.boundary_cue == v
+    with pytest.raises(ConfigError) as e:
+        config_from_dict(dict(base, detection={"radius_px": [350, 400], "boundary_cue": "grey"}))
+    msg = str(e.value)
+    assert "detection.boundary_cue" in msg and "\n" not in msg and "colour" in msg
+
+
+#: wtb-wcp on main before the mono cue (f77e24c): (status, tracking, z, theta1, sigma_z) of
+#: synth.make_dataset(4, 7, camera="mixed") cold, then the first six frames of the ``rolling``
+#: stream (conftest: rolling_stream(30, oblique camera tilt 20 deg, seed=11)) in one detector
+_COLOUR_BEFORE = [
+    ('ok', False, 0.02956840620934147, 0.6932669765015512, 3.264674033004381e-05),
+    ('ok', False, 0.03139725051557411, 0.9541561492377305, 5.707572324403665e-05),
+    ('ok', False, 0.006089501523903325, 0.6329111629951156, 0.00017040858177786897),
+    ('ok', False, 0.025953230968653544, 0.8874687251131733, 5.4003102363601134e-05),
+    ('ok', False, 0.008055773900711698, 0.5573844042227285, 5.840648697887959e-05),
+    ('ok', True, 0.008706724770300033, 0.575791388741812, 3.478824726154388e-05),
+    ('ok', True, 0.009399779699114022, 0.5941235272410547, 3.4235417487027235e-05),
+    ('ok', True, 0.010073230179760466, 0.6117418198382061, 3.1333546510724784e-05),
+    ('ok', True, 0.010769824505436218, 0.6294054801315194, 3.127240679712796e-05),
+    ('ok', True, 0.011459463731116984, 0.6461645929994362, 3.124909927950388e-05),
+]
+
+
+@pytest.fixture(scope="module")
+def colour_frames(demo_camera, rolling):
+    return synth.make_dataset(4, 7, camera="mixed"), demo_camera, rolling[0][:6]
+
+
+@pytest.mark.parametrize("cue", ["auto", "colour"])
+def test_colour_frames_bit_for_bit(cue, colour_frames):
+    cold, cam, stream = colour_frames
+    out = []
+    for f, _, c in cold:
+        m = Detector(config_for_camera(c, parallel=False, boundary_cue=cue)).measure(f)
+        out.append((m.status, m.tracking, m.sinkage_m, m.entry_angle_rad, m.sinkage_std_m))
+    det = Detector(config_for_camera(cam, parallel=False, boundary_cue=cue))
+    for f in stream:
+        m = det.measure(f)
+        out.append((m.status, m.tracking, m.sinkage_m, m.entry_angle_rad, m.sinkage_std_m))
+    assert out == _COLOUR_BEFORE  # exact floats
+
+
+@pytest.fixture(scope="module")
+def grey_scenes():
+    """Four in-contact scenes, 6-36 % of R, identity and oblique cameras, with photometric
+    effects; and each one again with face and sticker painted at the soil's luma."""
+    rng = np.random.default_rng(5)
+    out = []
+    for _ in range(4):
+        sc = synth.random_scene(rng, sinkage_frac=(0.06, 0.36), jpeg_prob=0.0)
+        cam = synth._scene_camera("mixed", rng, (860, 860))
+        luma = synth._luma_bgr(sc.soil_bgr)
+        out.append((sc, replace(sc, face_grey=luma, sticker_grey=luma), cam))
+    return out
+
+
+def _measure(frame, cam, cue="auto"):
+    return Detector(config_for_camera(cam, parallel=False, boundary_cue=cue)).measure(frame)
+
+
+def test_grey_frames_measured(grey_scenes):
+    # about nine grey frames in ten are measured; every one measured is right within its sigma
+    n_ok = 0
+    for sc, _, cam in grey_scenes:
+        frame, truth = synth.render(sc, cam)
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)  # (H, W): as cv2.IMREAD_GRAYSCALE reads
+        m2 = _measure(grey, cam)
+        m3 = _measure(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), cam)
+        # one channel or three equal ones: the same frame
+        assert (m3.status, m3.sinkage_m) == (m2.status, m2.sinkage_m) or np.isnan(m2.sinkage_m)
+        if not m2.ok:
+            continue
+        n_ok += 1
+        assert abs(m2.sinkage_m - truth.sinkage_m) <= max(3 * m2.sinkage_std_m, 0.3e-3)
+    assert n_ok >= 3
+
+
+def test_soil_and_paint_of_one_intensity(grey_scenes):
+    # the face as bright as the soil: texture tells them apart where one grey level cannot
+    good = {"auto": 0, "colour": 0}
+    for _, sc, cam in grey_scenes:
+        frame, truth = synth.render(sc, cam)
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        for cue in good:
+            m = _measure(grey, cam, cue)
+            if m.ok and abs(m.sinkage_m - truth.sinkage_m) <= max(3 * m.sinkage_std_m, 0.3e-3):
+                good[cue] += 1
+            if cue == "auto" and m.ok:
+                assert abs(m.sinkage_m - truth.sinkage_m) <= max(3 * m.sinkage_std_m, 0.3e-3)
+    print(good)
+    assert good["auto"] >= 3
+
+
+def test_grey_stream_tracks():
+    cam = synth.oblique_camera((860, 860), (1280, 960), tilt_deg=20.0)
+    frames, truths = rolling_stream(12, cam, seed=11, with_truth=True)
+    det = Detector(config_for_camera(cam, parallel=False))
+    ms = [det.measure(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)) for f in frames]
+    assert all(m.ok for m in ms), [m.reason for m in ms if not m.ok]
+    assert sum(m.tracking for m in ms) >= 9
+    err = np.array([m.sinkage_m - t.sinkage_m for m, t in zip(ms, truths)])
+    assert np.abs(err).max() < 0.3e-3
+
+
+def test_bad_single_channel_frames():
+    det = Detector(load_config())
+    m = det.measure(np.zeros((960, 1280), np.float32))
+    assert m.status == "bad_frame" and "dtype" in m.reason
+    m = det.measure(np.zeros((960, 1280), np.uint8))
+    assert m.status == "bad_frame" and "black" in m.reason
