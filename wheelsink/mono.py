@@ -8,34 +8,46 @@ the WTB stage, per pixel, three features in place of B, G and R:
 
 - ``I``, the intensity (grey levels);
 - ``T_E`` and ``T_S``, Laws' texture energies (Laws 1980) of the horizontal edge mask E5 and
-  spot mask S5, each smoothed vertically by the level mask L5, normalised by the local mean
-  brightness (so a shadow or a change of exposure leaves them unchanged) and put on a log
-  scale in grey-level-like units.
+  spot mask S5, each smoothed vertically by the level mask L5, on a log scale in
+  grey-level-like units.
 
 The 5-tap masks (Laws 1980, ch. 4) are ``L5 = (1, 4, 6, 4, 1) / 16``, ``E5 = (-1, -2, 0, 2, 1)``
 and ``S5 = (-1, 0, 2, 0, -1)``. The 2-D masks are outer products, vertical x horizontal,
 ``M_E = L5' E5`` and ``M_S = L5' S5``, so they answer to texture that varies along the image
 rows and not to a horizontal step: the soil edge runs near horizontally across the wheel face,
-and a mask that saw it as texture would move the textural edge by up to the step's own energy.
+and a mask that saw it as texture would spread the step's own energy over the soil next to it.
 The texture energy measure (TEM, Laws 1980 eq. 4.2) is the mean absolute response over a
-``w x w`` window,
+``w x w`` window (w = :data:`TEXTURE_WINDOW_PX`),
 
     TEM_k(i, j) = (1 / w^2) sum_{|m|, |n| <= (w - 1) / 2} |(M_k * I)(i + m, j + n)|,
 
-and the local mean brightness is the window mean of I, ``B = box_w(I)``. The features are
+and the features are
 
-    T_k = TEXTURE_SCALE ln((TEM_k + NOISE_FLOOR) / (B + 1)) + TEXTURE_OFFSET,
+    T_k = TEXTURE_SCALE ln(TEM_k + NOISE_FLOOR) + TEXTURE_OFFSET,
 
-``NOISE_FLOOR`` keeping a noiseless face finite. Grain on a soil multiplies its brightness
-(a grain of relative amplitude g reads TEM / B about g whatever the exposure), so T_k is the
-soil's grain, not its light. Haralick, Shanmugam and Dinstein (1973) measure texture from
-grey-level co-occurrence statistics instead; the energies here need only two separable filters
-and two box filters per region, which is what lets a tracked frame stay within its budget.
+``NOISE_FLOOR`` keeping a noiseless face finite. A gain g on the frame moves I by I ln g and
+each T_k by TEXTURE_SCALE ln g: the soil Gaussian is widened along that direction for the
+light's variation across the frame. (Dividing TEM by the window's mean brightness would make
+T_k independent of the light, but next to a bright face that mean is the face's, and the soil
+there read as smooth.) Haralick, Shanmugam and Dinstein (1973) measure texture from grey-level
+co-occurrence statistics instead; the energies here need only two separable filters and two
+box filters per region, which is what keeps a tracked frame within its budget.
 
 The soil / wheel model in this feature space is a :class:`MonoModel`: the same Gaussian soil
 and k-means wheel modes as :func:`wheelsink.wtb.colour_model` (so :func:`wheelsink.wtb.soil_log_ratio`
-and :func:`wheelsink.wtb.column_boundaries` run on it unchanged), with the illumination spread
-on the intensity alone (the texture features do not move with the light).
+and :func:`wheelsink.wtb.column_boundaries` run on it), with three differences the features
+need: texture beyond the soil's own counts as the soil's (the face is smooth; more texture
+than the soil's is an edge, :meth:`MonoModel.capped`), the ring test above the soil and the
+sub-pixel edge read the intensity (:meth:`MonoModel.edge_positions`; the texture energies
+are window means, blurred over +-6 px), and where the intensity steps by less than
+:data:`MIN_INTENSITY_STEP` the edge is the 0.5 crossing of the linear texture energies.
+
+What it gives (``wtb-wcp``, grey copies (cv2.cvtColor to one channel) of the generator's
+frames, ``synth.make_dataset(n, seed, camera="mixed", out_of_contact_prob=0.08,
+out_of_view_prob=0.05)``, the benchmark's accuracy set): see the README's vision section and
+``tests/wheelsink/test_mono.py``; mono frames are measured a little less often and less
+accurately than colour frames, and a face as bright as the soil is found by texture alone in
+about six frames of ten.
 
 The detector asks :class:`BoundaryCue` for its WTB samples (``sample``) and models (``model``);
 on a colour frame both are :meth:`ViewMapping.sample <wheelsink.calibration.ViewMapping.sample>`
@@ -69,8 +81,9 @@ CUES = ("auto", "colour", "mono")
 L5 = np.array([1, 4, 6, 4, 1], np.float32) / 16
 E5 = np.array([-1, -2, 0, 2, 1], np.float32)
 S5 = np.array([-1, 0, 2, 0, -1], np.float32)
-#: TEM window w (camera px): 5 keeps the textural edge within +-4 px of the soil line (mask
-#: half-width 2 plus the window's 2), inside the colour windows of ``column_boundaries``
+#: TEM window w (camera px): 9 averages enough grain for soil and face to separate under
+#: sensor noise (5 and 7 left runs of soil pixels reading as face, and the column scan missed
+#: them: 28 and 34 of 36 grey frames measured against 35); 13 blurs the textural edge too far
 TEXTURE_WINDOW_PX = 9
 #: Log-scale of the texture features: a factor e in texture energy is 24 units; a noiseless
 #: face (TEM 0) reads 11, a sharp step of 200 grey levels 194: inside 0-255
@@ -231,11 +244,13 @@ class MonoModel(ColourModel):
 
 
 #: Intensity step across the boundary (grey levels) from which the sub-pixel edge is placed
-#: on the intensity profile (:meth:`MonoModel.edge_profile`)
+#: on the intensity profile (:meth:`MonoModel.edge_positions`)
 MIN_INTENSITY_STEP = 20.0
-#: Sensor noise floors (sd) of I and of each T, and the relative sd of the light across the
-#: soil and the face (as the colour model's 0.15-0.2): a gain g moves I by I ln g and each T by
-#: TEXTURE_SCALE ln g
+#: Sensor noise floors (sd) of I and of each T, and the sd of ln(light) across the soil and
+#: the face: a gain g moves I by I ln g and each T by TEXTURE_SCALE ln g. The colour model
+#: takes 0.15-0.2, since chroma still tells soil from face under it; in one grey level so wide a
+#: spread made a face band 20 levels off the soil soil (36 grey frames: mean |dz| 0.14 mm with
+#: 0.15, 0.07 mm with 0.05)
 FLOOR_I, FLOOR_T, LIGHT_REL_SD = 4.0, 4.0, 0.05
 
 
@@ -259,6 +274,10 @@ def mono_model(soil_samples: np.ndarray, wheel_samples: np.ndarray, *, n_modes=6
     wheel_samples : ndarray (M, 3), features of pixels on the upper wheel face.
     n_modes : int
         Wheel modes (k-means): sticker, face, rings and spokes, rim band, and their outlines.
+        Six, as the colour model: a seventh gave the narrow face band between the sticker and
+        the rim band a mode of its own on a shallow frame that read it as soil, but on a
+        stream whose face is 24 grey levels off the soil it landed between the two and took
+        the soil for the wheel (tracking lost, errors to 3 mm).
     min_mode_d2 : float
         Wheel modes closer than this (squared Mahalanobis distance) to the soil mean are
         dropped, as in :func:`wheelsink.wtb.colour_model`.

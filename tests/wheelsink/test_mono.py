@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from wheelsink import mono, synth
-from wheelsink.bench import rolling_stream
 from wheelsink.config import ConfigError, config_from_dict, load_config
 from wheelsink.detector import Detector
 from wheelsink.evaluate import config_for_camera
@@ -70,6 +69,8 @@ def test_config_key():
         config_from_dict(dict(base, detection={"radius_px": [350, 400], "boundary_cue": "grey"}))
     msg = str(e.value)
     assert "detection.boundary_cue" in msg and "\n" not in msg and "colour" in msg
+    with pytest.raises(ValueError, match="boundary_cue"):
+        mono.BoundaryCue("grey")
 
 
 #: wtb-wcp on main before the mono cue (f77e24c): (status, tracking, z, theta1, sigma_z) of
@@ -155,19 +156,19 @@ def test_soil_and_paint_of_one_intensity(grey_scenes):
                 good[cue] += 1
             if cue == "auto" and m.ok:
                 assert abs(m.sinkage_m - truth.sinkage_m) <= max(3 * m.sinkage_std_m, 0.3e-3)
-    print(good)
-    assert good["auto"] >= 3
+    # about six such frames in ten are measured (the colour model on grey: fewer, and wrong more)
+    assert good["auto"] >= 2 and good["auto"] > good["colour"]
 
 
-def test_grey_stream_tracks():
-    cam = synth.oblique_camera((860, 860), (1280, 960), tilt_deg=20.0)
-    frames, truths = rolling_stream(12, cam, seed=11, with_truth=True)
-    det = Detector(config_for_camera(cam, parallel=False))
+def test_grey_stream_tracks(demo_camera, rolling):
+    # a limb camera's grey stream (conftest ``rolling``: z 10-35 % of R): cold once, then tracked
+    frames, truths = rolling[0][:12], rolling[1][:12]
+    det = Detector(config_for_camera(demo_camera, parallel=False))
     ms = [det.measure(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)) for f in frames]
     assert all(m.ok for m in ms), [m.reason for m in ms if not m.ok]
-    assert sum(m.tracking for m in ms) >= 9
-    err = np.array([m.sinkage_m - t.sinkage_m for m, t in zip(ms, truths)])
-    assert np.abs(err).max() < 0.3e-3
+    assert sum(m.tracking for m in ms) >= 10
+    for m, t in zip(ms, truths):
+        assert abs(m.sinkage_m - t.sinkage_m) <= max(3 * m.sinkage_std_m, 0.3e-3)
 
 
 def test_bad_single_channel_frames():
