@@ -348,13 +348,19 @@ class BoundaryCue:
         """Start a frame: a 2-D frame as BGR (:func:`as_bgr`), the cue chosen, the feature tiles
         of the last frame dropped. Returns the frame the detector reads."""
         self._tiles = []
-        self._frame = None
+        self._frame = self._grey = None
         if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
             self.mono = False
             return frame
         bgr = as_bgr(frame)
-        self.mono = self.setting == "mono" or (self.setting == "auto" and is_mono(frame))
-        self._frame = bgr if self.mono else None
+        equal = self.setting != "colour" and is_mono(frame)
+        self.mono = equal or self.setting == "mono"
+        if self.mono:
+            self._frame = bgr
+            # the intensity the features read: the frame itself when it has one channel, one
+            # of three equal ones (no conversion), else the luma (eq. 11)
+            self._grey = frame if frame.ndim == 2 else frame[..., 1] if equal else cv2.cvtColor(
+                frame, cv2.COLOR_BGR2GRAY)
         return bgr
 
     def model(self, soil_samples, wheel_samples):
@@ -387,10 +393,10 @@ class BoundaryCue:
             return out
         if tile is None:
             tile = self._add_tile(box)
-        x0, y0, _, _, feats = tile
-        s = cv2.remap(feats, (ui - x0).reshape(1, -1), (vi - y0).reshape(1, -1), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE)
-        out[inside] = s.reshape(-1, 3)
+        x0, y0, _, _, energies = tile
+        s = cv2.remap(energies, (ui - x0).reshape(1, -1), (vi - y0).reshape(1, -1), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(-1, 3)
+        out[inside] = _log_features(s[:, 0], s[:, 1], s[:, 2])  # the logs of the samples only
         return out
 
     def _tile_for(self, box):
@@ -399,16 +405,15 @@ class BoundaryCue:
                 return t
         return None
 
-    def _grey(self, x0, y0, x1, y1) -> np.ndarray:
-        return cv2.cvtColor(self._frame[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
-
     def _add_tile(self, box):
-        """Features over the camera box (x0, y0, x1, y1) (inclusive), computed from the frame
-        with a margin for the masks and windows, and kept for the rest of the frame."""
+        """Intensity and TEMs (linear) over the camera box (x0, y0, x1, y1) (inclusive), computed
+        from the frame with a margin for the masks and windows, and kept for the rest of the
+        frame; :meth:`sample` reads them bilinearly and takes the logs of what it read."""
         hf, wf = self._frame.shape[:2]
         x0, y0 = max(box[0] - _MARGIN, 0), max(box[1] - _MARGIN, 0)
         x1, y1 = min(box[2] + _MARGIN + 1, wf), min(box[3] + _MARGIN + 1, hf)
-        tile = (x0, y0, x1 - 1, y1 - 1, texture_features(self._grey(x0, y0, x1, y1)))
+        img = np.ascontiguousarray(self._grey[y0:y1, x0:x1], dtype=np.float32)
+        tile = (x0, y0, x1 - 1, y1 - 1, cv2.merge([img, *_energy(img)]))
         self._tiles.append(tile)
         return tile
 
@@ -422,7 +427,7 @@ class BoundaryCue:
         off = np.arange(-h, h + 1)
         rows = vi[:, None, None] + off[None, :, None]
         cols = ui[:, None, None] + off[None, None, :]
-        P = self._frame[rows, cols].astype(np.float32) @ np.array([0.114, 0.587, 0.299], np.float32)
+        P = self._grey[rows, cols].astype(np.float32)
         # (N, 2h+1, 2h+1): the masks' valid part, then the window mean of its absolute value
         def conv(P, kx, ky):
             a = sum(kx[j] * P[:, :, j:j + P.shape[2] - 4] for j in range(5))
