@@ -52,9 +52,9 @@ def test_the_gross_errors_are_refused(degraded_set):
     for r in recs:
         if r.status == "ok":
             assert abs(r.sinkage_err_m) < 1e-3, (r.kind, r.sinkage_err_m)
-    refused = [r for r in recs if r.kind in ("overexposed", "grey") and r.status == "bad_frame"]
+    # (grey frames are measured with the mono cue since wheelsink.mono; the contrast refusal has its own test)
+    refused = [r for r in recs if r.kind == "overexposed" and r.status == "bad_frame"]
     assert any("clipped" in r.reason for r in refused)
-    assert any("contrast" in r.reason for r in refused)
 
 
 def test_sigma_grows_with_blur():

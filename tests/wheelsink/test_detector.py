@@ -109,7 +109,7 @@ def test_out_of_contact_and_out_of_view_are_never_ok():
     (np.zeros((480, 640, 3), np.uint8), "all black"),
     (np.full((480, 640, 3), 255, np.uint8), "saturated"),
     (np.full((480, 640, 3), 128, np.uint8), "no contrast"),
-    (np.zeros((480, 640), np.uint8), "expected (H, W, 3)"),
+    (np.zeros((480, 640, 2), np.uint8), "expected (H, W, 3)"),
     (np.zeros((480, 640, 4), np.uint8), "expected (H, W, 3)"),
     (np.zeros((480, 640, 3), np.float32), "expected uint8"),
     (None, "not an image array"),
