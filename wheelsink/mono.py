@@ -364,7 +364,8 @@ class BoundaryCue:
         of the last frame dropped. Returns the frame the detector reads."""
         self._tiles = []
         self._frame = self._grey = None
-        if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3):
+        if (not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3)
+                or (frame.ndim == 3 and frame.shape[2] != 3) or min(frame.shape[:2]) < 1):
             self.mono = False
             return frame
         bgr = as_bgr(frame)
