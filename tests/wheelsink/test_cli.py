@@ -426,6 +426,11 @@ def test_estimate_across_a_soil_change_gives_the_second_soils_verdict(tmp_path, 
     assert [s["index"] for s in segs] == [0, 1] and est["segment"] == 1
     assert 30.0 <= segs[1]["start_time_s"] <= 31.0 and sum(s["samples"] for s in segs) == 600
     assert segs[0]["x_span_m"][0] == 0.0 and segs[1]["x_span_m"][1] == pytest.approx(log[-1].x_m)
+    # the first soil's estimate speaks for the positions before the change's estimated start: up to
+    # 3 samples (6 cm here) past the seam at 6 m, within the segment's own span
+    own = segs[0]["estimate_x_span_m"]
+    assert own[0] == 0.0 and own[1] <= min(6.0 + 3 * 0.02, segs[0]["x_span_m"][1])
+    assert segs[1]["estimate_x_span_m"][1] == pytest.approx(log[-1].x_m)
     assert segs[1]["estimate"]["values"] == est["values"]  # the top level is the last segment's
     # near the second soil (k_eq 0.29 MN/m^(n+2)), far from the first (2.7): what this slice
     # fixes is which soil the estimate is of; its accuracy on DLR is the noise model's

@@ -151,9 +151,12 @@ def _mix_prior(samples, wheel, noise):
 
 
 def _segment_json(segment) -> dict:
-    span = segment.x_span_m
+    # x_span_m: the positions the segment covers; estimate_x_span_m: those its estimate speaks for
+    # (a closed segment's last frames are already the next soil's), where wheelsink map places it
+    span, own = segment.x_span_m, segment.estimate_x_span_m
     return {"index": segment.index, "start_time_s": segment.start_time_s, "end_time_s": segment.end_time_s,
-            "x_span_m": None if span is None else [span[0], span[1]], "samples": segment.samples,
+            "x_span_m": None if span is None else [span[0], span[1]],
+            "estimate_x_span_m": None if own is None else [own[0], own[1]], "samples": segment.samples,
             "usable": segment.usable, "estimate": segment.estimate.as_dict() if segment.estimate is not None else None}
 
 
