@@ -40,6 +40,7 @@ from .wcp import (
     edge_peaks,
     fit_circle,
     hough_candidates,
+    motion_blur_px,
     outermost_coherent_edge,
     radial_gradient,
     ransac_circle,
@@ -49,7 +50,7 @@ from .wcp import (
 from .wtb import ColourModel, _soil_gaussian, colour_model, column_boundaries, fit_boundary_line
 
 __all__ = ["Detector", "check_frame", "MAX_CLIPPED_SHARE", "MIN_BOUNDARY_CONTRAST", "MIN_BOUNDARY_CNR",
-           "MAX_JUMP_FRAC", "REACQUIRE_FRAMES", "FULL_QUALITY_EVERY",
+           "MAX_JUMP_FRAC", "REACQUIRE_FRAMES", "MOTION_BLUR_ENGAGE_PX", "FULL_QUALITY_EVERY",
            "BAND_QUALITY_EVERY"]
 
 #: Plausibility limits (:meth:`Detector._refusal`), set on the degraded set of seed 1
@@ -64,6 +65,15 @@ MAX_CLIPPED_SHARE = 0.6
 #: 5.6 x and more under heavy noise.
 MIN_BOUNDARY_CONTRAST = 12.0
 MIN_BOUNDARY_CNR = 3.0
+#: Least motion blur along the travel (view px, :meth:`Detector._motion_blur`) for which the rays
+#: are smoothed to it: a sharp frame reads up to 3.4 px along and across alike (0 after the
+#: subtraction), and a 4 px ramp moves a peak by less than the 1 px smoothing does not
+MOTION_BLUR_ENGAGE_PX = 4.0
+#: ... and the least ratio of the blur read along the travel to the one read across it (a disc
+#: defocus of radius 5 px reads 8-11 px both ways; a 5 px motion 4.4-5.8 along, 2.5-4.5 across)
+MOTION_BLUR_ANISOTROPY = 1.3
+#: The weakest edge a ray keeps, grey levels per px, on a sharp frame (``wcp.edge_peaks``' default)
+EDGE_MIN_GRADIENT = 4.0
 #: A cold search's circle may move this fraction of the radius (centre, or radius change) from
 #: the last measured frame's before it is refused; REACQUIRE_FRAMES such frames in a row and it
 #: is taken as the new position (the camera was moved).
@@ -111,6 +121,7 @@ class _Track:
     colours: ColourModel
     quality: FrameQuality  #: the last full quality figures (:meth:`Detector._quality`)
     light_frames: int = 0  #: tracked frames since they were taken
+    blur_px: float = 0.0  #: the motion blur along the travel, view px (:meth:`Detector._motion_blur`)
 
 
 class Detector:
@@ -158,6 +169,9 @@ class Detector:
         self._wheel_sample_dirs = np.stack([np.sin(ang), np.cos(ang)], axis=1)
         self._wheel_sample_radii = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)])
         self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
+        self._blur_px = 0.0  # this frame's motion blur along the travel, view px
+        self._ray_smooth = None  # per-ray smoothing sigma, px, matched to it (None: 1 px on every ray)
+        self._ray_min_gradient = None  # ... and the weakest edge kept on each ray, grey levels per px
 
     def reset(self):
         """Forget the tracking state and the last circle: the next frame gets a cold search
@@ -205,7 +219,10 @@ class Detector:
         D = self.directions[idx]
         x = center[0] + D[:, :1] * rs
         y = center[1] + D[:, 1:] * rs
-        ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor)
+        blur = {} if self._ray_smooth is None else dict(smooth_px=self._ray_smooth[idx],
+                                                        min_gradient=self._ray_min_gradient[idx])
+        ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor,
+                                       **blur)
         if per_ray is not None and ri.size:
             # by ray, strongest first: one stable sort on a combined key (exact in float64,
             # strengths are below ``span``) costs a third of np.lexsort on the two keys
@@ -219,9 +236,22 @@ class Detector:
         pts = np.asarray(center) + D[ri] * rad[:, None]
         return idx[ri], rad, pts, strength
 
+    def _blur_reach_px(self) -> float:
+        """How far a peak of a ray smoothed to the motion blur (:meth:`_set_blur`) may lie from
+        the edge: a quarter of the blur's length (0 without one)."""
+        return 0.25 * self._blur_px
+
+    def _ray_tol(self, tol_px: float, ray):
+        """``tol_px`` on sharp rays, widened in quadrature by a quarter of the motion blur's
+        component along each ray in ``ray`` (a peak within a ramp that long is found at its
+        centre only to the noise's share of it)."""
+        if self._blur_px <= 0:
+            return tol_px
+        return np.hypot(tol_px, 0.25 * self._blur_px * np.abs(self.directions[ray, 0]))
+
     def _nearest_per_ray(self, ray, pts, center, r_target, tol, *extra):
-        """Per ray, the edge point nearest the circle (center, r_target) within ``tol``;
-        arrays in ``extra`` are selected alongside."""
+        """Per ray, the edge point nearest the circle (center, r_target) within ``tol`` (px,
+        scalar or one per point); arrays in ``extra`` are selected alongside."""
         dist = np.abs(np.hypot(pts[:, 0] - center[0], pts[:, 1] - center[1]) - r_target)
         sel = np.nonzero(dist <= tol)[0]
         order = sel[np.lexsort((dist[sel], ray[sel]))]
@@ -243,20 +273,25 @@ class Detector:
         if best is None:
             return CircleFit(reason="no circle of the radius window is supported by enough rays")
         c1, fit, r_prev = best[:2], None, None
+        if self._blur_px > 0:
+            c1 = (self._centre_x_across_blur(frame, gray, c1), c1[1])
         # twice: the rim's coherent peak is sharpest from an exact centre, and the first
         # centre (from whichever ring RANSAC found) can be a pixel or two off
         for _ in range(2):
             rs = np.arange(lo - 6.0, hi + 14.0, 0.5)
             x = c1[0] + self.directions[:, :1] * rs
             y = c1[1] + self.directions[:, 1:] * rs
-            g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5)
+            g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5,
+                                       smooth_px=1.0 if self._ray_smooth is None else self._ray_smooth)
             r_rim = outermost_coherent_edge(g, valid, rs)
             if not np.isfinite(r_rim):
                 return fit or CircleFit(reason="no rim edge in the averaged radial profile")
             if r_prev is not None and abs(r_rim - r_prev) < 3.0:
                 break
-            ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0, r_rim + 4.0, 0.5, noise_factor=0.0)
-            ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, 2.0, st)
+            w = self._blur_reach_px()
+            ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0 - w, r_rim + 4.0 + w, 0.5,
+                                              noise_factor=0.0)
+            ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, self._ray_tol(2.0, ray), st)
             fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
             if not fit:
                 return fit
@@ -265,6 +300,49 @@ class Detector:
                 break  # the profile was taken from the right centre already
             c1, r_prev = fit.center_px, fit.radius_px
         return fit
+
+    def _centre_x_across_blur(self, frame, gray, c, n_rows=16, search_px=30.0) -> float:
+        """The wheel centre's x from the left and right edges on rows of the view, under a motion
+        blur along x (``self._blur_px``).
+
+        A horizontal box blur smears each concentric ring (a thin line) into a band L |sin phi|
+        wide, and a RANSAC circle through the band's inner edge on one side and its outer edge on
+        the other is off by half the band in x (5-10 px at 10-15 px of blur). On rows from 0.85
+        of the largest radius above ``c`` to 0.2 below (above the soil at the sinkages searched),
+        smoothed to the blur's box, every strong edge left of ``c`` is paired with every one
+        right of it: the pairs of one concentric structure (the rim's step, a ring's inner and
+        outer edges) have their midpoint at the centre's x on every row, mixed pairs of a band
+        only half as often and at +-half its width, unrelated pairs anywhere. The centre's x is
+        the mode of the midpoints within ``search_px`` of ``c`` (1 px bins, then the mean within
+        1.5 px of it); the RANSAC x when no mode is seen.
+        """
+        hi = self.config.detection.radius_px[1]
+        cx, cy = c
+        xs = cx + np.arange(-(hi + 20.0), hi + 20.0 + 1e-9, 1.0)
+        ys = cy + np.linspace(-0.85, 0.2, n_rows) * hi
+        prof = self._gray_samples(frame, gray, np.broadcast_to(xs, (n_rows, xs.size)),
+                                  np.broadcast_to(ys[:, None], (n_rows, xs.size)))
+        g, valid = radial_gradient(prof, 1.0, smooth_px=math.hypot(1.0, self._blur_px / math.sqrt(12.0)))
+        thr = 4.0 * 1.4826 * float(np.median(g[valid])) if valid.any() else 0.0
+        peak = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > max(thr, 2.0))
+        mids = []
+        half = xs.size // 2
+        for k in range(n_rows):
+            j = np.nonzero(peak[k])[0] + 1
+            left, right = xs[j[j < half]], xs[j[j > half]]
+            if left.size and right.size:
+                mids.append((0.5 * (left[:, None] + right[None, :])).ravel())
+        if not mids:
+            return float(cx)
+        m = np.concatenate(mids)
+        m = m[np.abs(m - cx) <= search_px]
+        if m.size < n_rows:
+            return float(cx)
+        hist = np.bincount(np.rint(m - cx + search_px).astype(int), minlength=int(2 * search_px) + 1)
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        mode = cx - search_px + float(np.argmax(hist))
+        near = m[np.abs(m - mode) <= 1.5]
+        return float(near.mean()) if near.size else mode
 
     def _visible_rays(self, circle_c, r, line, margin_px=3.0):
         """Rays whose rim segment lies above the boundary line (not covered by soil)."""
@@ -405,8 +483,10 @@ class Detector:
         vis = self._visible_rays(circle_c, r, line)
         if ray_stride > 1:
             vis &= np.arange(self.n_rays) % ray_stride == 0
-        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0, r + 4.0, 0.5, rays=vis, noise_factor=0.0)
-        ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, 2.5)
+        w = self._blur_reach_px()
+        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0 - w, r + 4.0 + w, 0.5, rays=vis,
+                                         noise_factor=0.0)
+        ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, self._ray_tol(2.5, ray))
         fit = fit_circle(pts, init=(circle_c[0], circle_c[1], r))
         if not fit:
             return fit, vis
@@ -456,6 +536,7 @@ class Detector:
 
     def _measure_tracking(self, frame):
         tr = self._track
+        self._set_blur(tr.blur_px)
         c, r = tr.circle.center_px, tr.circle.radius_px
         prev = (tr.line.a, tr.line.b)
         (line, model), (circle, vis) = self._run_pair(
@@ -469,6 +550,45 @@ class Detector:
                 or circle.residual_px > d.max_rim_residual_px or self._circle_in_view(circle)):
             return None
         return self._finish(frame, circle, line, model, tracking=True)
+
+    def _motion_blur(self, gray: _Gray, center) -> float:
+        """The motion blur along the travel (the view's x) around a wheel centre, view px.
+
+        :func:`wheelsink.wcp.motion_blur_px` on 8 lines along the travel across the wheel (1.1
+        times the largest radius of the window either side, from 0.9 of it above the centre to
+        0.3 below) and, when those show a blur, on 8 across it: a defocus (and a sharp frame's own
+        edges, 2.5-4.5 px) reads alike on both, a motion along the travel on the first only. The
+        length along when it is at least :data:`MOTION_BLUR_ANISOTROPY` times the length across
+        and :data:`MOTION_BLUR_ENGAGE_PX`, else 0 (a motion under a defocus as long is not told
+        from it, and is left to the defocus's sigma).
+        """
+        hi = self.config.detection.radius_px[1]
+        cx, cy = center
+        t = np.arange(-1.1, 1.1, 1.0 / hi) * hi
+        along_y = cy + np.linspace(-0.9, 0.3, 8)[:, None] * hi
+        across_x = cx + np.linspace(-0.8, 0.8, 8)[:, None] * hi
+        along = self._gray_samples(None, gray, cx + t[None, :] + 0 * along_y, along_y + 0 * t[None, :])
+        la = motion_blur_px(along)
+        if la < MOTION_BLUR_ENGAGE_PX:
+            return 0.0  # (most frames: the lines across are not needed)
+        lc = motion_blur_px(self._gray_samples(None, gray, across_x + 0 * t[None, :],
+                                               cy - 0.2 * hi + t[None, :] + 0 * across_x))
+        return la if la >= MOTION_BLUR_ANISOTROPY * lc else 0.0
+
+    def _set_blur(self, blur_px: float):
+        """Per-ray smoothing for a motion blur of ``blur_px`` along the view's x: a ray at angle
+        phi crosses the rim's edge smeared into a ramp L |sin phi| long (the blur's component
+        along the ray), smoothed by a Gaussian of that box's standard deviation L |sin phi| /
+        sqrt(12) (in quadrature with the 1 px every ray gets) so its gradient peaks at the
+        ramp's centre, where the unblurred edge was."""
+        self._blur_px = float(blur_px)
+        if self._blur_px <= 0:
+            self._ray_smooth = None
+            return
+        ramp = self._blur_px * np.abs(self.directions[:, 0])
+        self._ray_smooth = np.hypot(1.0, ramp / math.sqrt(12.0))
+        # a step's gradient spreads over the ramp: a sharp edge's 2 px become hypot(2, ramp)
+        self._ray_min_gradient = EDGE_MIN_GRADIENT * 2.0 / np.hypot(2.0, ramp)
 
     def _gray_view(self, frame) -> _Gray:
         """Grey image (eq. 11) of the part of the frame that holds the view, and its mapping."""
@@ -485,6 +605,7 @@ class Detector:
                                  scale=d.hough_scale)
         if len(cands) == 0:
             return Measurement(status="no_wheel", reason="no circle in the radius window")
+        self._set_blur(self._motion_blur(gray, (float(cands[0][0]), float(cands[0][1]))))
         last = None
         # the Hough radius may belong to an inner ring: stage 1 takes only the centre from it
         for cx, cy, _ in cands[:3]:
@@ -517,8 +638,10 @@ class Detector:
             return ""
         # from 7 px out: a defocused rim's own gradient reaches 5 px past its 0.5 level; peaks must
         # stand 3x out of each ray's noise (heavy sensor noise makes strong peaks anywhere)
-        ray, rad, _, st = self._ray_edges(frame, gray, c, r + 7.0, r * 1.12, 0.5, rays=up, noise_factor=3.0,
-                                          per_ray=1)
+        # under a motion blur the smoothed rays' gradients fill most of this window (the rim band's
+        # ramps): their median is no noise level, and the smoothing has taken the noise out
+        ray, rad, _, st = self._ray_edges(frame, gray, c, r + 7.0, r * 1.12, 0.5, rays=up,
+                                          noise_factor=3.0 if self._blur_px <= 0 else 0.0, per_ray=1)
         strong = st >= 0.5 * rim_strength
         n_up = int(up.sum())
         if strong.sum() < min_share * n_up:
@@ -535,8 +658,9 @@ class Detector:
         (an edge at the rim radius as strong as the rim elsewhere, not soil texture)."""
         lower = self.ray_off_down <= np.deg2rad(half_angle_deg) + 1e-9
         c, r = circle.center_px, circle.radius_px
-        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=lower, noise_factor=0.0)
-        ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
+        w = self._blur_reach_px()
+        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5 - w, r + 5 + w, 0.5, rays=lower, noise_factor=0.0)
+        ray, _, st = self._nearest_per_ray(ray, pts, c, r, self._ray_tol(2.0, ray), st)
         seen = np.zeros(self.n_rays, dtype=bool)
         seen[ray[st >= 0.3 * circle.edge_strength]] = True
         return lower, seen
@@ -809,11 +933,12 @@ class Detector:
                               chroma=p.chroma)
         else:
             quality = self._quality(frame, circle, line)
+        quality = replace(quality, motion_blur_px=self._blur_px)
         refusal = self._refusal(z, th1, circle, quality, tracking)
         if refusal is not None:
             self._track = None
             return Measurement(status=refusal[0], reason=refusal[1], quality=quality, **common)
-        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0)
+        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0, self._blur_px)
         self._last_circle, self._jumps = circle, 0
         # the camera pixel's size across the boundary, at the chord's midpoint
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)

@@ -84,6 +84,10 @@ class FrameQuality:
     #: ends lie above the middle). A straight soil edge seen through an uncorrected barrel lens
     #: bows like this; rough soil bows too, by less over a whole chord
     boundary_sag_px: float = float("nan")
+    #: length of a motion blur along the travel (the view's x), view px; 0 when none is seen
+    #: (``wcp.motion_blur_px`` along the travel, less the isotropic blur it shares with the
+    #: vertical)
+    motion_blur_px: float = float("nan")
 
     @property
     def boundary_cnr(self) -> float:

@@ -9,6 +9,8 @@ the per-ray edge points.
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -22,6 +24,8 @@ __all__ = [
     "ray_directions",
     "edge_peaks",
     "radial_gradient",
+    "motion_blur_px",
+    "MIN_MOTION_BLUR_PX",
     "outermost_coherent_edge",
     "ransac_circle",
     "fit_circle",
@@ -92,20 +96,43 @@ def _robust_level(g: np.ndarray, valid: np.ndarray, stride: int = 4) -> float:
     return 1.4826 * median(sub) if sub.size else 0.0
 
 
+def _smooth_rows(prof, valid, all_valid, sigma):
+    """Gaussian smoothing of each row of ``prof`` with ``sigma`` samples (none below 0.3), and the
+    valid mask eroded by the kernel where some samples are not valid."""
+    if sigma > 0.3:
+        k = int(np.ceil(3 * sigma)) * 2 + 1
+        prof = cv2.GaussianBlur(prof, (k, 1), sigmaX=sigma, sigmaY=0, borderType=cv2.BORDER_REPLICATE)
+        if not all_valid:
+            valid = cv2.erode(valid.astype(np.uint8), np.ones((1, k), np.uint8)).astype(bool)
+    return prof, valid
+
+
 def radial_gradient(profiles: np.ndarray, step_px: float, *, smooth_px=1.0):
     """|d profile / dr| in grey levels per pixel after Gaussian smoothing along each ray.
+
+    ``smooth_px`` is one Gaussian sigma (px) for every ray, or one per ray (n_rays,): a ray
+    crossing an edge smeared by a motion blur (:func:`motion_blur_px`) is smoothed to the blur's
+    scale, so the flat top of its box-shaped gradient becomes one peak at the box's centre (the
+    blurred step's 0.5 level: a symmetric kernel does not move an isolated edge). Per-ray sigmas
+    are rounded to 0.25 px and each distinct value is one row-wise blur.
 
     Returns (g, valid): arrays of the profiles' shape; g is 0 where not valid (near NaN).
     """
     valid = np.isfinite(profiles)
     all_valid = bool(valid.all())  # the usual case: every ray inside the frame
     prof = np.asarray(profiles if all_valid else np.where(valid, profiles, 0.0), dtype=np.float32)
-    sigma = smooth_px / step_px
-    if sigma > 0.3:
-        k = int(np.ceil(3 * sigma)) * 2 + 1
-        prof = cv2.GaussianBlur(prof, (k, 1), sigmaX=sigma, sigmaY=0, borderType=cv2.BORDER_REPLICATE)
-        if not all_valid:
-            valid = cv2.erode(valid.astype(np.uint8), np.ones((1, k), np.uint8)).astype(bool)
+    sig = np.asarray(smooth_px, dtype=np.float64)
+    if sig.ndim == 0:
+        prof, valid = _smooth_rows(prof, valid, all_valid, float(sig) / step_px)
+    else:
+        levels = np.round(sig / 0.25) * 0.25
+        out, val = np.empty_like(prof), valid.copy()
+        for lv in np.unique(levels):
+            rows = np.nonzero(levels == lv)[0]
+            sub_valid = valid[rows]
+            out[rows], val[rows] = _smooth_rows(np.ascontiguousarray(prof[rows]), sub_valid,
+                                                bool(sub_valid.all()), lv / step_px)
+        prof, valid = out, val
     # np.gradient's central and one-sided differences, written out (it costs twice as much)
     g = np.empty_like(prof)
     g[:, 1:-1] = prof[:, 2:] - prof[:, :-2]
@@ -174,11 +201,12 @@ def edge_peaks(profiles: np.ndarray, step_px: float, *, smooth_px=1.0, min_gradi
     ----------
     profiles : ndarray (n_rays, n_samples)
         Grey values sampled along each ray at spacing ``step_px``; NaN where not sampled.
-    smooth_px : float
+    smooth_px : float or ndarray (n_rays,)
         Gaussian smoothing along the ray before differencing (symmetric, so it does not move
-        an edge); keeps pixel noise from making peaks.
-    min_gradient : float
-        Smallest edge strength kept, grey levels per pixel.
+        an edge); keeps pixel noise from making peaks. One per ray: :func:`radial_gradient`.
+    min_gradient : float or ndarray (n_rays,)
+        Smallest edge strength kept, grey levels per pixel (one per ray: a ray across a
+        motion-blurred edge sees its step spread over the blur).
     noise_factor : float
         ... and at least this many robust sigmas of all gradient values (mostly flat regions,
         so this measures the noise of this frame).
@@ -191,7 +219,9 @@ def edge_peaks(profiles: np.ndarray, step_px: float, *, smooth_px=1.0, min_gradi
     levels per pixel.
     """
     g, valid = radial_gradient(profiles, step_px, smooth_px=smooth_px)
-    thr = max(min_gradient, noise_factor * _robust_level(g, valid)) if noise_factor > 0 else min_gradient
+    floor = np.asarray(min_gradient, dtype=np.float64)
+    floor = floor[:, None] if floor.ndim else float(floor)
+    thr = np.maximum(floor, noise_factor * _robust_level(g, valid)) if noise_factor > 0 else floor
     left, mid, right = g[:, :-2], g[:, 1:-1], g[:, 2:]
     is_peak = (mid >= left) & (mid > right) & (mid >= thr)
     if rel_gradient > 0:
@@ -398,3 +428,64 @@ def fit_circle(points: np.ndarray, *, init=None, n_iter=8, inlier_px=1.0) -> Cir
                      inlier_fraction=float(inl.mean()),
                      residual_px=float(np.sqrt(np.mean(res[inl] ** 2))),
                      n_points=len(points), points_px=points[inl])
+
+
+#: Shortest and longest motion blur :func:`motion_blur_px` reports, px (below, the lens blur and
+#: the anti-aliasing of a sharp frame own the second derivative's first lags: sharp generated
+#: frames read 2.5-3.4 px along and across alike)
+MIN_MOTION_BLUR_PX = 3.0
+MAX_MOTION_BLUR_PX = 40.0
+#: Depth of the autocorrelation's negative peak, relative to lag 0, that counts as a motion blur
+#: (an ideal box blur of an isolated edge reads -0.5; across a wheel with grousers, rings and
+#: texture a 15-18 px blur read -0.2, since edges closer than L to each other cancel)
+MOTION_BLUR_DEPTH = 0.12
+
+
+def motion_blur_px(lines: np.ndarray, step_px: float = 1.0) -> float:
+    """Length of a uniform motion blur along ``lines``, px; 0 when none is seen.
+
+    A box blur of length L along x turns the image S into I with d2I/dx2 = (dS/dx(x + L/2) -
+    dS/dx(x - L/2)) / L: every edge leaves two second-derivative spikes of opposite sign L apart,
+    so the autocorrelation of d2I/dx2 along the motion has a negative peak at lag L (about half
+    its lag-0 value) wherever the scene has edges (Yitzhaky and Kopeika 1997, "Identification of
+    blur parameters from motion blurred images", Graphical Models and Image Processing 59(5),
+    the autocorrelation of the derivative image along the motion). Sensor noise and a sharp
+    frame's own edge width only reach the first two or three lags.
+
+    Parameters
+    ----------
+    lines : ndarray (n_lines, n_samples)
+        Grey levels sampled along the motion direction every ``step_px``; NaN where not sampled
+        (a line's NaN samples and their neighbours are left out).
+    step_px : float
+        Sample spacing, px.
+
+    Returns
+    -------
+    float, the blur length (sub-sample, parabolic), px; 0.0 without a peak deeper than
+    :data:`MOTION_BLUR_DEPTH` between :data:`MIN_MOTION_BLUR_PX` and :data:`MAX_MOTION_BLUR_PX`.
+    """
+    x = np.asarray(lines, dtype=np.float64)
+    d2 = x[:, 2:] - 2.0 * x[:, 1:-1] + x[:, :-2]
+    ok = np.isfinite(d2)
+    d2 = np.where(ok, d2, 0.0)
+    d2 -= (d2.sum(axis=1, keepdims=True) / np.maximum(ok.sum(axis=1, keepdims=True), 1)) * ok
+    lo = max(int(math.floor(MIN_MOTION_BLUR_PX / step_px)), 1)
+    hi = min(int(math.ceil(MAX_MOTION_BLUR_PX / step_px)) + 1, d2.shape[1] // 2)
+    if hi - lo < 3:
+        return 0.0
+    # the autocorrelation summed over lines, by the Wiener-Khinchin theorem on zero-padded rows
+    n_fft = 1 << int(math.ceil(math.log2(2 * d2.shape[1])))
+    spec = np.fft.rfft(d2, n_fft, axis=1)
+    full = np.fft.irfft((spec.real ** 2 + spec.imag ** 2).sum(axis=0), n_fft)
+    r0 = float(full[0])
+    if r0 <= 0:
+        return 0.0
+    lags = np.arange(lo - 1, hi + 1)
+    acf = full[lags] / r0
+    i = int(np.argmin(acf[1:-1])) + 1
+    if acf[i] > -MOTION_BLUR_DEPTH:
+        return 0.0
+    denom = acf[i - 1] - 2 * acf[i] + acf[i + 1]
+    delta = 0.5 * (acf[i - 1] - acf[i + 1]) / denom if denom > 1e-12 else 0.0
+    return float((lags[i] + np.clip(delta, -0.5, 0.5)) * step_px)

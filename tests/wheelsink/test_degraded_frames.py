@@ -10,9 +10,17 @@ import pytest
 
 from wheelsink import Detector, synth
 from wheelsink.detector import MAX_CLIPPED_SHARE, _edge_width
-from wheelsink.evaluate import WRONG_Z_M, config_for_camera, evaluate_degraded, is_wrong, summarise_degraded
+from wheelsink.evaluate import (
+    WRONG_ANGLE_RAD,
+    WRONG_Z_M,
+    config_for_camera,
+    evaluate_degraded,
+    is_wrong,
+    summarise_degraded,
+)
 from wheelsink.types import STATUSES, FrameQuality
 from wheelsink.uncertainty import SHARP_WIDTH_PX, measurement_std, trouble_px
+from wheelsink.wcp import motion_blur_px
 
 
 def _scene(seed, sinkage_frac=0.2, **kw):
@@ -134,9 +142,11 @@ def test_a_jump_from_the_previous_frame_is_refused_then_reacquired():
     assert free.measure(f0).ok and free.measure(f1).ok
 
 
-def test_an_inner_ring_taken_for_the_rim_is_refused():
-    # motion blur along the travel smears the rim's sides; the cold search then fitted the
-    # sticker edge (0.92 r) and came out 4-6 mm shallow, ok. The sharp rim above the fit refutes it
+def test_an_inner_ring_taken_for_the_rim_is_refused(monkeypatch):
+    # motion blur along the travel smears the rim's sides; without the blur-matched rays the cold
+    # search fitted the sticker edge (0.92 r) and came out 4-6 mm shallow, ok. The sharp rim above
+    # the fit refutes it (the check stays for whatever else makes an inner ring win)
+    monkeypatch.setattr(Detector, "_motion_blur", lambda self, gray, center: 0.0)
     data = synth.make_degraded_dataset(8, 2, kinds=("motion_blur",))
     refused = 0
     for d in data:
@@ -145,6 +155,50 @@ def test_an_inner_ring_taken_for_the_rim_is_refused():
             assert abs(m.sinkage_m - d.truth.sinkage_m) <= max(3 * m.sinkage_std_m, WRONG_Z_M)
         refused += "inner ring" in m.reason
     assert refused >= 2
+
+
+@pytest.fixture(scope="module")
+def blur_scenes():
+    """Seed 2's 8 degraded-set scenes (identity and oblique cameras, z 3-45 % of R), clean."""
+    return synth.make_degraded_dataset(8, 2, kinds=("clean",))
+
+
+@pytest.mark.parametrize("length_px, least_measured", [(5.0, 8), (10.0, 8), (15.0, 7)])
+def test_motion_blur_along_the_travel_is_measured(blur_scenes, length_px, least_measured):
+    # a box blur along the travel of 5-15 camera px: measured against the generator's truth, each
+    # ok row within max(3 sigma, 0.3 mm) in z and max(3 sigma, 1 deg) in theta1, and the blur
+    # read from the frame (identity camera: view px = camera px)
+    measured = 0
+    for d in blur_scenes:
+        direction = synth.camera_travel_direction(d.camera, d.truth.center_px)
+        frame = synth.degrade(d.frame, "motion_blur", length_px / synth.MOTION_BLUR_PX, direction=direction)
+        m = Detector(config_for_camera(d.camera, parallel=False)).measure(frame)
+        if not m.ok:
+            continue
+        measured += 1
+        assert abs(m.sinkage_m - d.truth.sinkage_m) <= max(3 * m.sinkage_std_m, WRONG_Z_M)
+        dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
+                          math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
+        assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+        if d.camera.is_identity and length_px >= 10:
+            # less the sharp frame's own 3-4 px across the travel, in quadrature: 9.5 for 10
+            assert m.quality.motion_blur_px == pytest.approx(length_px, abs=1.0)
+    assert measured >= least_measured
+
+
+def test_motion_blur_length_of_a_box_blurred_scene():
+    # independent truth: random steps blurred by a box of known length along x (and not along y)
+    rng = np.random.default_rng(4)
+    edges = np.cumsum(rng.uniform(6, 40, 60))
+    x = np.arange(0, edges[-1])
+    levels = rng.uniform(40, 200, edges.size + 1)
+    line = levels[np.searchsorted(edges, x)]
+    lines = np.stack([np.roll(line, 37 * k) for k in range(8)]) + rng.normal(0, 2.0, (8, x.size))
+    assert motion_blur_px(lines) == 0.0  # sharp steps and noise: no blur
+    for length in (5, 9, 16):
+        box = np.ones(length) / length
+        blurred = np.stack([np.convolve(r, box, mode="same") for r in lines])
+        assert motion_blur_px(blurred) == pytest.approx(length, abs=0.6)
 
 
 @pytest.mark.parametrize("length", [1.0, 4.0, 9.0])
