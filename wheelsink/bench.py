@@ -114,8 +114,10 @@ def accuracy_table(n_frames=200, seed=7, methods=None):
 
 def degraded_table(n_scenes=8, seed=2, method="wtb-wcp"):
     """Rows of :class:`wheelsink.evaluate.DegradedSummary`: ``n_scenes`` generated scenes, each
-    clean and under every degradation of :data:`wheelsink.synth.DEGRADATIONS` (seed 2: not the
-    seed the plausibility limits and the trouble gains were set on)."""
+    clean and under every degradation of :data:`wheelsink.synth.DEGRADATIONS`: per kind the
+    measured share, the ok rows wrong beyond the gross-error limits and the RMS of error / sigma
+    (seed 2: not one of the seeds 0 and 1 the plausibility limits and the trouble gains were set
+    on)."""
     from . import synth
     from .evaluate import DegradedSummary, evaluate_degraded, summarise_degraded
 
@@ -124,11 +126,13 @@ def degraded_table(n_scenes=8, seed=2, method="wtb-wcp"):
     return DegradedSummary.HEADER, rows
 
 
-def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print, degraded_scenes=None) -> str:
+def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print, degraded_scenes=None,
+                     degraded_seed=2) -> str:
     """The speed, accuracy and degraded-frame tables with the machine they ran on, as Markdown;
     each part is passed to ``progress`` as soon as it is done, and the whole text is returned.
     ``degraded_scenes`` defaults to one per 25 accuracy frames, at most 8 (96 frames, about as
-    long as the accuracy table)."""
+    long as the accuracy table), of seed ``degraded_seed``. The accuracy table's RMS error /
+    sigma columns are the clean set's beside the degraded table's."""
     if degraded_scenes is None:
         degraded_scenes = max(1, min(8, accuracy_frames // 25))
     pinned = pin_one_core()
@@ -144,8 +148,9 @@ def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print, deg
                  "tilt +-15 deg, noise, blur, JPEG, lighting, shadows, oblique cameras; radius window "
                  "350-400 px)\n" + format_table(*accuracy_table(accuracy_frames, seed)) + "\n")
     progress(parts[-1])
-    parts.append(f"## degraded frames: {degraded_scenes} scenes (seed 2, z = 3-45 % of R) under each degradation "
-                 "(wheelsink.synth.degrade, full severity); wrong ok = off by more than max(3 sigma, 0.3 mm) in z "
-                 "or max(3 sigma, 1 deg) in theta1\n" + format_table(*degraded_table(degraded_scenes)) + "\n")
+    table = format_table(*degraded_table(degraded_scenes, degraded_seed))
+    parts.append(f"## degraded frames: {degraded_scenes} scenes (seed {degraded_seed}, z = 3-45 % of R) under each "
+                 "degradation (wheelsink.synth.degrade, full severity); wrong ok = off by more than max(3 sigma, "
+                 "0.3 mm) in z or max(3 sigma, 1 deg) in theta1\n" + table + "\n")
     progress(parts[-1])
     return "\n".join(parts)

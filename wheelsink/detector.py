@@ -848,12 +848,36 @@ class Detector:
                 tn = (g[ok] - g_out[ok, None]) / step[ok, None]  # 1 inside the rim, 0 outside
                 q["rim_width_px"] = _edge_width(tn.T, 0.5, 16)
         q["boundary_sag_px"] = _boundary_sag(line)
+        q["motion_blur_px"] = self._blur_px  # (a tracked frame's is its track's, :meth:`_set_blur`)
+        if not light and inter is not None:
+            q["blockiness"] = self._blockiness(frame, (0.5 * (inter[0, 0] + inter[1, 0]),
+                                                       0.5 * (inter[0, 1] + inter[1, 1])))
         if bands:
             b = np.concatenate(bands)
             b = b[np.all(np.isfinite(b), axis=1)]
             if len(b):
                 q["chroma"] = float(np.mean(b.max(axis=1) - b.min(axis=1)))
         return FrameQuality(**{k: (v if v is not None else nan) for k, v in q.items()})
+
+    def _blockiness(self, frame, point_view_px, half_px=(128, 32)) -> float:
+        """JPEG blocking around a view point: the mean absolute grey step between horizontal
+        neighbours that straddle the 8 px block grid of the camera frame, over the mean of the
+        other seven phases, in a window of +-``half_px`` camera px (x, y) about the point; 1 for
+        a frame that was never block-coded, about 2 at quality 12 (Wang, Bovik and Evans 2000,
+        "Blind measurement of blocking artifacts in images", ICIP, the differences across block
+        edges against those inside). NaN where the window is outside the frame."""
+        u, v = self.mapping.view_to_camera(np.array([point_view_px[0]]), np.array([point_view_px[1]]))
+        h, w = frame.shape[:2]
+        u0 = int(np.clip(u[0] - half_px[0], 0, w)) // 8 * 8
+        u1 = int(np.clip(u[0] + half_px[0], 0, w))
+        v0, v1 = int(np.clip(v[0] - half_px[1], 0, h)), int(np.clip(v[0] + half_px[1], 0, h))
+        if u1 - u0 < 32 or v1 - v0 < 8:
+            return float("nan")
+        g = cv2.cvtColor(frame[v0:v1, u0:u1], cv2.COLOR_BGR2GRAY).astype(np.float32)
+        d = np.abs(np.diff(g, axis=1)).mean(axis=0)  # d[k]: step between columns u0 + k and u0 + k + 1
+        d = d[: d.size // 8 * 8].reshape(-1, 8).mean(axis=0)
+        inside = float(np.delete(d, 7).mean())
+        return float(d[7] / inside) if inside > 1e-6 else float("nan")
 
     def _refusal(self, z_m, entry_angle_rad, circle, q: FrameQuality, tracking: bool):
         """(status, reason) when the plausibility checks refute a fitted frame, else None.
@@ -930,10 +954,9 @@ class Detector:
             p = tr.quality
             quality = replace(self._quality(frame, circle, line, light=True), boundary_width_px=p.boundary_width_px,
                               rim_width_px=p.rim_width_px, rim_contrast=p.rim_contrast, clipped_rim=p.clipped_rim,
-                              chroma=p.chroma)
+                              chroma=p.chroma, blockiness=p.blockiness)
         else:
             quality = self._quality(frame, circle, line)
-        quality = replace(quality, motion_blur_px=self._blur_px)
         refusal = self._refusal(z, th1, circle, quality, tracking)
         if refusal is not None:
             self._track = None
@@ -952,7 +975,8 @@ class Detector:
             rim_residual_px=circle.residual_px, rim_points=circle.inlier_fraction * self.n_rays,
             entry_angle_rad=th1, departure_angle_rad=th2, wheel_radius_m=R, view_px_per_camera_px=g,
             boundary_width_px=quality.boundary_width_px, rim_width_px=quality.rim_width_px,
-            boundary_sag_px=quality.boundary_sag_px, **raster)
+            boundary_sag_px=quality.boundary_sag_px, motion_blur_px=quality.motion_blur_px,
+            blockiness=quality.blockiness, **raster)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
                            entry_point_px=pe, departure_point_px=pd, sinkage_std_m=s_z,
                            entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, quality=quality, **common)

@@ -30,6 +30,9 @@ class FrameError:
     entry_err_rad: float
     departure_err_rad: float
     time_ms: float
+    sinkage_std_m: float = float("nan")  #: the method's own 1-sigma (NaN where it gives none)
+    entry_err_signed_rad: float = float("nan")  #: signed theta1 error, wrapped to (-pi, pi]
+    entry_std_rad: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,9 @@ class AccuracySummary:
     max_center_err_px: float
     mean_angle_err_deg: float  #: mean over entry and departure
     mean_time_ms: float
+    #: RMS of error / the method's own sigma over the ok in-contact frames (NaN without sigma)
+    rms_norm_z: float = float("nan")
+    rms_norm_theta1: float = float("nan")
 
     def row(self) -> list[str]:
         def f(v, nd=2):
@@ -56,10 +62,12 @@ class AccuracySummary:
         return [self.method, f"{self.detected}/{self.contact_frames}", str(self.false_ok),
                 f(self.mean_abs_sinkage_err_mm, 3), f(self.median_abs_sinkage_err_mm, 3), f(self.max_rel_err_pct_8mm),
                 f"{self.frames_8mm_within_1pct}/{self.frames_8mm}", f(self.mean_center_err_px),
-                f(self.max_center_err_px), f(self.mean_angle_err_deg), f(self.mean_time_ms, 1)]
+                f(self.max_center_err_px), f(self.mean_angle_err_deg), f(self.rms_norm_z), f(self.rms_norm_theta1),
+                f(self.mean_time_ms, 1)]
 
     HEADER = ["method", "ok/contact", "false ok", "mean abs dz mm", "median abs dz mm", "max rel % (z>=8mm)",
-              "<=1 % (z>=8mm)", "mean centre px", "max centre px", "mean angle deg", "ms/frame"]
+              "<=1 % (z>=8mm)", "mean centre px", "max centre px", "mean angle deg", "RMS dz/sigma",
+              "RMS dth1/sigma", "ms/frame"]
 
 
 def config_for_camera(camera, *, wheel_radius_m=0.08, radius_px=(350.0, 400.0), travel="right",
@@ -102,7 +110,9 @@ def evaluate_method(method: str, dataset, *, config_kwargs=None) -> list[FrameEr
             out.append(FrameError(contact, truth.sinkage_m, m.status, m.sinkage_m - truth.sinkage_m,
                                   math.hypot(m.center_px[0] - truth.center_px[0], m.center_px[1] - truth.center_px[1]),
                                   _angle_err(m.entry_angle_rad, truth.entry_angle_rad),
-                                  _angle_err(m.departure_angle_rad, truth.departure_angle_rad), m.time_ms))
+                                  _angle_err(m.departure_angle_rad, truth.departure_angle_rad), m.time_ms,
+                                  m.sinkage_std_m, _signed_angle(m.entry_angle_rad, truth.entry_angle_rad),
+                                  m.entry_angle_std_rad))
         else:
             out.append(FrameError(contact, truth.sinkage_m if contact else nan, m.status, nan, nan, nan, nan,
                                   m.time_ms))
@@ -120,6 +130,11 @@ def summarise(method: str, errors: list[FrameError]) -> AccuracySummary:
     cen = np.array([e.center_err_px for e in ok])
     ang = np.array([e.entry_err_rad for e in ok] + [e.departure_err_rad for e in ok])
     times = np.array([e.time_ms for e in errors], dtype=float)
+    with_sigma = [e for e in ok if e.sinkage_std_m > 0 and e.entry_std_rad > 0]  # NaN compares False
+
+    def rms(v):
+        return float(np.sqrt(np.mean(np.square(v)))) if len(v) else float("nan")
+
     def mean(a):
         return float(np.mean(a)) if a.size else float("nan")
 
@@ -131,7 +146,9 @@ def summarise(method: str, errors: list[FrameError]) -> AccuracySummary:
         frames_8mm=n_deep_truth, frames_8mm_within_1pct=int((rel <= 0.01).sum()),
         mean_center_err_px=mean(cen), max_center_err_px=float(cen.max()) if cen.size else float("nan"),
         mean_angle_err_deg=math.degrees(mean(ang)) if ang.size else float("nan"),
-        mean_time_ms=float(np.nanmean(times)) if np.isfinite(times).any() else float("nan"))
+        mean_time_ms=float(np.nanmean(times)) if np.isfinite(times).any() else float("nan"),
+        rms_norm_z=rms([e.sinkage_err_m / e.sinkage_std_m for e in with_sigma]),
+        rms_norm_theta1=rms([e.entry_err_signed_rad / e.entry_std_rad for e in with_sigma]))
 
 
 @dataclass(frozen=True)

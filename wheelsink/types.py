@@ -88,6 +88,9 @@ class FrameQuality:
     #: (``wcp.motion_blur_px`` along the travel, less the isotropic blur it shares with the
     #: vertical)
     motion_blur_px: float = float("nan")
+    #: JPEG blocking near the boundary: mean grey step across the camera's 8 px block grid over
+    #: the mean step inside the blocks (1: never block-coded; about 2 at quality 12)
+    blockiness: float = float("nan")
 
     @property
     def boundary_cnr(self) -> float:

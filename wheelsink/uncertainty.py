@@ -37,26 +37,41 @@ squared log-RMS of e / sigma over poses and channels (RMS 0.48-2.06 by pose and 
 
 Trouble. The terms above assume a sharp frame of the soil and wheel the geometry expects; the
 residuals show random trouble (noise, JPEG blocks, rough soil) but not what moves an edge as a
-whole. Two such signs are measured per frame (:class:`wheelsink.types.FrameQuality`, from
+whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQuality`, from
 ``Detector._quality``) and add ``trouble_px`` to the offset error in quadrature:
 
-- blur: the box-equivalent width w of the boundary and rim edges (defocus, motion blur across
-  an edge). A blurred step's 0.5 level stays put only if the step is isolated; the face's rings,
-  the rim band's inner edge, grousers and the soil's texture lie within a blur width of it, so
-  the edge moves by a share of the width: ``BLUR_GAIN sqrt(sum max(w^2 - SHARP_WIDTH_PX^2, 0))``.
-  On a disc defocus of radius 5 px (w 5-9 px) the sinkage came out 0.05-0.45 mm shallow (1-2 px).
+- blur: the box-equivalent width w of the boundary and rim edges (defocus). A blurred step's 0.5
+  level stays put only if the step is isolated; the face's rings, the rim band's inner edge,
+  grousers and the soil's texture lie within a blur width of it, so the edge moves by a share of
+  the width: ``BLUR_GAIN sqrt(sum max(w^2 - SHARP_WIDTH_PX^2, 0))``. On a disc defocus of radius
+  5 px (w 5-9 px) the sinkage came out 0.05-0.45 mm shallow (1-2 px).
+- motion: a blur of length L along the travel (``FrameQuality.motion_blur_px``) widens the rim on
+  the rays across it, which the detector smooths to the blur (``Detector._set_blur``); the rim's
+  width then says little, and ``MOTION_GAIN L`` takes its place (0.1-0.8 px at L = 15-20 px).
 - bow: the sag s of a parabola fitted to the boundary points over their span. A straight soil
   edge seen through a lens whose distortion the homography does not model (``synth.degrade``
-  "lens_distortion", k1 = -0.12) bows by 1-7 px and the sinkage is then off by about 0.9 s px
+  "lens_distortion", k1 = -0.12) bows by 1-7 px and the sinkage is then off by about 0.8 s px
   (the rim circle shrinks with the distortion as the line moves); rough soil bows the fitted span
   by up to a pixel or two. ``SAG_GAIN max(|s| - SAG_FREE_PX, 0)``.
+- JPEG: coarse coding (quality 12) moves the colour edge as a whole by a share of a block, which
+  the line's residual does not show (1.2 mm off at 0.13 mm sigma before); the blocking B
+  (``FrameQuality.blockiness``) adds ``JPEG_GAIN g min(max(B - BLOCKINESS_FREE, 0), 1)``.
 
-The three constants were fitted on the degraded set of seed 1 (8 scenes x 11 degradations,
-``synth.make_degraded_dataset(8, 1)``) jointly with the 220 clean frames above (the clean frames
-with a bow over 1.5 px had RMS e / sigma 1.4-2.0 before: the bow is trouble there too), and
-checked on seeds 2 and 3 (``wheelsink bench vision``). Clean RMS of e / sigma is 0.71 / 0.82 /
-0.70 (z / theta1 / theta2) with no frame beyond 3 sigma (0.81 / 0.88 / 0.80 and two beyond
-before: the bulk of the clean frames is over-covered by the floors, which the tail hid).
+The gains (and ``SMOOTH_FLOOR_PX``, the sub-pixel floor on anti-aliased frames; the hard-edged
+raster keeps ``FLOOR_PX``, fitted on the PyBullet loops) were fitted by a grid search minimising
+the squared log-RMS of e / sigma of z and theta1 on the clean and on the degraded rows, plus the
+wrong rows, on the degraded sets of seeds 0 and 1 (``synth.make_degraded_dataset(8, seed)``, 8
+scenes x 11 degradations) and 120 clean frames of seed 1 (``synth.make_dataset(120, 1,
+camera="mixed")``). Where the clean sigma went: on the 220 clean frames of the test suite
+(seed 7), with the gains before (bow 0.7, blur 0.2, floor 0.1 px), the bow term made 58 % of the
+mean square sigma, on the 27 frames of rough soil that
+bow by 1-4 px (their RMS e / sigma 0.98, the other 159 frames 0.66: there the line term, 33 %,
+and the two floors cover errors of 0.04 mm RMS); halving the smooth-edge floor lifts them,
+against the larger bow and blur gains the degraded rows ask for. Held out (seeds 2, 3 and a fresh 4; seed 7 clean): RMS e / sigma of z / theta1 on the
+degraded rows 1.40 / 1.29, 1.51 / 1.94 and 1.12 / 1.35 (1.52 / 1.76 and 1.46 / 1.88 before on
+seeds 2 and 3), clean 0.77 / 0.84 (0.71 / 0.82 before); on the tuning sets 1.33 / 1.39, 1.18 /
+1.00 and clean 1.11 / 1.02. What is left above 1.25 is mostly lens distortion at a small bow
+(|s| under 1.2 px with the sinkage 0.9-1.5 px off), which no figure here predicts.
 
 Frame-to-frame correlation. sigma is the 1-sigma of one frame's error, not of a mean over
 frames. On those loops (10 Hz, 2.5-3.3 cm/s) a median 30 % of a run's mean square e / sigma is a
@@ -120,10 +135,14 @@ __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
            "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
            "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
-           "SAG_GAIN", "SAG_FREE_PX"]
+           "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX",
+           "BLOCKINESS_FREE", "JPEG_GAIN"]
 
 LINE_CORRELATION_COLUMNS = 4
+#: px: the sub-pixel edge's floor on a hard-edged raster (fitted with the camera-pixel floors on
+#: the PyBullet loops) and on anti-aliased frames (the generator's: module docstring, "Trouble")
 FLOOR_PX = 0.1
+SMOOTH_FLOOR_PX = 0.05
 ANGLE_FLOOR_RAD = math.radians(0.02)
 SLOPE_GAIN = 0.5
 #: camera px: floor of the boundary's and rim's location (times g in view px)
@@ -144,11 +163,19 @@ THIN_STRIP_SCALE_CAMERA_PX = 1.0
 SHARP_WIDTH_PX = 5.0
 #: boundary offset error per px of edge width beyond SHARP_WIDTH_PX, and per px of boundary bow
 #: (module docstring, "Trouble"; fitted on the degraded set of seed 1)
-BLUR_GAIN = 0.2
-SAG_GAIN = 0.7
+BLUR_GAIN = 0.3
+SAG_GAIN = 0.9
 #: bow a straight-edged frame may show, view px: rough soil bows the fitted span by up to a pixel or so
 #: (generated clean frames: |sag| <= 0.4 px on smooth soil, 1.5 px on rough)
 SAG_FREE_PX = 1.0
+#: boundary offset error per px of motion blur along the travel, with the rays matched to it
+#: (module docstring, "Trouble"; fitted with the gains above)
+MOTION_GAIN = 0.05
+#: JPEG blocking a frame may show without trouble (never block-coded frames read 0.94-1.18,
+#: quality 60-95 1.2-2 with no error to show for it, quality 12 2.3-11), and the boundary
+#: offset error, camera px, per unit of blocking beyond it
+BLOCKINESS_FREE = 2.0
+JPEG_GAIN = 3.0
 #: share of a frame's error variance that is constant over a run (median of the closed loops)
 BIAS_SHARE = 0.3
 #: integrated autocorrelation time of the rest, frames at 10 Hz (median of the closed loops)
@@ -249,24 +276,35 @@ def chord_raster_extent(mapping, entry_point_px, departure_point_px) -> tuple[fl
 
 
 def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
-               view_px_per_camera_px: float = 1.0) -> float:
+               view_px_per_camera_px: float = 1.0, *, motion_blur_px=None, blockiness=None) -> float:
     """The frame-trouble part of the boundary's offset error, view px (module docstring,
     "Trouble"): ``BLUR_GAIN`` times the edge widths' excess over ``SHARP_WIDTH_PX g`` (in
-    quadrature over boundary and rim) and ``SAG_GAIN`` times the boundary's bow beyond
-    :data:`SAG_FREE_PX`; g (view px per camera px, at least 1) scales the width a sharp edge
-    reads in the view. 0 for a sharp, straight frame; NaN or None inputs add nothing."""
+    quadrature over boundary and rim), ``SAG_GAIN`` times the boundary's bow beyond
+    :data:`SAG_FREE_PX`, and, when the detector matched its
+    rays to a motion blur along the travel of ``motion_blur_px``, ``MOTION_GAIN`` times that
+    length in place of the rim's width (which the motion widens on the rays across it, and the
+    matched rays take out), and ``JPEG_GAIN`` g times the JPEG blocking beyond
+    :data:`BLOCKINESS_FREE`, at most 1 (:class:`wheelsink.types.FrameQuality` ``blockiness``: coarse
+    chroma blocks move the colour edge as a whole, by a share of a block); g (view px per camera
+    px, at least 1) scales the width a sharp edge reads in the view and the block size. 0 for a
+    sharp, straight frame; NaN or None inputs add nothing."""
     ok = lambda v: v is not None and math.isfinite(v)  # noqa: E731
     g = max(float(view_px_per_camera_px), 1.0)
     sharp = SHARP_WIDTH_PX * g
-    excess2 = sum(max(w * w - sharp ** 2, 0.0) for w in (boundary_width_px, rim_width_px) if ok(w))
+    motion = float(motion_blur_px) if ok(motion_blur_px) and motion_blur_px > 0 else 0.0
+    widths = (boundary_width_px,) if motion > 0 else (boundary_width_px, rim_width_px)
+    excess2 = sum(max(w * w - sharp ** 2, 0.0) for w in widths if ok(w))
     sag = max(abs(boundary_sag_px) - SAG_FREE_PX, 0.0) if ok(boundary_sag_px) else 0.0
-    return math.hypot(BLUR_GAIN * math.sqrt(excess2), SAG_GAIN * sag)
+    # saturating: past a unit the blocking's reading follows how flat the blocks are, not the coding
+    block = JPEG_GAIN * g * min(max(float(blockiness) - BLOCKINESS_FREE, 0.0), 1.0) if ok(blockiness) else 0.0
+    return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2)
 
 
 def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residual_px, rim_points,
                     entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0,
                     raster_steps=None, chord_camera_px=None, column_step_px=3.0,
-                    boundary_width_px=None, rim_width_px=None, boundary_sag_px=None):
+                    boundary_width_px=None, rim_width_px=None, boundary_sag_px=None, motion_blur_px=None,
+                    blockiness=None):
     """1-sigma of (sinkage m, entry angle rad, departure angle rad) of one measured frame.
 
     Parameters
@@ -300,6 +338,11 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         blur term (module docstring, "Trouble"). None or NaN: no term.
     boundary_sag_px : float, optional
         The boundary's bow over its fitted span, view px; adds the sag term.
+    motion_blur_px : float, optional
+        The motion blur along the travel the rays were matched to, view px
+        (:class:`wheelsink.types.FrameQuality`); adds the motion term in place of the rim width.
+    blockiness : float, optional
+        JPEG blocking near the boundary (:class:`wheelsink.types.FrameQuality`); adds the JPEG term.
 
     Returns
     -------
@@ -313,6 +356,7 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
     r = radius_px
     chord_px = max(r * (math.sin(abs(entry_angle_rad)) + math.sin(abs(departure_angle_rad))), 10.0)
     if raster_steps is None or chord_camera_px is None:
+        floor = SMOOTH_FLOOR_PX
         s_pose = POSE_FLOOR_CAMERA_PX * g
         lever_px = chord_px
         s_tilt = POSE_TILT_CAMERA_PX * g / r
@@ -327,8 +371,10 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         s_pose = math.hypot(RASTER_OFFSET_CAMERA_PX * g * quantised, s_thin)
         lever_px = min(max(column_step_px * boundary_points, 10.0), chord_px)
         s_tilt = RASTER_TILT_CAMERA_PX * quantised / max(float(chord_camera_px), 1.0)
-    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + FLOOR_PX ** 2 + s_pose ** 2
-                     + trouble_px(boundary_width_px, rim_width_px, boundary_sag_px, g) ** 2)
+        floor = FLOOR_PX
+    s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + floor ** 2 + s_pose ** 2
+                     + trouble_px(boundary_width_px, rim_width_px, boundary_sag_px, g, motion_blur_px=motion_blur_px,
+                                  blockiness=blockiness) ** 2)
     # the line's slope error: its offset error spread over the horizontal extent it was fitted on
     s_slope = math.hypot(SLOPE_GAIN * s_line / (lever_px / math.sqrt(12.0)), s_tilt)
     # a shift along the line's normal turns both contact points by the same angle (chord half angle)

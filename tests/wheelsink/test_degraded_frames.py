@@ -230,3 +230,29 @@ def test_trouble_term():
     # the trouble adds in quadrature to the offset error, px -> m by R / r
     t = trouble_px(9.0, 8.0, 3.0) * 0.08 / 380.0
     assert s1[0] == pytest.approx(math.hypot(s0[0], t), rel=1e-9)
+
+
+def test_motion_and_jpeg_trouble_terms():
+    from wheelsink.uncertainty import BLOCKINESS_FREE, JPEG_GAIN, MOTION_GAIN
+
+    # with the rays matched to a motion blur, its length replaces the rim width it widened
+    assert trouble_px(None, 9.0, None, motion_blur_px=15.0) == pytest.approx(MOTION_GAIN * 15.0)
+    assert trouble_px(None, 9.0, None, motion_blur_px=0.0) == pytest.approx(trouble_px(None, 9.0, None))
+    # blocking up to BLOCKINESS_FREE adds nothing; beyond it a share of JPEG_GAIN g, saturating
+    assert trouble_px(blockiness=BLOCKINESS_FREE) == 0.0
+    assert trouble_px(blockiness=BLOCKINESS_FREE + 0.5, view_px_per_camera_px=1.2) == pytest.approx(
+        JPEG_GAIN * 1.2 * 0.5)
+    assert trouble_px(blockiness=BLOCKINESS_FREE + 1.0) == trouble_px(blockiness=BLOCKINESS_FREE + 7.0)
+
+
+def test_blockiness_reads_the_jpeg_grid():
+    # independent truth: the same frame encoded at quality 12 (8 px blocks from the frame's
+    # origin) against never encoded
+    frame, truth = synth.render(_scene(4, 0.25))
+    det = Detector(config_for_camera(synth.identity_camera(), parallel=False))
+    at = (truth.center_px[0], truth.center_px[1] + 0.75 * truth.radius_px)
+    assert det._blockiness(frame, at) < 1.2
+    assert det._blockiness(synth.degrade(frame, "jpeg"), at) > 2.0
+    m = det.measure(synth.degrade(frame, "jpeg"))
+    assert m.ok and m.quality.blockiness > 2.0
+    assert m.sinkage_std_m > det.measure(frame).sinkage_std_m

@@ -13,6 +13,7 @@ from wheelsink.uncertainty import (
     POSE_FLOOR_CAMERA_PX,
     POSE_TILT_CAMERA_PX,
     SLOPE_GAIN,
+    SMOOTH_FLOOR_PX,
     measurement_std,
     view_px_per_camera_px,
     window_std,
@@ -31,7 +32,8 @@ def _std(**kw):
 def test_closed_form(g):
     s_z, s_1, s_2 = _std(view_px_per_camera_px=g)
     s_line = 0.8 / math.sqrt(144 / LINE_CORRELATION_COLUMNS)
-    s_px = math.sqrt(s_line ** 2 + 2 * (0.1 / math.sqrt(170)) ** 2 + FLOOR_PX ** 2 + (POSE_FLOOR_CAMERA_PX * g) ** 2)
+    s_px = math.sqrt(s_line ** 2 + 2 * (0.1 / math.sqrt(170)) ** 2 + SMOOTH_FLOOR_PX ** 2
+                     + (POSE_FLOOR_CAMERA_PX * g) ** 2)
     assert s_z == pytest.approx(s_px * 0.08 / 380.0, rel=1e-12)
     chord = 380.0 * (math.sin(math.radians(35)) + math.sin(math.radians(20)))
     s_slope = math.hypot(SLOPE_GAIN * s_line / (chord / math.sqrt(12)), POSE_TILT_CAMERA_PX * g / 380.0)
@@ -66,7 +68,7 @@ def test_worse_quality_means_larger_sigma():
     assert _std(rim_residual_px=0.8)[0] > base[0]
     assert all(a > b for a, b in zip(_std(view_px_per_camera_px=4.0), base))  # a coarser camera pixel
     # the floors hold for a perfect fit
-    floor = math.hypot(FLOOR_PX, POSE_FLOOR_CAMERA_PX)
+    floor = math.hypot(SMOOTH_FLOOR_PX, POSE_FLOOR_CAMERA_PX)
     assert _std(line_residual_px=0.0, rim_residual_px=0.0)[0] == pytest.approx(floor * 0.08 / 380.0)
 
 
