@@ -63,15 +63,21 @@ the squared log-RMS of e / sigma of z and theta1 on the clean and on the degrade
 wrong rows, on the degraded sets of seeds 0 and 1 (``synth.make_degraded_dataset(8, seed)``, 8
 scenes x 11 degradations) and 120 clean frames of seed 1 (``synth.make_dataset(120, 1,
 camera="mixed")``). Where the clean sigma went: on the 220 clean frames of the test suite
-(seed 7), with the gains before (bow 0.7, blur 0.2, floor 0.1 px), the bow term made 58 % of the
-mean square sigma, on the 27 frames of rough soil that
-bow by 1-4 px (their RMS e / sigma 0.98, the other 159 frames 0.66: there the line term, 33 %,
-and the two floors cover errors of 0.04 mm RMS); halving the smooth-edge floor lifts them,
-against the larger bow and blur gains the degraded rows ask for. Held out (seeds 2, 3 and a fresh 4; seed 7 clean): RMS e / sigma of z / theta1 on the
-degraded rows 1.40 / 1.29, 1.51 / 1.94 and 1.12 / 1.35 (1.52 / 1.76 and 1.46 / 1.88 before on
-seeds 2 and 3), clean 0.77 / 0.84 (0.71 / 0.82 before); on the tuning sets 1.33 / 1.39, 1.18 /
-1.00 and clean 1.11 / 1.02. What is left above 1.25 is mostly lens distortion at a small bow
-(|s| under 1.2 px with the sinkage 0.9-1.5 px off), which no figure here predicts.
+(seed 7), with the gains before (bow 0.7 over 1 px, blur 0.2, floor 0.1 px), the bow term made
+58 % of the mean square sigma, on the 27 frames of rough soil that bow by 1-4 px (their RMS e /
+sigma 0.98, the other 159 frames 0.66: there the line term, 33 %, and the two floors cover
+errors of 0.04 mm RMS). Halving the smooth-edge floor raises those 159; the steeper bow term the
+lens-distorted frames ask for (1.1 over 0.5 px) lowers the rough ones again: the bow is the one
+sign of both, and the grid's optimum trades them.
+Held out (seeds 2, 3 and a fresh 4; seed 7 clean): RMS e / sigma of z / theta1 on the
+degraded rows 1.09 / 0.97, 0.96 / 1.34 and 0.64 / 0.73 (1.52 / 1.76 and 1.46 / 1.88 before on
+seeds 2 and 3), one row wrong beyond the gross-error limits over the three (5 before on seeds 2
+and 3); clean 0.68 / 0.72 (0.71 / 0.82 before); on the tuning sets 1.25 / 1.30, 0.93 / 0.74
+and clean 0.96 / 0.83. The spread between seeds is that of a few rows: lens distortion at a
+small bow (|s| under 1.2 px with the sinkage 0.9-1.5 px off), which no figure here predicts,
+carries most of what is above 1.25 (seed 3: 2.1 / 3.3 on its 8 rows), and the clean seed-7
+frames sit below the clean seed-1 ones at any one setting (0.71 against 1.01 with the gains
+before).
 
 Frame-to-frame correlation. sigma is the 1-sigma of one frame's error, not of a mean over
 frames. On those loops (10 Hz, 2.5-3.3 cm/s) a median 30 % of a run's mean square e / sigma is a
@@ -164,10 +170,10 @@ SHARP_WIDTH_PX = 5.0
 #: boundary offset error per px of edge width beyond SHARP_WIDTH_PX, and per px of boundary bow
 #: (module docstring, "Trouble"; fitted on the degraded set of seed 1)
 BLUR_GAIN = 0.3
-SAG_GAIN = 0.9
-#: bow a straight-edged frame may show, view px: rough soil bows the fitted span by up to a pixel or so
-#: (generated clean frames: |sag| <= 0.4 px on smooth soil, 1.5 px on rough)
-SAG_FREE_PX = 1.0
+SAG_GAIN = 1.1
+#: bow a straight-edged frame may show, view px (generated clean frames: |sag| <= 0.4 px on smooth
+#: soil, 1-4 px on rough, where the larger bows come with errors far below SAG_GAIN times them)
+SAG_FREE_PX = 0.5
 #: boundary offset error per px of motion blur along the travel, with the rays matched to it
 #: (module docstring, "Trouble"; fitted with the gains above)
 MOTION_GAIN = 0.05
