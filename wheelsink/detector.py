@@ -65,12 +65,14 @@ MAX_CLIPPED_SHARE = 0.6
 #: 5.6 x and more under heavy noise.
 MIN_BOUNDARY_CONTRAST = 12.0
 MIN_BOUNDARY_CNR = 3.0
-#: Least motion blur along the travel (view px, :meth:`Detector._motion_blur`) for which the rays
-#: are smoothed to it: a sharp frame reads up to 3.4 px along and across alike (0 after the
-#: subtraction), and a 4 px ramp moves a peak by less than the 1 px smoothing does not
+#: Least motion blur along the travel (camera px, :meth:`Detector._motion_blur`) for which the rays
+#: are smoothed to it: a sharp frame reads 2.5-4.5 px (a camera pixel or two and the lens blur,
+#: times the view px per camera px where the camera is coarse), and a 4 px ramp moves a peak by
+#: less than the 1 px smoothing does not
 MOTION_BLUR_ENGAGE_PX = 4.0
-#: ... and the least ratio of the blur read along the travel to the one read across it (a disc
-#: defocus of radius 5 px reads 8-11 px both ways; a 5 px motion 4.4-5.8 along, 2.5-4.5 across)
+#: ... and the least ratio of the blur read along the travel to the one read across it, both in
+#: camera px (a disc defocus of radius 5 px reads 8-11 px both ways; a 5 px motion 4.4-5.8
+#: along, 2.5-4.5 across)
 MOTION_BLUR_ANISOTROPY = 1.3
 #: The weakest edge a ray keeps, grey levels per px, on a sharp frame (``wcp.edge_peaks``' default)
 EDGE_MIN_GRADIENT = 4.0
@@ -558,8 +560,9 @@ class Detector:
         times the largest radius of the window either side, from 0.9 of it above the centre to
         0.3 below) and, when those show a blur, on 8 across it: a defocus (and a sharp frame's own
         edges, 2.5-4.5 px) reads alike on both, a motion along the travel on the first only. The
-        length along when it is at least :data:`MOTION_BLUR_ANISOTROPY` times the length across
-        and :data:`MOTION_BLUR_ENGAGE_PX`, else 0 (a motion under a defocus as long is not told
+        length along (view px) when, in camera px (the view's length of a camera pixel along x
+        and y here), it is at least :data:`MOTION_BLUR_ANISOTROPY` times the length across and
+        :data:`MOTION_BLUR_ENGAGE_PX`, else 0 (a motion under a defocus as long is not told
         from it, and is left to the defocus's sigma).
         """
         hi = self.config.detection.radius_px[1]
@@ -568,12 +571,18 @@ class Detector:
         along_y = cy + np.linspace(-0.9, 0.3, 8)[:, None] * hi
         across_x = cx + np.linspace(-0.8, 0.8, 8)[:, None] * hi
         along = self._gray_samples(None, gray, cx + t[None, :] + 0 * along_y, along_y + 0 * t[None, :])
+        # one camera pixel's length in the view along x and along y here: a sharp frame's own
+        # edges read about a camera pixel or two, wider in the view where the camera is coarse
+        u, v = self.mapping.view_to_camera(np.array([cx - 0.5, cx + 0.5, cx, cx]),
+                                           np.array([cy, cy, cy - 0.5, cy + 0.5]))
+        gx = 1.0 / max(math.hypot(u[1] - u[0], v[1] - v[0]), 1e-6)
+        gy = 1.0 / max(math.hypot(u[3] - u[2], v[3] - v[2]), 1e-6)
         la = motion_blur_px(along)
-        if la < MOTION_BLUR_ENGAGE_PX:
+        if la < MOTION_BLUR_ENGAGE_PX * max(gx, 1.0):
             return 0.0  # (most frames: the lines across are not needed)
         lc = motion_blur_px(self._gray_samples(None, gray, across_x + 0 * t[None, :],
                                                cy - 0.2 * hi + t[None, :] + 0 * across_x))
-        return la if la >= MOTION_BLUR_ANISOTROPY * lc else 0.0
+        return la if la / gx >= MOTION_BLUR_ANISOTROPY * lc / gy else 0.0
 
     def _set_blur(self, blur_px: float):
         """Per-ray smoothing for a motion blur of ``blur_px`` along the view's x: a ray at angle

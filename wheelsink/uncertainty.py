@@ -52,7 +52,9 @@ whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQual
   edge seen through a lens whose distortion the homography does not model (``synth.degrade``
   "lens_distortion", k1 = -0.12) bows by 1-7 px and the sinkage is then off by about 0.8 s px
   (the rim circle shrinks with the distortion as the line moves); rough soil bows the fitted span
-  by up to a pixel or two. ``SAG_GAIN max(|s| - SAG_FREE_PX, 0)``.
+  by up to a few pixels with a scattered edge (its line residual rho large against the bow), and
+  a coarse camera's pixel staircase by a share of g. ``SAG_GAIN max(|s| - SAG_FREE_PX g -
+  SAG_ROUGH_SHARE rho, 0)``.
 - JPEG: coarse coding (quality 12) moves the colour edge as a whole by a share of a block, which
   the line's residual does not show (1.2 mm off at 0.13 mm sigma before); the blocking B
   (``FrameQuality.blockiness``) adds ``JPEG_GAIN g min(max(B - BLOCKINESS_FREE, 0), 1)``.
@@ -66,18 +68,18 @@ camera="mixed")``). Where the clean sigma went: on the 220 clean frames of the t
 (seed 7), with the gains before (bow 0.7 over 1 px, blur 0.2, floor 0.1 px), the bow term made
 58 % of the mean square sigma, on the 27 frames of rough soil that bow by 1-4 px (their RMS e /
 sigma 0.98, the other 159 frames 0.66: there the line term, 33 %, and the two floors cover
-errors of 0.04 mm RMS). Halving the smooth-edge floor raises those 159; the steeper bow term the
-lens-distorted frames ask for (1.1 over 0.5 px) lowers the rough ones again: the bow is the one
-sign of both, and the grid's optimum trades them.
-Held out (seeds 2, 3 and a fresh 4; seed 7 clean): RMS e / sigma of z / theta1 on the
-degraded rows 1.09 / 0.97, 0.96 / 1.34 and 0.64 / 0.73 (1.52 / 1.76 and 1.46 / 1.88 before on
-seeds 2 and 3), one row wrong beyond the gross-error limits over the three (5 before on seeds 2
-and 3); clean 0.68 / 0.72 (0.71 / 0.82 before); on the tuning sets 1.25 / 1.30, 0.93 / 0.74
-and clean 0.96 / 0.83. The spread between seeds is that of a few rows: lens distortion at a
-small bow (|s| under 1.2 px with the sinkage 0.9-1.5 px off), which no figure here predicts,
-carries most of what is above 1.25 (seed 3: 2.1 / 3.3 on its 8 rows), and the clean seed-7
-frames sit below the clean seed-1 ones at any one setting (0.71 against 1.01 with the gains
-before).
+errors of 0.04 mm RMS). Halving the smooth-edge floor raises those 159; the bow's
+allowance for the line's own scatter lowers the rough frames' sigma, and the steeper bow term the
+lens-distorted frames ask for (1.3 over 0.5 px) raises it again: the bow is the one sign of both,
+and the grid's optimum trades them. Held out (seeds 2, 3 and a fresh 4; seed 7 clean): RMS e /
+sigma of z / theta1 on the degraded rows 1.16 / 1.05, 1.43 / 1.88 and 0.68 / 0.80 (1.52 / 1.76
+and 1.46 / 1.88 before on seeds 2 and 3), one row wrong beyond the gross-error limits over the
+three (5 before on seeds 2 and 3); clean 0.74 / 0.82 (0.71 / 0.82 before); on the tuning sets
+(seeds 0, 1 degraded, clean seed 1) degraded 1.12 / 1.07 and clean 0.96 / 0.83. The spread
+between seeds is that of a few rows: lens distortion at a small bow (|s| under 1.2 px with the
+sinkage 0.9-1.5 px off), which no figure here predicts, carries most of what is above 1.25
+(seed 3: 8 rows at 2-3), and the clean seed-7 frames sit below the clean seed-1 ones at any one
+setting (0.71 against 1.01 with the gains before).
 
 Frame-to-frame correlation. sigma is the 1-sigma of one frame's error, not of a mean over
 frames. On those loops (10 Hz, 2.5-3.3 cm/s) a median 30 % of a run's mean square e / sigma is a
@@ -141,7 +143,7 @@ __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
            "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
            "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
-           "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX",
+           "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX", "SAG_ROUGH_SHARE",
            "BLOCKINESS_FREE", "JPEG_GAIN"]
 
 LINE_CORRELATION_COLUMNS = 4
@@ -170,10 +172,15 @@ SHARP_WIDTH_PX = 5.0
 #: boundary offset error per px of edge width beyond SHARP_WIDTH_PX, and per px of boundary bow
 #: (module docstring, "Trouble"; fitted on the degraded set of seed 1)
 BLUR_GAIN = 0.3
-SAG_GAIN = 1.1
-#: bow a straight-edged frame may show, view px (generated clean frames: |sag| <= 0.4 px on smooth
+SAG_GAIN = 1.3
+#: bow a straight-edged frame may show, camera px (times g in the view; generated clean frames at
+#: g 0.8-1.4: |sag| <= 0.4 px on smooth
 #: soil, 1-4 px on rough, where the larger bows come with errors far below SAG_GAIN times them)
 SAG_FREE_PX = 0.5
+#: ... and beyond this share of the line's RMS residual: rough soil (residual 1-3 px) bows the
+#: fitted span with no error of that size in the offset, a lens bows a smooth edge (residual /
+#: |bow| 0.3-0.7 on the degraded set's lens distortion, 1-3.7 on rough clean frames)
+SAG_ROUGH_SHARE = 0.25
 #: boundary offset error per px of motion blur along the travel, with the rays matched to it
 #: (module docstring, "Trouble"; fitted with the gains above)
 MOTION_GAIN = 0.05
@@ -282,17 +289,20 @@ def chord_raster_extent(mapping, entry_point_px, departure_point_px) -> tuple[fl
 
 
 def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
-               view_px_per_camera_px: float = 1.0, *, motion_blur_px=None, blockiness=None) -> float:
+               view_px_per_camera_px: float = 1.0, *, motion_blur_px=None, blockiness=None,
+               line_residual_px=None) -> float:
     """The frame-trouble part of the boundary's offset error, view px (module docstring,
     "Trouble"): ``BLUR_GAIN`` times the edge widths' excess over ``SHARP_WIDTH_PX g`` (in
     quadrature over boundary and rim), ``SAG_GAIN`` times the boundary's bow beyond
-    :data:`SAG_FREE_PX`, and, when the detector matched its
+    :data:`SAG_FREE_PX` g and :data:`SAG_ROUGH_SHARE` times the line's RMS residual
+    ``line_residual_px``, and, when the detector matched its
     rays to a motion blur along the travel of ``motion_blur_px``, ``MOTION_GAIN`` times that
     length in place of the rim's width (which the motion widens on the rays across it, and the
     matched rays take out), and ``JPEG_GAIN`` g times the JPEG blocking beyond
     :data:`BLOCKINESS_FREE`, at most 1 (:class:`wheelsink.types.FrameQuality` ``blockiness``: coarse
     chroma blocks move the colour edge as a whole, by a share of a block); g (view px per camera
-    px, at least 1) scales the width a sharp edge reads in the view and the block size. 0 for a
+    px, at least 1) scales the width a sharp edge and a straight edge's bow read in the view
+    (a staircase of camera pixels) and the block size. 0 for a
     sharp, straight frame; NaN or None inputs add nothing."""
     ok = lambda v: v is not None and math.isfinite(v)  # noqa: E731
     g = max(float(view_px_per_camera_px), 1.0)
@@ -300,7 +310,9 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     motion = float(motion_blur_px) if ok(motion_blur_px) and motion_blur_px > 0 else 0.0
     widths = (boundary_width_px,) if motion > 0 else (boundary_width_px, rim_width_px)
     excess2 = sum(max(w * w - sharp ** 2, 0.0) for w in widths if ok(w))
-    sag = max(abs(boundary_sag_px) - SAG_FREE_PX, 0.0) if ok(boundary_sag_px) else 0.0
+    # a bow within a share of the line's own scatter is what rough soil makes by itself
+    rough = SAG_ROUGH_SHARE * float(line_residual_px) if ok(line_residual_px) else 0.0
+    sag = max(abs(boundary_sag_px) - SAG_FREE_PX * g - rough, 0.0) if ok(boundary_sag_px) else 0.0
     # saturating: past a unit the blocking's reading follows how flat the blocks are, not the coding
     block = JPEG_GAIN * g * min(max(float(blockiness) - BLOCKINESS_FREE, 0.0), 1.0) if ok(blockiness) else 0.0
     return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2)
@@ -380,7 +392,7 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         floor = FLOOR_PX
     s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + floor ** 2 + s_pose ** 2
                      + trouble_px(boundary_width_px, rim_width_px, boundary_sag_px, g, motion_blur_px=motion_blur_px,
-                                  blockiness=blockiness) ** 2)
+                                  blockiness=blockiness, line_residual_px=line_residual_px) ** 2)
     # the line's slope error: its offset error spread over the horizontal extent it was fitted on
     s_slope = math.hypot(SLOPE_GAIN * s_line / (lever_px / math.sqrt(12.0)), s_tilt)
     # a shift along the line's normal turns both contact points by the same angle (chord half angle)

@@ -222,13 +222,15 @@ def test_trouble_term():
     a, b = trouble_px(8.0, 3.0), trouble_px(10.0, 3.0)
     assert 0 < a < b
     assert trouble_px(None, None, 3.0) > trouble_px(None, None, 2.0) > 0
+    # a bow within the line's own scatter is rough soil's: less trouble than the same bow on a smooth edge
+    assert trouble_px(None, None, 3.0, line_residual_px=2.0) < trouble_px(None, None, 3.0, line_residual_px=0.2)
     base = dict(radius_px=380.0, line_residual_px=0.5, boundary_points=100, rim_residual_px=0.1, rim_points=150,
                 entry_angle_rad=0.6, departure_angle_rad=0.4, wheel_radius_m=0.08)
     s0 = measurement_std(**base)
     s1 = measurement_std(**base, boundary_width_px=9.0, rim_width_px=8.0, boundary_sag_px=3.0)
     assert all(b > a for a, b in zip(s0, s1))
     # the trouble adds in quadrature to the offset error, px -> m by R / r
-    t = trouble_px(9.0, 8.0, 3.0) * 0.08 / 380.0
+    t = trouble_px(9.0, 8.0, 3.0, line_residual_px=0.5) * 0.08 / 380.0
     assert s1[0] == pytest.approx(math.hypot(s0[0], t), rel=1e-9)
 
 
