@@ -16,6 +16,12 @@ tracking (the camera is fixed to the limb, so the circle barely moves)
     band, else the frame is measured again by the cold search. (The soil-arc cross-check of
     the cold search costs a ring of rays and is not repeated per tracked frame.)
 
+Motion blur along the travel (the view's x): the cold search reads its length from the frame
+(:meth:`Detector._motion_blur`, the second derivative's autocorrelation along and across it) and,
+when there is one, smooths each rim ray to the blur's component along it, widens the per-ray
+tolerances by a quarter of it and takes the centre's x from the rim's two sides
+(:meth:`Detector._centre_x_across_blur`); tracked frames keep the blur of their cold search.
+
 Only the pixels each step needs are mapped from the camera frame (through the homography and
 the lens model), so tracking mode never warps the whole frame.
 """
