@@ -16,6 +16,12 @@ tracking (the camera is fixed to the limb, so the circle barely moves)
     band, else the frame is measured again by the cold search. (The soil-arc cross-check of
     the cold search costs a ring of rays and is not repeated per tracked frame.)
 
+Motion blur along the travel (the view's x): the cold search reads its length from the frame
+(:meth:`Detector._motion_blur`, the second derivative's autocorrelation along and across it) and,
+when there is one, smooths each rim ray to the blur's component along it, widens the per-ray
+tolerances by a quarter of it and takes the centre's x from the rim's two sides
+(:meth:`Detector._centre_x_across_blur`); tracked frames keep the blur of their cold search.
+
 Only the pixels each step needs are mapped from the camera frame (through the homography and
 the lens model), so tracking mode never warps the whole frame.
 """
@@ -41,6 +47,7 @@ from .wcp import (
     edge_peaks,
     fit_circle,
     hough_candidates,
+    motion_blur_px,
     outermost_coherent_edge,
     radial_gradient,
     ransac_circle,
@@ -50,7 +57,7 @@ from .wcp import (
 from .wtb import ColourModel, _soil_gaussian, column_boundaries, fit_boundary_line
 
 __all__ = ["Detector", "check_frame", "MAX_CLIPPED_SHARE", "MIN_BOUNDARY_CONTRAST", "MIN_BOUNDARY_CNR",
-           "MAX_JUMP_FRAC", "REACQUIRE_FRAMES", "FULL_QUALITY_EVERY",
+           "MAX_JUMP_FRAC", "REACQUIRE_FRAMES", "MOTION_BLUR_ENGAGE_PX", "FULL_QUALITY_EVERY",
            "BAND_QUALITY_EVERY"]
 
 #: Plausibility limits (:meth:`Detector._refusal`), set on the degraded set of seed 1
@@ -65,6 +72,17 @@ MAX_CLIPPED_SHARE = 0.6
 #: 5.6 x and more under heavy noise.
 MIN_BOUNDARY_CONTRAST = 12.0
 MIN_BOUNDARY_CNR = 3.0
+#: Least motion blur along the travel (camera px, :meth:`Detector._motion_blur`) for which the rays
+#: are smoothed to it: a sharp frame reads 2.5-4.5 px (a camera pixel or two and the lens blur,
+#: times the view px per camera px where the camera is coarse), and a 4 px ramp moves a peak by
+#: less than the 1 px smoothing does not
+MOTION_BLUR_ENGAGE_PX = 4.0
+#: ... and the least ratio of the blur read along the travel to the one read across it, both in
+#: camera px (a disc defocus of radius 5 px reads 8-11 px both ways; a 5 px motion 4.4-5.8
+#: along, 2.5-4.5 across)
+MOTION_BLUR_ANISOTROPY = 1.3
+#: The weakest edge a ray keeps, grey levels per px, on a sharp frame (``wcp.edge_peaks``' default)
+EDGE_MIN_GRADIENT = 4.0
 #: A cold search's circle may move this fraction of the radius (centre, or radius change) from
 #: the last measured frame's before it is refused; REACQUIRE_FRAMES such frames in a row and it
 #: is taken as the new position (the camera was moved).
@@ -112,6 +130,7 @@ class _Track:
     colours: ColourModel
     quality: FrameQuality  #: the last full quality figures (:meth:`Detector._quality`)
     light_frames: int = 0  #: tracked frames since they were taken
+    blur_px: float = 0.0  #: the motion blur along the travel, view px (:meth:`Detector._motion_blur`)
 
 
 class Detector:
@@ -160,6 +179,9 @@ class Detector:
         self._wheel_sample_radii = np.concatenate([np.linspace(0.2, 0.93, 10), np.linspace(0.95, 0.985, 3)])
         self._pool = ThreadPoolExecutor(max_workers=1) if d.parallel else None
         self._cue = BoundaryCue(d.boundary_cue)  # boundary cue hook: WTB samples and models
+        self._blur_px = 0.0  # this frame's motion blur along the travel, view px
+        self._ray_smooth = None  # per-ray smoothing sigma, px, matched to it (None: 1 px on every ray)
+        self._ray_min_gradient = None  # ... and the weakest edge kept on each ray, grey levels per px
 
     def reset(self):
         """Forget the tracking state and the last circle: the next frame gets a cold search
@@ -207,7 +229,10 @@ class Detector:
         D = self.directions[idx]
         x = center[0] + D[:, :1] * rs
         y = center[1] + D[:, 1:] * rs
-        ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor)
+        blur = {} if self._ray_smooth is None else dict(smooth_px=self._ray_smooth[idx],
+                                                        min_gradient=self._ray_min_gradient[idx])
+        ri, pos, strength = edge_peaks(self._gray_samples(frame, gray, x, y), step, noise_factor=noise_factor,
+                                       **blur)
         if per_ray is not None and ri.size:
             # by ray, strongest first: one stable sort on a combined key (exact in float64,
             # strengths are below ``span``) costs a third of np.lexsort on the two keys
@@ -221,9 +246,22 @@ class Detector:
         pts = np.asarray(center) + D[ri] * rad[:, None]
         return idx[ri], rad, pts, strength
 
+    def _blur_reach_px(self) -> float:
+        """How far a peak of a ray smoothed to the motion blur (:meth:`_set_blur`) may lie from
+        the edge: a quarter of the blur's length (0 without one)."""
+        return 0.25 * self._blur_px
+
+    def _ray_tol(self, tol_px: float, ray):
+        """``tol_px`` on sharp rays, widened in quadrature by a quarter of the motion blur's
+        component along each ray in ``ray`` (a peak within a ramp that long is found at its
+        centre only to the noise's share of it)."""
+        if self._blur_px <= 0:
+            return tol_px
+        return np.hypot(tol_px, 0.25 * self._blur_px * np.abs(self.directions[ray, 0]))
+
     def _nearest_per_ray(self, ray, pts, center, r_target, tol, *extra):
-        """Per ray, the edge point nearest the circle (center, r_target) within ``tol``;
-        arrays in ``extra`` are selected alongside."""
+        """Per ray, the edge point nearest the circle (center, r_target) within ``tol`` (px,
+        scalar or one per point); arrays in ``extra`` are selected alongside."""
         dist = np.abs(np.hypot(pts[:, 0] - center[0], pts[:, 1] - center[1]) - r_target)
         sel = np.nonzero(dist <= tol)[0]
         order = sel[np.lexsort((dist[sel], ray[sel]))]
@@ -245,20 +283,25 @@ class Detector:
         if best is None:
             return CircleFit(reason="no circle of the radius window is supported by enough rays")
         c1, fit, r_prev = best[:2], None, None
+        if self._blur_px > 0:
+            c1 = (self._centre_x_across_blur(frame, gray, c1), c1[1])
         # twice: the rim's coherent peak is sharpest from an exact centre, and the first
         # centre (from whichever ring RANSAC found) can be a pixel or two off
         for _ in range(2):
             rs = np.arange(lo - 6.0, hi + 14.0, 0.5)
             x = c1[0] + self.directions[:, :1] * rs
             y = c1[1] + self.directions[:, 1:] * rs
-            g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5)
+            g, valid = radial_gradient(self._gray_samples(frame, gray, x, y), 0.5,
+                                       smooth_px=1.0 if self._ray_smooth is None else self._ray_smooth)
             r_rim = outermost_coherent_edge(g, valid, rs)
             if not np.isfinite(r_rim):
                 return fit or CircleFit(reason="no rim edge in the averaged radial profile")
             if r_prev is not None and abs(r_rim - r_prev) < 3.0:
                 break
-            ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0, r_rim + 4.0, 0.5, noise_factor=0.0)
-            ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, 2.0, st)
+            w = self._blur_reach_px()
+            ray, _, pts, st = self._ray_edges(frame, gray, c1, r_rim - 4.0 - w, r_rim + 4.0 + w, 0.5,
+                                              noise_factor=0.0)
+            ray, pts, st = self._nearest_per_ray(ray, pts, c1, r_rim, self._ray_tol(2.0, ray), st)
             fit = fit_circle(pts, init=(c1[0], c1[1], r_rim))
             if not fit:
                 return fit
@@ -267,6 +310,49 @@ class Detector:
                 break  # the profile was taken from the right centre already
             c1, r_prev = fit.center_px, fit.radius_px
         return fit
+
+    def _centre_x_across_blur(self, frame, gray, c, n_rows=16, search_px=30.0) -> float:
+        """The wheel centre's x from the left and right edges on rows of the view, under a motion
+        blur along x (``self._blur_px``).
+
+        A horizontal box blur smears each concentric ring (a thin line) into a band L |sin phi|
+        wide, and a RANSAC circle through the band's inner edge on one side and its outer edge on
+        the other is off by half the band in x (5-10 px at 10-15 px of blur). On rows from 0.85
+        of the largest radius above ``c`` to 0.2 below (above the soil at the sinkages searched),
+        smoothed to the blur's box, every strong edge left of ``c`` is paired with every one
+        right of it: the pairs of one concentric structure (the rim's step, a ring's inner and
+        outer edges) have their midpoint at the centre's x on every row, mixed pairs of a band
+        only half as often and at +-half its width, unrelated pairs anywhere. The centre's x is
+        the mode of the midpoints within ``search_px`` of ``c`` (1 px bins, then the mean within
+        1.5 px of it); the RANSAC x when no mode is seen.
+        """
+        hi = self.config.detection.radius_px[1]
+        cx, cy = c
+        xs = cx + np.arange(-(hi + 20.0), hi + 20.0 + 1e-9, 1.0)
+        ys = cy + np.linspace(-0.85, 0.2, n_rows) * hi
+        prof = self._gray_samples(frame, gray, np.broadcast_to(xs, (n_rows, xs.size)),
+                                  np.broadcast_to(ys[:, None], (n_rows, xs.size)))
+        g, valid = radial_gradient(prof, 1.0, smooth_px=math.hypot(1.0, self._blur_px / math.sqrt(12.0)))
+        thr = 4.0 * 1.4826 * float(np.median(g[valid])) if valid.any() else 0.0
+        peak = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > max(thr, 2.0))
+        mids = []
+        half = xs.size // 2
+        for k in range(n_rows):
+            j = np.nonzero(peak[k])[0] + 1
+            left, right = xs[j[j < half]], xs[j[j > half]]
+            if left.size and right.size:
+                mids.append((0.5 * (left[:, None] + right[None, :])).ravel())
+        if not mids:
+            return float(cx)
+        m = np.concatenate(mids)
+        m = m[np.abs(m - cx) <= search_px]
+        if m.size < n_rows:
+            return float(cx)
+        hist = np.bincount(np.rint(m - cx + search_px).astype(int), minlength=int(2 * search_px) + 1)
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        mode = cx - search_px + float(np.argmax(hist))
+        near = m[np.abs(m - mode) <= 1.5]
+        return float(near.mean()) if near.size else mode
 
     def _visible_rays(self, circle_c, r, line, margin_px=3.0):
         """Rays whose rim segment lies above the boundary line (not covered by soil)."""
@@ -407,8 +493,10 @@ class Detector:
         vis = self._visible_rays(circle_c, r, line)
         if ray_stride > 1:
             vis &= np.arange(self.n_rays) % ray_stride == 0
-        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0, r + 4.0, 0.5, rays=vis, noise_factor=0.0)
-        ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, 2.5)
+        w = self._blur_reach_px()
+        ray, _, pts, _ = self._ray_edges(frame, gray, circle_c, r - 4.0 - w, r + 4.0 + w, 0.5, rays=vis,
+                                         noise_factor=0.0)
+        ray, pts = self._nearest_per_ray(ray, pts, circle_c, r, self._ray_tol(2.5, ray))
         fit = fit_circle(pts, init=(circle_c[0], circle_c[1], r))
         if not fit:
             return fit, vis
@@ -459,6 +547,7 @@ class Detector:
 
     def _measure_tracking(self, frame):
         tr = self._track
+        self._set_blur(tr.blur_px)
         c, r = tr.circle.center_px, tr.circle.radius_px
         prev = (tr.line.a, tr.line.b)
         (line, model), (circle, vis) = self._run_pair(
@@ -472,6 +561,52 @@ class Detector:
                 or circle.residual_px > d.max_rim_residual_px or self._circle_in_view(circle)):
             return None
         return self._finish(frame, circle, line, model, tracking=True)
+
+    def _motion_blur(self, gray: _Gray, center) -> float:
+        """The motion blur along the travel (the view's x) around a wheel centre, view px.
+
+        :func:`wheelsink.wcp.motion_blur_px` on 8 lines along the travel across the wheel (1.1
+        times the largest radius of the window either side, from 0.9 of it above the centre to
+        0.3 below) and, when those show a blur, on 8 across it: a defocus (and a sharp frame's own
+        edges, 2.5-4.5 px) reads alike on both, a motion along the travel on the first only. The
+        length along (view px) when, in camera px (the view's length of a camera pixel along x
+        and y here), it is at least :data:`MOTION_BLUR_ANISOTROPY` times the length across and
+        :data:`MOTION_BLUR_ENGAGE_PX`, else 0 (a motion under a defocus as long is not told
+        from it, and is left to the defocus's sigma).
+        """
+        hi = self.config.detection.radius_px[1]
+        cx, cy = center
+        t = np.arange(-1.1, 1.1, 1.0 / hi) * hi
+        along_y = cy + np.linspace(-0.9, 0.3, 8)[:, None] * hi
+        across_x = cx + np.linspace(-0.8, 0.8, 8)[:, None] * hi
+        along = self._gray_samples(None, gray, cx + t[None, :] + 0 * along_y, along_y + 0 * t[None, :])
+        # one camera pixel's length in the view along x and along y here: a sharp frame's own
+        # edges read about a camera pixel or two, wider in the view where the camera is coarse
+        u, v = self.mapping.view_to_camera(np.array([cx - 0.5, cx + 0.5, cx, cx]),
+                                           np.array([cy, cy, cy - 0.5, cy + 0.5]))
+        gx = 1.0 / max(math.hypot(u[1] - u[0], v[1] - v[0]), 1e-6)
+        gy = 1.0 / max(math.hypot(u[3] - u[2], v[3] - v[2]), 1e-6)
+        la = motion_blur_px(along)
+        if la < MOTION_BLUR_ENGAGE_PX * max(gx, 1.0):
+            return 0.0  # (most frames: the lines across are not needed)
+        lc = motion_blur_px(self._gray_samples(None, gray, across_x + 0 * t[None, :],
+                                               cy - 0.2 * hi + t[None, :] + 0 * across_x))
+        return la if la / gx >= MOTION_BLUR_ANISOTROPY * lc / gy else 0.0
+
+    def _set_blur(self, blur_px: float):
+        """Per-ray smoothing for a motion blur of ``blur_px`` along the view's x: a ray at angle
+        phi crosses the rim's edge smeared into a ramp L |sin phi| long (the blur's component
+        along the ray), smoothed by a Gaussian of that box's standard deviation L |sin phi| /
+        sqrt(12) (in quadrature with the 1 px every ray gets) so its gradient peaks at the
+        ramp's centre, where the unblurred edge was."""
+        self._blur_px = float(blur_px)
+        if self._blur_px <= 0:
+            self._ray_smooth = None
+            return
+        ramp = self._blur_px * np.abs(self.directions[:, 0])
+        self._ray_smooth = np.hypot(1.0, ramp / math.sqrt(12.0))
+        # a step's gradient spreads over the ramp: a sharp edge's 2 px become hypot(2, ramp)
+        self._ray_min_gradient = EDGE_MIN_GRADIENT * 2.0 / np.hypot(2.0, ramp)
 
     def _gray_view(self, frame) -> _Gray:
         """Grey image (eq. 11) of the part of the frame that holds the view, and its mapping."""
@@ -488,6 +623,7 @@ class Detector:
                                  scale=d.hough_scale)
         if len(cands) == 0:
             return Measurement(status="no_wheel", reason="no circle in the radius window")
+        self._set_blur(self._motion_blur(gray, (float(cands[0][0]), float(cands[0][1]))))
         last = None
         # the Hough radius may belong to an inner ring: stage 1 takes only the centre from it
         for cx, cy, _ in cands[:3]:
@@ -520,8 +656,10 @@ class Detector:
             return ""
         # from 7 px out: a defocused rim's own gradient reaches 5 px past its 0.5 level; peaks must
         # stand 3x out of each ray's noise (heavy sensor noise makes strong peaks anywhere)
-        ray, rad, _, st = self._ray_edges(frame, gray, c, r + 7.0, r * 1.12, 0.5, rays=up, noise_factor=3.0,
-                                          per_ray=1)
+        # under a motion blur the smoothed rays' gradients fill most of this window (the rim band's
+        # ramps): their median is no noise level, and the smoothing has taken the noise out
+        ray, rad, _, st = self._ray_edges(frame, gray, c, r + 7.0, r * 1.12, 0.5, rays=up,
+                                          noise_factor=3.0 if self._blur_px <= 0 else 0.0, per_ray=1)
         strong = st >= 0.5 * rim_strength
         n_up = int(up.sum())
         if strong.sum() < min_share * n_up:
@@ -538,8 +676,9 @@ class Detector:
         (an edge at the rim radius as strong as the rim elsewhere, not soil texture)."""
         lower = self.ray_off_down <= np.deg2rad(half_angle_deg) + 1e-9
         c, r = circle.center_px, circle.radius_px
-        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5, r + 5, 0.5, rays=lower, noise_factor=0.0)
-        ray, _, st = self._nearest_per_ray(ray, pts, c, r, 2.0, st)
+        w = self._blur_reach_px()
+        ray, _, pts, st = self._ray_edges(frame, gray, c, r - 5 - w, r + 5 + w, 0.5, rays=lower, noise_factor=0.0)
+        ray, _, st = self._nearest_per_ray(ray, pts, c, r, self._ray_tol(2.0, ray), st)
         seen = np.zeros(self.n_rays, dtype=bool)
         seen[ray[st >= 0.3 * circle.edge_strength]] = True
         return lower, seen
@@ -727,12 +866,36 @@ class Detector:
                 tn = (g[ok] - g_out[ok, None]) / step[ok, None]  # 1 inside the rim, 0 outside
                 q["rim_width_px"] = _edge_width(tn.T, 0.5, 16)
         q["boundary_sag_px"] = _boundary_sag(line)
+        q["motion_blur_px"] = self._blur_px  # (a tracked frame's is its track's, :meth:`_set_blur`)
+        if not light and inter is not None:
+            q["blockiness"] = self._blockiness(frame, (0.5 * (inter[0, 0] + inter[1, 0]),
+                                                       0.5 * (inter[0, 1] + inter[1, 1])))
         if bands:
             b = np.concatenate(bands)
             b = b[np.all(np.isfinite(b), axis=1)]
             if len(b):
                 q["chroma"] = float(np.mean(b.max(axis=1) - b.min(axis=1)))
         return FrameQuality(**{k: (v if v is not None else nan) for k, v in q.items()})
+
+    def _blockiness(self, frame, point_view_px, half_px=(128, 32)) -> float:
+        """JPEG blocking around a view point: the mean absolute grey step between horizontal
+        neighbours that straddle the 8 px block grid of the camera frame, over the mean of the
+        other seven phases, in a window of +-``half_px`` camera px (x, y) about the point; 1 for
+        a frame that was never block-coded, about 2 at quality 12 (Wang, Bovik and Evans 2000,
+        "Blind measurement of blocking artifacts in images", ICIP, the differences across block
+        edges against those inside). NaN where the window is outside the frame."""
+        u, v = self.mapping.view_to_camera(np.array([point_view_px[0]]), np.array([point_view_px[1]]))
+        h, w = frame.shape[:2]
+        u0 = int(np.clip(u[0] - half_px[0], 0, w)) // 8 * 8
+        u1 = int(np.clip(u[0] + half_px[0], 0, w))
+        v0, v1 = int(np.clip(v[0] - half_px[1], 0, h)), int(np.clip(v[0] + half_px[1], 0, h))
+        if u1 - u0 < 32 or v1 - v0 < 8:
+            return float("nan")
+        g = cv2.cvtColor(frame[v0:v1, u0:u1], cv2.COLOR_BGR2GRAY).astype(np.float32)
+        d = np.abs(np.diff(g, axis=1)).mean(axis=0)  # d[k]: step between columns u0 + k and u0 + k + 1
+        d = d[: d.size // 8 * 8].reshape(-1, 8).mean(axis=0)
+        inside = float(np.delete(d, 7).mean())
+        return float(d[7] / inside) if inside > 1e-6 else float("nan")
 
     def _refusal(self, z_m, entry_angle_rad, circle, q: FrameQuality, tracking: bool):
         """(status, reason) when the plausibility checks refute a fitted frame, else None.
@@ -809,14 +972,14 @@ class Detector:
             p = tr.quality
             quality = replace(self._quality(frame, circle, line, light=True), boundary_width_px=p.boundary_width_px,
                               rim_width_px=p.rim_width_px, rim_contrast=p.rim_contrast, clipped_rim=p.clipped_rim,
-                              chroma=p.chroma)
+                              chroma=p.chroma, blockiness=p.blockiness)
         else:
             quality = self._quality(frame, circle, line)
         refusal = self._refusal(z, th1, circle, quality, tracking)
         if refusal is not None:
             self._track = None
             return Measurement(status=refusal[0], reason=refusal[1], quality=quality, **common)
-        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0)
+        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0, self._blur_px)
         self._last_circle, self._jumps = circle, 0
         # the camera pixel's size across the boundary, at the chord's midpoint
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)
@@ -830,7 +993,8 @@ class Detector:
             rim_residual_px=circle.residual_px, rim_points=circle.inlier_fraction * self.n_rays,
             entry_angle_rad=th1, departure_angle_rad=th2, wheel_radius_m=R, view_px_per_camera_px=g,
             boundary_width_px=quality.boundary_width_px, rim_width_px=quality.rim_width_px,
-            boundary_sag_px=quality.boundary_sag_px, **raster)
+            boundary_sag_px=quality.boundary_sag_px, motion_blur_px=quality.motion_blur_px,
+            blockiness=quality.blockiness, **raster)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
                            entry_point_px=pe, departure_point_px=pd, sinkage_std_m=s_z,
                            entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, quality=quality, **common)

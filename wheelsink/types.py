@@ -84,6 +84,13 @@ class FrameQuality:
     #: ends lie above the middle). A straight soil edge seen through an uncorrected barrel lens
     #: bows like this; rough soil bows too, by less over a whole chord
     boundary_sag_px: float = float("nan")
+    #: length of a motion blur along the travel (the view's x), view px; 0 when none is seen
+    #: (``wcp.motion_blur_px`` along the travel, less the isotropic blur it shares with the
+    #: vertical)
+    motion_blur_px: float = float("nan")
+    #: JPEG blocking near the boundary: mean grey step across the camera's 8 px block grid over
+    #: the mean step inside the blocks (1: never block-coded; about 2 at quality 12)
+    blockiness: float = float("nan")
 
     @property
     def boundary_cnr(self) -> float:
