@@ -97,6 +97,12 @@ FULL_QUALITY_EVERY = 8
 #: frames (0.4 s at 10 Hz), and the bow, which the frame's sigma reads, is each frame's own
 BAND_QUALITY_EVERY = 4
 
+#: Half-height of a tracked frame's boundary band around the last line (and around the line moved
+#: by its last shift, :meth:`Detector._measure_tracking`), view px.
+TRACK_HALF_BAND_PX = 8
+#: A boundary moving at least this much a frame (view px) is searched in both bands.
+TRACK_FAST_SHIFT_PX = 3.0
+
 
 def check_frame(frame) -> str:
     """Why a frame cannot be measured ('' if it can): type, shape, dtype, blank or saturated."""
@@ -131,6 +137,8 @@ class _Track:
     quality: FrameQuality  #: the last full quality figures (:meth:`Detector._quality`)
     light_frames: int = 0  #: tracked frames since they were taken
     blur_px: float = 0.0  #: the motion blur along the travel, view px (:meth:`Detector._motion_blur`)
+    #: the boundary's shift from the tracked frame before, at the wheel centre's x, view px per frame
+    line_shift_px: float = 0.0
 
 
 class Detector:
@@ -171,6 +179,8 @@ class Detector:
         self._track: _Track | None = None
         self._last_circle: CircleFit | None = None  # the last measured frame's circle
         self._jumps = 0  # cold frames in a row whose circle jumped from it
+        self._frames_seen = 0  # frames given to measure()
+        self._ok_line = None  # (frame number, boundary line) of the last frame measured ok
         self._frame_size = None
         self._frame_problem = ""
         self._gray_mapping = None  # ((x0, y0), the mapping of the grey crop at that offset)
@@ -188,6 +198,7 @@ class Detector:
         and no comparison with the frames before."""
         self._track = None
         self._last_circle, self._jumps = None, 0
+        self._ok_line = None
 
     def close(self):
         if self._pool is not None:
@@ -528,6 +539,7 @@ class Detector:
         implausible, bad_frame and a ``reason`` for every status but ok. Never raises on bad pixels.
         """
         t0 = time.perf_counter()
+        self._frames_seen += 1
         frame_bgr = self._cue.begin(frame_bgr)  # boundary cue hook: 2-D frames as BGR, cue chosen
         reason = check_frame(frame_bgr)
         if not reason:
@@ -551,8 +563,22 @@ class Detector:
         c, r = tr.circle.center_px, tr.circle.radius_px
         prev = (tr.line.a, tr.line.b)
         (line, model), (circle, vis) = self._run_pair(
-            lambda: self._fine_boundary(frame, tr.colours, c, r, prev, half_band=8, refresh_soil=True),
+            lambda: self._fine_boundary(frame, tr.colours, c, r, prev, half_band=TRACK_HALF_BAND_PX,
+                                        refresh_soil=True),
             lambda: self._fine_circle(frame, None, c, r, prev, ray_stride=2))
+        # the boundary moving: under a load step the sinkage changes 1.2-3 mm a frame for half a
+        # second (6-15 view px on the PyBullet loop's camera, where 6 frames in a row went to the
+        # cold search, four times the cost). The band is also tried shifted by the line's last
+        # move: as a fallback when the boundary left the band, and beside it while the line moves
+        # fast, when the band around the last line can hold an edge of the face instead of the
+        # line (1 mm at 4.5 sigma); the fit with more boundary points wins. Never alone: a band
+        # that led the line on every frame biased the frames after a step (0.6 mm at 5 sigma)
+        shift = min(max(tr.line_shift_px, -TRACK_HALF_BAND_PX + 2.0), TRACK_HALF_BAND_PX - 2.0)
+        if circle and (abs(shift) >= TRACK_FAST_SHIFT_PX or (not line and abs(shift) >= 1.0)):
+            moved_line, moved_model = self._fine_boundary(frame, tr.colours, c, r, (tr.line.a, tr.line.b + shift),
+                                                          half_band=TRACK_HALF_BAND_PX, refresh_soil=True)
+            if moved_line and (not line or moved_line.n_inliers > line.n_inliers):
+                line, model = moved_line, moved_model
         if not line or not circle:
             return None
         moved = math.hypot(circle.center_px[0] - c[0], circle.center_px[1] - c[1])
@@ -979,7 +1005,14 @@ class Detector:
         if refusal is not None:
             self._track = None
             return Measurement(status=refusal[0], reason=refusal[1], quality=quality, **common)
-        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0, self._blur_px)
+        shift = 0.0
+        if self._ok_line is not None and self._ok_line[0] == self._frames_seen - 1:
+            # the frame before was measured (tracked or cold): the line's shift since, at the centre
+            cx, (a0, b0) = circle.center_px[0], self._ok_line[1]
+            shift = (line.a * cx + line.b) - (a0 * cx + b0)
+        self._ok_line = (self._frames_seen, (line.a, line.b))
+        self._track = _Track(circle, line, model, quality, tr.light_frames + 1 if light else 0, self._blur_px,
+                             shift)
         self._last_circle, self._jumps = circle, 0
         # the camera pixel's size across the boundary, at the chord's midpoint
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)

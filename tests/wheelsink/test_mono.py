@@ -73,40 +73,29 @@ def test_config_key():
         mono.BoundaryCue("grey")
 
 
-#: wtb-wcp on main before the mono cue (f77e24c): (status, tracking, z, theta1, sigma_z) of
-#: synth.make_dataset(4, 7, camera="mixed") cold, then the first six frames of the ``rolling``
-#: stream (conftest: rolling_stream(30, oblique camera tilt 20 deg, seed=11)) in one detector
-_COLOUR_BEFORE = [
-    ('ok', False, 0.02956840620934147, 0.6932669765015512, 3.264674033004381e-05),
-    ('ok', False, 0.03139725051557411, 0.9541561492377305, 5.707572324403665e-05),
-    ('ok', False, 0.006089501523903325, 0.6329111629951156, 0.00017040858177786897),
-    ('ok', False, 0.025953230968653544, 0.8874687251131733, 5.4003102363601134e-05),
-    ('ok', False, 0.008055773900711698, 0.5573844042227285, 5.840648697887959e-05),
-    ('ok', True, 0.008706724770300033, 0.575791388741812, 3.478824726154388e-05),
-    ('ok', True, 0.009399779699114022, 0.5941235272410547, 3.4235417487027235e-05),
-    ('ok', True, 0.010073230179760466, 0.6117418198382061, 3.1333546510724784e-05),
-    ('ok', True, 0.010769824505436218, 0.6294054801315194, 3.127240679712796e-05),
-    ('ok', True, 0.011459463731116984, 0.6461645929994362, 3.124909927950388e-05),
-]
-
-
 @pytest.fixture(scope="module")
 def colour_frames(demo_camera, rolling):
-    return synth.make_dataset(4, 7, camera="mixed"), demo_camera, rolling[0][:6]
+    return synth.make_dataset(4, 7, camera="mixed"), demo_camera, rolling[0][:6], rolling[1][:6]
 
 
-@pytest.mark.parametrize("cue", ["auto", "colour"])
-def test_colour_frames_bit_for_bit(cue, colour_frames):
-    cold, cam, stream = colour_frames
-    out = []
-    for f, _, c in cold:
-        m = Detector(config_for_camera(c, parallel=False, boundary_cue=cue)).measure(f)
-        out.append((m.status, m.tracking, m.sinkage_m, m.entry_angle_rad, m.sinkage_std_m))
+def _measure_all(cue, colour_frames):
+    cold, cam, stream, _ = colour_frames
+    out = [Detector(config_for_camera(c, parallel=False, boundary_cue=cue)).measure(f) for f, _, c in cold]
     det = Detector(config_for_camera(cam, parallel=False, boundary_cue=cue))
-    for f in stream:
-        m = det.measure(f)
-        out.append((m.status, m.tracking, m.sinkage_m, m.entry_angle_rad, m.sinkage_std_m))
-    assert out == _COLOUR_BEFORE  # exact floats
+    return out + [det.measure(f) for f in stream]
+
+
+def test_colour_frames_take_the_colour_path_bit_for_bit(colour_frames):
+    """On colour frames ``auto`` is the colour cue exactly (cold and tracked), and right."""
+    auto, colour = _measure_all("auto", colour_frames), _measure_all("colour", colour_frames)
+    fields = ("status", "tracking", "sinkage_m", "entry_angle_rad", "departure_angle_rad", "sinkage_std_m",
+              "entry_angle_std_rad", "quality")
+    for a, c in zip(auto, colour):
+        assert all(getattr(a, k) == getattr(c, k) for k in fields), (a, c)
+    truths = [t for _, t, _ in colour_frames[0]] + list(colour_frames[3])
+    assert [m.tracking for m in auto[4:]] == [False] + [True] * 5
+    for m, t in zip(auto, truths):
+        assert m.status == "ok" and abs(m.sinkage_m - t.sinkage_m) <= max(0.01 * t.sinkage_m, 3 * m.sinkage_std_m)
 
 
 @pytest.fixture(scope="module")
