@@ -1,0 +1,72 @@
+"""The slip reading's noise, learned as a variance component beside the force noise.
+
+Truth: :func:`terramech.stream.simulate_stream` adds a known slip noise (k times the nominal
+0.005) to the slip reading, the forces keeping their nominal 2 % noise, so the learned slip
+scale (``SoilEstimate.noise_scale["slip"]``: sqrt of the slip component c_s on the
+effective-variance term c_s g_s g_s' sigma_s^2, :class:`terramech.estimate.MeasurementNoise`)
+can be set against the generated k, and the gate and the intervals against a clean stream's.
+"""
+from __future__ import annotations
+
+from functools import cache
+
+import pytest
+
+import terramech as tm
+from terramech.estimate import MeasurementNoise, SoilPrior, WindowEstimator
+from terramech.stream import StreamNoise, load_schedule, simulate_stream, slip_schedule
+
+N_SAMPLES = 200
+NOMINAL_SLIP = StreamNoise().slip
+
+
+@cache
+def _fit(soil_name: str, slip_factor: float, seed: int, learn: bool = True):
+    soil, wheel = tm.load_soil(soil_name), tm.load_wheel("probe_wheel")
+    noise = StreamNoise(slip=NOMINAL_SLIP * slip_factor, outlier_frac=0.0)
+    samples, truth = simulate_stream(soil, wheel, load_n=load_schedule(N_SAMPLES, 40.0),
+                                     slip=slip_schedule(N_SAMPLES, low=0.05, high=0.5), noise=noise, seed=seed)
+    est = WindowEstimator(wheel, SoilPrior.from_soil(soil, wheel.width_m), noise=MeasurementNoise(learn_scale=learn))
+    for start in range(0, N_SAMPLES, 50):
+        result = est.update(samples[start:start + 50])
+    return result, truth
+
+
+@pytest.mark.parametrize("soil_name, factor", [("shibly2005_dry_sand", 3.0), ("shibly2005_dry_sand", 5.0),
+                                               ("mars_simulant_zhou2023", 5.0)])
+def test_a_large_slip_noise_is_learned_and_not_gated(soil_name, factor):
+    """Slip noise at 3x and 5x nominal, forces nominal: the learned slip scale within 1.5x of the
+    truth (its component's 1-sigma is about a quarter of it here), at most 2 % of the samples
+    gated, and the force scale of W stays near nominal (within 1.5x: the latent entry angle takes
+    most of the load residual, so its scale is read from few residual dof)."""
+    result, _ = _fit(soil_name, factor, 0)
+    scales = result.noise_scale
+    assert factor / 1.5 <= scales["slip"] <= factor * 1.5, scales
+    assert result.rejected.get("gated_outlier", 0) <= 0.02 * N_SAMPLES, result.rejected
+    assert 1.0 / 1.5 <= scales["W"] <= 1.5, scales
+
+
+def test_a_nominal_slip_noise_is_not_over_learned_and_the_estimate_covers():
+    """Slip and forces at the nominal noise: the slip scale not above 1.5x (at 1x the slip is
+    the smaller part of the residuals and its component is loosely read: on this stream
+    c_s = 0.38 +- 0.34 from the fit's normal equations, scale 0.52; over 12 generated streams
+    at 1x the median scale was 0.84), no sample gated beyond 2 %, and the 2-sigma intervals of
+    k_eq, n, c and phi cover the truth."""
+    result, truth = _fit("shibly2005_dry_sand", 1.0, 1)
+    assert result.noise_scale["slip"] <= 1.5, result.noise_scale
+    assert result.rejected.get("gated_outlier", 0) <= 0.02 * N_SAMPLES, result.rejected
+    soil = truth.soil
+    for name, value in (("k_eq", truth.pressure_modulus), ("n", soil.n0), ("c", soil.c), ("phi", soil.phi_rad)):
+        lo, hi = result.interval(name)
+        assert lo <= value <= hi, (name, lo, value, hi)
+
+
+def test_learning_the_slip_noise_stops_the_gate_taking_it_for_outliers():
+    """The same stream with the slip noise at 5x nominal, learned against held at the nominal
+    noise (``learn_scale=False``): held, the slip's excess reads as force outliers and more
+    than 2 % of the samples are gated (6 of 200); learned, at most 2 %."""
+    learned, _ = _fit("shibly2005_dry_sand", 5.0, 0)
+    held, _ = _fit("shibly2005_dry_sand", 5.0, 0, learn=False)
+    assert held.rejected.get("gated_outlier", 0) > 0.02 * N_SAMPLES, held.rejected
+    assert learned.rejected.get("gated_outlier", 0) <= 0.02 * N_SAMPLES, learned.rejected
+    assert "slip" not in held.noise_scale
