@@ -510,16 +510,19 @@ class WindowEstimator:
         context[:, 14] = cs
 
     def _noise_moved(self, basis, gsig, vc, serial, cs) -> bool:
-        """Has the noise (components ``vc``, force serial factor ``serial``, slip component
-        ``cs`` on the slip sensitivities ``gsig``) moved from the one the arrival cost is whitened
-        with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's force 1-sigma
-        (slip part included)?"""
+        """Has the force noise (components ``vc``, force serial factor ``serial``) moved from the
+        one the arrival cost is whitened with by more than :data:`RELINEARISE_NOISE_TOL` in any
+        window sample's force 1-sigma (its slip part, slip component ``cs`` on the slip
+        sensitivities ``gsig``, included at its current value on both sides: the slip
+        component is carried to the arrival cost when the force noise moves or the arrival
+        cost is re-linearised)?"""
         if not len(self._retired) or not self.noise.learn_scale:
             return False
-        vc_a, serial_a, cs_a = self._arrival_noise
+        vc_a, serial_a, _ = self._arrival_noise
+        slip_part = cs * gsig**2  # a move of the slip component alone does not count (see estimate)
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2)
-                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + cs_a * gsig**2))
+            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + slip_part)
+                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + slip_part))
         ok = np.isfinite(ratio) & (ratio > 0.0)
         return bool(np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL))
 
@@ -742,10 +745,12 @@ class WindowEstimator:
             if self.noise.learn_scale:
                 new, new_cs = self._learn_noise(lin, L_it, gsig, cs, basis, vc, present, gate, dof, serial[1])
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
-                # settled when no sample's force 1-sigma (its slip part included) moves by more than tol
+                # settled when no sample's force 1-sigma moves by more than tol; the slip part is
+                # left out: its component is the least determined (on a nominal stream c_s moved
+                # by 0.3-0.5 from push to push, and counting it re-solved and re-linearised on
+                # every push, 3-5x the time), and it is used from the next solve on
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    ratio = ((np.einsum("nck,ck->nc", basis, new) + new_cs * gsig**2)
-                             / (np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2))
+                    ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
                 settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
                 vc, cs = new, new_cs
             if self.noise.serial_correlation:
