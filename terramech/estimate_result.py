@@ -77,9 +77,8 @@ class SoilEstimate:
         ``DP_effective``, ``T_effective`` the channel's whole learned noise against the nominal
         noise of the same shape at the window's typical forces
         (:func:`effective_noise_scale`: what a suspect rule reads, as the split between the two
-        components is weakly identified where DP / W varies little); ``slip`` the scale of the
-        slip reading's noise (sigma_s = lambda_s slip_std, propagated into the forces through
-        their slip sensitivity); see :class:`MeasurementNoise`. Empty when not learned.
+        components is weakly identified where DP / W varies little); see
+        :class:`MeasurementNoise`. Empty when not learned.
     log_evidence : float
         Laplace approximation of the log marginal likelihood of the window, log p(y) ~ -J(x*) -
         1/2 log det H_x + const, with J the solve's cost (data and prior, in the prior-scaled

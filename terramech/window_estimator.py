@@ -510,19 +510,16 @@ class WindowEstimator:
         context[:, 14] = cs
 
     def _noise_moved(self, basis, gsig, vc, serial, cs) -> bool:
-        """Has the force noise (components ``vc``, force serial factor ``serial``) moved from the
-        one the arrival cost is whitened with by more than :data:`RELINEARISE_NOISE_TOL` in any
-        window sample's force 1-sigma (its slip part, slip component ``cs`` on the slip
-        sensitivities ``gsig``, included at its current value on both sides: the slip
-        component is carried to the arrival cost when the force noise moves or the arrival
-        cost is re-linearised)?"""
+        """Has the noise (components ``vc``, force serial factor ``serial``, slip component
+        ``cs`` on the slip sensitivities ``gsig``) moved from the one the arrival cost is whitened
+        with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's force 1-sigma
+        (slip part included)?"""
         if not len(self._retired) or not self.noise.learn_scale:
             return False
-        vc_a, serial_a, _ = self._arrival_noise
-        slip_part = cs * gsig**2  # a move of the slip component alone does not count (see estimate)
+        vc_a, serial_a, cs_a = self._arrival_noise
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + slip_part)
-                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + slip_part))
+            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2)
+                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + cs_a * gsig**2))
         ok = np.isfinite(ratio) & (ratio > 0.0)
         return bool(np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL))
 
@@ -745,12 +742,10 @@ class WindowEstimator:
             if self.noise.learn_scale:
                 new, new_cs = self._learn_noise(lin, L_it, gsig, cs, basis, vc, present, gate, dof, serial[1])
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
-                # settled when no sample's force 1-sigma moves by more than tol; the slip part is
-                # left out: its component is the least determined (on a nominal stream c_s moved
-                # by 0.3-0.5 from push to push, and counting it re-solved and re-linearised on
-                # every push, 3-5x the time), and it is used from the next solve on
+                # settled when no sample's force 1-sigma (its slip part included) moves by more than tol
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
+                    ratio = ((np.einsum("nck,ck->nc", basis, new) + new_cs * gsig**2)
+                             / (np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2))
                 settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
                 vc, cs = new, new_cs
             if self.noise.serial_correlation:
