@@ -428,7 +428,7 @@ class WindowEstimator:
         L = np.linalg.inv(np.where(mask, A, np.eye(3)[None])) * mask  # chol(S_slip), missing channels 0
         vc_a, _, cs_a = self._arrival_noise
         q, d = self._noise_readings((None, e, None, Jl), L, gsig, cs_a, basis, vc_a, present,
-                                    np.zeros(n, bool), dof, serial, share_dof=float(dof.sum()))
+                                    np.zeros(n, bool), dof, serial, share_dof=float(dof.sum()), project=True)
         return q.sum(axis=0), float(d.sum())
 
     @staticmethod
@@ -1100,7 +1100,8 @@ class WindowEstimator:
         out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
         return out
 
-    def _noise_readings(self, lin, L, gsig, cs, basis, vc, present, gate, dof, serial=1.0, *, share_dof=None):
+    def _noise_readings(self, lin, L, gsig, cs, basis, vc, present, gate, dof, serial=1.0, *, share_dof=None,
+                        project=False):
         """Each sample's readings of its noise components at a solution, as sums for
         :meth:`_learn_noise`: ``(q, dof_used)``, q (n, :data:`_NOISE_READING`) per sample, the
         flattened [N (6 x 6), T (6), P (6), counted (3)] below (zero for gated samples, missing
@@ -1132,12 +1133,23 @@ class WindowEstimator:
         inflate the noise the gate then uses. ``serial``: the serial-correlation factor of the
         whitening (both groups', :meth:`_serial_factors`; one, or one per sample); the readings
         are per-frame ones.
-        ``share_dof``: the residual dof of f's cap instead of the window's.
+        ``share_dof``: the residual dof of f's cap instead of the window's. ``project``: read
+        the latent-projected residual R e instead of e, for samples whose latents are not at
+        their optimum under the whitening ``L`` (retired samples re-whitened with the segment's
+        noise, :meth:`_retired_readings`): R e is e after the latents' Gauss-Newton step, so the
+        reading matches its expectation above. Read unprojected, the part of the old latent
+        fit that the new whitening no longer explains counted as slip noise: the arrival cost
+        whitened at a larger c_s read a smaller one and the reverse, and on a dry-sand stream
+        c_s swung 0.5 -> 0.07 -> 0.6 within one push, each swing a re-whitening and a solve
+        (5-6 solves a push). At a window solution R e = e (the latents' stationarity), so the
+        window's readings need no projection.
         """
         _, e, _, Jl = lin
         n = e.shape[0]
         keep = ~gate
         R = np.eye(6)[None] - self._latent_projector(Jl)
+        if project:
+            e = np.einsum("nij,nj->ni", R, e)
         if share_dof is None:
             share_dof = float(dof[keep].sum())
         f = max(0.0, 1.0 - _DIM / max(share_dof, _DIM + 1.0))  # parameters' share
