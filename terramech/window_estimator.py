@@ -1206,6 +1206,20 @@ class WindowEstimator:
         The parameters' share f of the redundancy is taken over all readings. A channel with
         fewer than two readings keeps its components, and c_s its value without a slip reading
         (no slip sensitivity anywhere).
+
+        c_s is steady because its sufficient statistics are the segment's (the retired samples'
+        readings kept in :attr:`_noise_retired`, the window's added at each solve), as the force
+        components' are, and the retired ones are read consistently with the whitening they
+        carry (``project`` in :meth:`_noise_readings`): whitened at 0.5x or 2x c_s they read
+        a c_s moved the same way by less than half (a contraction, settled in a pass or two).
+        Read inconsistently they moved the opposite way by more, and c_s swung by 0.3-0.5 from
+        push to push, each swing a re-whitening and a solve (warm pushes 2-3x slower): not the
+        sampling noise of c_s (its 1-sigma 0.35-0.46 at 1x on a 200-sample stream) but a
+        fixed-point iteration that oscillated. With it fixed, c_s moves by 0.01-0.06 a push on
+        a dry-sand stream. Not a dead band or an update every K solves: either makes the held
+        c_s depend on the solve schedule (the offline path solves once a window, the online
+        one at every sample), and the two schedules must give the same estimate (holding the
+        slip component back from the settle test put them 0.9 sigma apart on c).
         """
         q, d = self._noise_readings(lin, L, gsig, cs, basis, vc, present, gate, dof, serial)
         sums = q.sum(axis=0) + self._noise_retired

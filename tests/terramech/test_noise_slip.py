@@ -8,8 +8,10 @@ can be set against the generated k, and the gate and the intervals against a cle
 """
 from __future__ import annotations
 
+import math
 from functools import cache
 
+import numpy as np
 import pytest
 
 import terramech as tm
@@ -70,3 +72,39 @@ def test_learning_the_slip_noise_stops_the_gate_taking_it_for_outliers():
     assert held.rejected.get("gated_outlier", 0) > 0.02 * N_SAMPLES, held.rejected
     assert learned.rejected.get("gated_outlier", 0) <= 0.02 * N_SAMPLES, learned.rejected
     assert "slip" not in held.noise_scale
+
+
+def _retired_slip_reading(est: WindowEstimator, factor: float) -> float:
+    """The slip component read from the arrival cost's samples alone (the other components held
+    at the learned ones) after re-whitening them at ``factor`` times the held c_s."""
+    vc, serial, cs = est._arrival_noise
+    est._relinearise(est._x_lin, noise=(vc, serial, cs * factor))
+    sums, dof = est._noise_retired, est._noise_retired_dof
+    f = 1.0 - 8.0 / dof
+    normal, rhs = sums[:36].reshape(6, 6), sums[36:42] / f - sums[42:48]
+    others = np.array([vc[0, 0], vc[1, 0], vc[1, 1], vc[2, 0], vc[2, 1]])
+    return float((rhs[5] - normal[5, :5] @ others) / normal[5, 5])
+
+
+def test_the_arrival_costs_slip_reading_follows_its_whitening_by_less_than_half():
+    """Re-whitening the retired samples at 0.5x and 2x the slip component moves the c_s their
+    readings give the same way and by less than half as much (in log): the learning is a
+    contraction, so c_s settles in a pass or two and stays steady from push to push. Read
+    without projecting the retired latents onto the new whitening (their latents sit at the
+    old whitening's optimum), the reading moved the opposite way and by more (1.60 at 0.5x,
+    0.42 at 2x on this stream): c_s swung 0.5 -> 0.07 -> 0.6 within a push on a dry-sand
+    stream, 5-6 solves a push."""
+    from terramech.estimate import _benchmark_stream
+
+    samples, _, wheel, prior = _benchmark_stream(100, 0)
+    est = WindowEstimator(wheel, prior, window=50)
+    est.update(samples)
+    assert len(est._retired) >= 40
+    state = est._arrival_state()
+    readings = []
+    for factor in (0.5, 2.0):
+        est._set_arrival_state(state)
+        readings.append(_retired_slip_reading(est, factor))
+    low, high = readings
+    assert 0.0 < low <= high, readings
+    assert math.log(high / low) < 0.5 * math.log(4.0), readings
