@@ -323,7 +323,9 @@ def _calibrated_slip(rows: np.ndarray, slip_var_scale: float = 1.0) -> np.ndarra
 
     ``slip_var_scale``: the slip-noise variance component the estimator has learned (c_s, the
     slip noise is c_s times the stored variance; :class:`MeasurementNoise`), so the reliability
-    is read at the learned noise, kappa = max(0, 1 - c_s sigma_s^2 / var(s_meas)). The stored
+    is read at the learned noise, kappa = max(0, 1 - c_s sigma_s^2 / var(s_meas)) (the estimator
+    passes max(c_s, 1): a slip noise read below the nominal is not trusted to call a noisy
+    constant slip a spread, :meth:`WindowEstimator.estimate`). The stored
     variance stays in the unit of c_s: kappa sigma_s^2 (the predictor's error variance is c_s
     times it).
     """

@@ -662,7 +662,11 @@ class WindowEstimator:
             self._gated_last = 0
             self._last = self._prior_estimate("empty_window")
             return self._last
-        rows = _calibrated_slip(np.array(self._rows), self._cs)
+        # the reliability at a slip noise no smaller than the nominal: a c_s read low (its 1-sigma
+        # is 0.35-0.46 at 1x) took the noise of a constant slip for a spread, and n1 its
+        # information from the noise (std ratio 0.48 at a constant slip 0.3); read high, it
+        # shrinks the slip towards its mean, the cautious side
+        rows = _calibrated_slip(np.array(self._rows), max(self._cs, 1.0))
         present = np.isfinite(rows[:, 6:9])
         n_force = present.sum(axis=1)
         n_geom = 1 + np.isfinite(rows[:, 13]).astype(int) + np.isfinite(rows[:, 15]).astype(int)
