@@ -129,7 +129,8 @@ MAX_RELINEARISE_PASSES = 2
 BATCH_GN_STEPS = 4
 #: Relative change of a window sample's force 1-sigma (the learned noise against the one the arrival
 #: cost's samples are whitened with) above which the arrival cost is re-whitened and re-linearised
-#: (:meth:`WindowEstimator._noise_moved`): the segment's samples are weighted by one noise model.
+#: (:meth:`WindowEstimator._noise_moved`, which also asks a move beyond the components' standard
+#: error): the segment's samples are weighted by one noise model.
 RELINEARISE_NOISE_TOL = 0.15
 
 
@@ -282,6 +283,9 @@ class WindowEstimator:
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
         self._cs = 1.0  # slip-noise variance component c_s (MeasurementNoise)
+        # Fisher information (6, 6) of the components (a_W, a_DP, b_DP, a_T, b_T, c_s), prior
+        # included, of the last noise fit (_learn_noise): the yardstick of a noise move
+        self._noise_info = np.zeros((6, 6))
         # summed noise readings (_noise_readings) of the retired samples, and their residual dof
         self._noise_retired = np.zeros(_NOISE_READING)
         self._noise_retired_dof = 0.0
@@ -509,11 +513,26 @@ class WindowEstimator:
         context[:, 12] = serial
         context[:, 14] = cs
 
+    def _noise_step(self, vc_a, cs_a, vc_b, cs_b) -> float:
+        """Squared size of the move of the noise components from (``vc_a``, ``cs_a``) to
+        (``vc_b``, ``cs_b``) in their own standard errors: d' I d, I the Fisher information of
+        the last noise fit (:attr:`_noise_info`; zero before one, then every move counts)."""
+        if not self._noise_info.any():
+            return math.inf
+        d = (np.array([vc_b[0, 0], vc_b[1, 0], vc_b[1, 1], vc_b[2, 0], vc_b[2, 1], cs_b])
+             - np.array([vc_a[0, 0], vc_a[1, 0], vc_a[1, 1], vc_a[2, 0], vc_a[2, 1], cs_a]))
+        return float(d @ self._noise_info @ d)
+
     def _noise_moved(self, basis, gsig, vc, serial, cs) -> bool:
         """Has the noise (components ``vc``, force serial factor ``serial``, slip component
         ``cs`` on the slip sensitivities ``gsig``) moved from the one the arrival cost is whitened
         with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's force 1-sigma
-        (slip part included)?"""
+        (slip part included), and the serial factor by more than :data:`SERIAL_TOL` or the
+        components by more than their standard error (:meth:`_noise_step`)? The
+        second condition keeps components the data hardly fix from re-whitening the arrival
+        cost on every push: a component near its floor (a DP or slip component at 0.003
+        against a standard error of 0.1-0.4) doubles from push to push, a 1-sigma ratio far
+        beyond the tolerance that moves nothing the data can tell apart."""
         if not len(self._retired) or not self.noise.learn_scale:
             return False
         vc_a, serial_a, cs_a = self._arrival_noise
@@ -521,7 +540,9 @@ class WindowEstimator:
             ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2)
                      / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + cs_a * gsig**2))
         ok = np.isfinite(ratio) & (ratio > 0.0)
-        return bool(np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL))
+        if not np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL):
+            return False
+        return abs(serial / serial_a - 1.0) > SERIAL_TOL or self._noise_step(vc_a, cs_a, vc, cs) > 1.0
 
     def _fold_retired(self) -> None:
         """Add the samples retired since the last solve to the arrival cost, at its point x_a."""
@@ -646,7 +667,9 @@ class WindowEstimator:
         Each pass: whitening and gate at the current estimate and noise components, a solve, then
         (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
         Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`, warm
-        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves. With
+        :data:`SCALE_TOL_WARM`, in some sample's force 1-sigma, and, warm, by more than the
+        components' own standard error, :meth:`_noise_step`) still change, up to
+        ``max_passes`` solves. With
         ``noise.serial_correlation`` each pass also re-reads the residuals' serial-correlation
         factors (:meth:`_serial_factors`), which scale the next pass's geometry variances and
         force noise (weights and gate); a change beyond :data:`SERIAL_TOL` is another pass. With
@@ -750,7 +773,14 @@ class WindowEstimator:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = ((np.einsum("nck,ck->nc", basis, new) + new_cs * gsig**2)
                              / (np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2))
-                settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
+                # ... or, warm, by less than the components' own standard error (_noise_step: a
+                # component near its floor, its 1-sigma ratio large for a move the data cannot
+                # see, went round between active sets for the whole max_passes); a cold fit
+                # iterates to SCALE_TOL (a 9-trial measured set stopped at a step within its
+                # large standard errors predicted its held-out DP 8.2 % of the load off, 7.1 %
+                # converged)
+                settled = settled and (bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
+                                       or (not cold and self._noise_step(vc, cs, new, new_cs) <= 1.0))
                 vc, cs = new, new_cs
             if self.noise.serial_correlation:
                 new_serial = self._serial_factors(lin[1], ~gate)
@@ -1254,6 +1284,7 @@ class WindowEstimator:
             free[slip] = True
         if f <= 0.0 or not free.any():
             return vc.copy(), cs
+        self._noise_info = N * f  # the readings' expectations are f times theta's (above)
         rhs = rhs - N[:, ~free] @ current[~free]  # components not learned stay at their values
         theta = current.copy()
         while free.any():

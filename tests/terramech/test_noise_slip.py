@@ -108,3 +108,22 @@ def test_the_arrival_costs_slip_reading_follows_its_whitening_by_less_than_half(
     low, high = readings
     assert 0.0 < low <= high, readings
     assert math.log(high / low) < 0.5 * math.log(4.0), readings
+
+
+def test_warm_pushes_settle_in_about_one_solve():
+    """40 pushes into a full 100-sample window on a benchmark stream (seed 1: the slip and DP
+    components learned near their floors): on average at most 1.3 solves a push, as with the
+    noise not learned from the slip (main: 1.07). A near-floor component doubling from pass to
+    pass (0.003 -> 0.006, its standard error 0.1-0.4) counted as an unsettled noise and a
+    re-whitened arrival cost until the noise moves were measured in their standard errors
+    (2.25 solves a push; 4.6 with the arrival cost's readings unprojected)."""
+    from terramech.estimate import _benchmark_stream
+
+    samples, _, wheel, prior = _benchmark_stream(140, 1)
+    est = WindowEstimator(wheel, prior, window=100)
+    est.update(samples[:100])
+    passes = []
+    for sample in samples[100:]:
+        est.push(sample)
+        passes.append(est.last_stats["passes"])
+    assert np.mean(passes) <= 1.3, passes
