@@ -51,8 +51,9 @@ def test_a_large_slip_noise_is_learned_and_not_gated(soil_name, factor):
 def test_a_nominal_slip_noise_is_not_over_learned_and_the_estimate_covers():
     """Slip and forces at the nominal noise: the slip scale not above 1.5x (at 1x the slip is
     the smaller part of the residuals and its component is loosely read: on this stream
-    c_s = 0.38 +- 0.34 from the fit's normal equations, scale 0.52; over 12 generated streams
-    at 1x the median scale was 0.84), no sample gated beyond 2 %, and the 2-sigma intervals of
+    c_s = 1.06 +- 0.40 from the fit's Fisher information, scale 1.03; over 12 generated streams
+    at 1x the median scale was 0.92, 10 of 12 within 1.5x), no sample gated beyond 2 %, and the
+    2-sigma intervals of
     k_eq, n, c and phi cover the truth."""
     result, truth = _fit("shibly2005_dry_sand", 1.0, 1)
     assert result.noise_scale["slip"] <= 1.5, result.noise_scale
