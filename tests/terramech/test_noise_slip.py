@@ -53,8 +53,7 @@ def test_a_nominal_slip_noise_is_not_over_learned_and_the_estimate_covers():
     the smaller part of the residuals and its component is loosely read: on this stream
     c_s = 1.06 +- 0.40 from the fit's Fisher information, scale 1.03; over 12 generated streams
     at 1x the median scale was 0.92, 10 of 12 within 1.5x), no sample gated beyond 2 %, and the
-    2-sigma intervals of
-    k_eq, n, c and phi cover the truth."""
+    2-sigma intervals of k_eq, n, c and phi cover the truth."""
     result, truth = _fit("shibly2005_dry_sand", 1.0, 1)
     assert result.noise_scale["slip"] <= 1.5, result.noise_scale
     assert result.rejected.get("gated_outlier", 0) <= 0.02 * N_SAMPLES, result.rejected
