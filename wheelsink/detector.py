@@ -111,7 +111,7 @@ def check_frame(frame) -> str:
     if frame.dtype != np.uint8:
         return f"frame dtype is {frame.dtype}, expected uint8"
     if frame.ndim != 3 or frame.shape[2] != 3:
-        return f"frame shape is {frame.shape}, expected (H, W, 3) BGR"
+        return f"frame shape is {frame.shape}, expected (H, W, 3) BGR or (H, W) grey"
     if frame.shape[0] < 16 or frame.shape[1] < 16:
         return f"frame is too small ({frame.shape[1]}x{frame.shape[0]})"
     small = cv2.resize(frame, (64, 48), interpolation=cv2.INTER_NEAREST)  # a sparse look, in C
@@ -900,7 +900,8 @@ class Detector:
             b = np.concatenate(bands)
             b = b[np.all(np.isfinite(b), axis=1)]
             if len(b):
-                q["chroma"] = float(np.mean(b.max(axis=1) - b.min(axis=1)))
+                # a mono frame's bands are intensity and texture features, not colour channels
+                q["chroma"] = 0.0 if self._cue.mono else float(np.mean(b.max(axis=1) - b.min(axis=1)))
         return FrameQuality(**{k: (v if v is not None else nan) for k, v in q.items()})
 
     def _blockiness(self, frame, point_view_px, half_px=(128, 32)) -> float:
@@ -944,8 +945,9 @@ class Detector:
                     "the rim edge is not seen")
         # NaN (no soil band inside the rim at a shallow sinkage): the check cannot refute the frame
         if q.boundary_contrast < MIN_BOUNDARY_CONTRAST or q.boundary_cnr < MIN_BOUNDARY_CNR:
+            cue = "mono" if self._cue.mono else "colour"
             return ("bad_frame", f"wheel/soil contrast {_nan0(q.boundary_contrast):.1f} grey levels "
-                    f"({_nan0(q.boundary_cnr):.1f} x the soil's noise) is too little for the colour cue "
+                    f"({_nan0(q.boundary_cnr):.1f} x the soil's noise) is too little for the {cue} cue "
                     f"(at least {MIN_BOUNDARY_CONTRAST:g} and {MIN_BOUNDARY_CNR:g} x)")
         R = self.config.wheel.radius_m
         z_max = self.config.detection.max_sinkage_frac * R
