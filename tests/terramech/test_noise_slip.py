@@ -132,9 +132,8 @@ def test_warm_pushes_settle_in_about_one_solve():
 def test_the_slip_scale_is_bounded_and_the_excess_stays_on_the_forces():
     """Slip noise at 15x nominal (beyond the 0.3-5x the estimator is built for): the learned slip
     scale stops at :data:`terramech.window_estimator.SLIP_SCALE_MAX`, the rest of the misfit is
-    the force channels' (on this stream W's, learned 1.65x), and k_eq and n stay within 3 sigma
-    of the truth (out of the range the estimator is built for, not calibrated to 2 sigma: k_eq
-    is 2.05 sigma off here). Unbounded, a closed loop's c_s ran to 29576x on a clayey loam."""
+    the force channels' (on this stream W's, learned 1.65x), and the intervals of k_eq and n
+    still cover the truth. Unbounded, a closed loop's c_s ran to 29576x on a clayey loam."""
     from terramech.window_estimator import SLIP_SCALE_MAX
 
     result, truth = _fit("shibly2005_dry_sand", 15.0, 2)
@@ -143,6 +142,5 @@ def test_the_slip_scale_is_bounded_and_the_excess_stays_on_the_forces():
     assert max(scales["W"], scales["DP_effective"], scales["T_effective"]) > 1.3, scales
     soil = truth.soil
     for name, true in (("k_eq", truth.pressure_modulus), ("n", soil.n0)):
-        i = result.names.index(name)
-        x = math.log(true) if name == "k_eq" else true  # k_eq's coordinate is its log
-        assert abs(x - result.est_values[i]) <= 3.0 * math.sqrt(result.est_covariance[i, i]), name
+        lo, hi = result.interval(name)
+        assert lo <= true <= hi, (name, lo, true, hi)
