@@ -49,13 +49,6 @@ SCALE_TOL = 0.05
 #: re-solve on 40 % of the pushes cost 40 % more time per push on average).
 SCALE_TOL_WARM = 0.15
 _SCALE_MIN = 0.05  # smallest learned noise scale against the nominal (keeps the weights finite)
-#: Largest learned slip-noise scale against the nominal. Beyond it the misfit is not slip noise:
-#: on a closed loop over a clayey loam (shallow sinkage, DP and T residuals of one sign from the
-#: model, not the slip) c_s ran to 29576x and the estimate read as suspect on three GO patches
-#: the chain had called right; bounded, the excess stays on the force channels, as before the
-#: slip component, where the effective scales and the mismatch tests read it. 5x is the top of
-#: the noise range the estimator is built and studied for.
-SLIP_SCALE_MAX = 5.0
 
 #: Largest lag-1 autocorrelation of the residuals taken (MeasurementNoise.serial_correlation):
 #: variance factor (1 + r) / (1 - r) at most 39, an effective sample size of 100 frames at least
@@ -1243,8 +1236,7 @@ class WindowEstimator:
         Foerstner 1979, Koch 1999; a scaled inverse chi-square for one component, Gelman et al.
         2013 sec. 2.6): for (a_c, b_c) each worth the mean weight of a_c's readings, for c_s the
         mean slip information of a sample. A component fitted below 0 is held at its bound and
-        the others refitted (an active set); a and c_s are kept at least :data:`_SCALE_MIN`^2, c_s
-        at most :data:`SLIP_SCALE_MAX`^2 (the rest refitted with it there).
+        the others refitted (an active set); a and c_s are kept at least :data:`_SCALE_MIN`^2.
         The parameters' share f of the redundancy is taken over all readings. A channel with
         fewer than two readings keeps its components, and c_s its value without a slip reading
         (no slip sensitivity anywhere).
@@ -1298,11 +1290,6 @@ class WindowEstimator:
         while free.any():
             ix = np.flatnonzero(free)
             theta[ix] = np.linalg.solve(N[np.ix_(ix, ix)], rhs[ix])
-            if free[slip] and theta[slip] > SLIP_SCALE_MAX**2:  # c_s at its upper bound, the rest refitted
-                theta[slip] = SLIP_SCALE_MAX**2
-                rhs = rhs - N[:, slip] * theta[slip]
-                free[slip] = False
-                continue
             if theta[ix].min() >= 0.0:
                 break
             worst = ix[np.argmin(theta[ix])]  # the most negative component at its bound, the rest refitted
@@ -1311,7 +1298,7 @@ class WindowEstimator:
         out = np.array([[theta[0], 0.0], [theta[1], theta[2]], [theta[3], theta[4]]])
         out = np.where(counts[:, None] >= 2, np.maximum(out, 0.0), vc)
         out[:, 0] = np.where(counts >= 2, np.maximum(out[:, 0], _SCALE_MIN**2), out[:, 0])
-        return out, min(max(float(theta[slip]), _SCALE_MIN**2), SLIP_SCALE_MAX**2) if N[slip, slip] > 0.0 else cs
+        return out, max(float(theta[slip]), _SCALE_MIN**2) if N[slip, slip] > 0.0 else cs
 
     @staticmethod
     def _serial_rows(rows, factor):

@@ -127,20 +127,3 @@ def test_warm_pushes_settle_in_about_one_solve():
         est.push(sample)
         passes.append(est.last_stats["passes"])
     assert np.mean(passes) <= 1.3, passes
-
-
-def test_the_slip_scale_is_bounded_and_the_excess_stays_on_the_forces():
-    """Slip noise at 15x nominal (beyond the 0.3-5x the estimator is built for): the learned slip
-    scale stops at :data:`terramech.window_estimator.SLIP_SCALE_MAX`, the rest of the misfit is
-    the force channels' (on this stream W's, learned 1.65x), and the intervals of k_eq and n
-    still cover the truth. Unbounded, a closed loop's c_s ran to 29576x on a clayey loam."""
-    from terramech.window_estimator import SLIP_SCALE_MAX
-
-    result, truth = _fit("shibly2005_dry_sand", 15.0, 2)
-    scales = result.noise_scale
-    assert scales["slip"] == pytest.approx(SLIP_SCALE_MAX), scales
-    assert max(scales["W"], scales["DP_effective"], scales["T_effective"]) > 1.3, scales
-    soil = truth.soil
-    for name, true in (("k_eq", truth.pressure_modulus), ("n", soil.n0)):
-        lo, hi = result.interval(name)
-        assert lo <= true <= hi, (name, lo, true, hi)
