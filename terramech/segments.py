@@ -401,8 +401,7 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     None for a row whose innovation is not finite.
 
     R = Sigma_y + H Sigma_u H' with Sigma_y from the nominal variances of the row scaled by the
-    estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`)
-    and the slip's part of Sigma_u by its learned scale (``noise_scale["slip"]``)."""
+    estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`)."""
     f = _predictor(float(wheel.radius_m), float(wheel.width_m), nodes,
                    float(wheel.shear_radius_m) if wheel.grousered else None)
     n = rows.shape[0]
@@ -417,9 +416,7 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     b = np.array([0.0, ns.get("DP_load", 0.0), ns.get("T_load", 0.0)]) ** 2
     load_var = (noise.force_frac * rows[:, 6]) ** 2
     var_y = a * np.nan_to_num(rows[:, 9:12]) + b * load_var[:, None] * np.array([0.0, 1.0, wheel.radius_m**2])
-    # the slip's variance at the estimate's learned slip scale (the window estimator's effective
-    # variance, c_s g_s g_s' sigma_s^2), the angles' as the vision reported them
-    var_u = rows[:, 3:6] * np.array([1.0, ns.get("slip", 1.0) ** 2, 1.0])
+    var_u = rows[:, 3:6]
     R = np.einsum("nij,nj,nkj->nik", H, var_u, H) + var_y[:, :, None] * np.eye(3)[None]
     mask = present[:, :, None] & present[:, None, :]
     R = np.where(mask, R, 0.0)
