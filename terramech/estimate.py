@@ -54,9 +54,7 @@ Gauss-Legendre nodes in the graph):
   sample's true theta1 and theta2 are NLP variables (scaled by their 1-sigma), measured by the
   camera theta1, by the sinkage through z = R (1 - cos theta1), and by the camera theta2: the
   profile (joint) likelihood, consistent here. The slip noise (0.005 against a 0.05-0.5 schedule)
-  stays first-order in the force weights (the effective variance, Orear 1982):
-  A_i = chol(Sigma_y + c_s g_s g_s' sigma_s^2)^-1, g_s = dh/ds at the sample, c_s the slip-noise
-  variance component learned with the force noise (below; 1 when not learned).
+  stays first-order in the force weights: A_i = chol(Sigma_y + g_s g_s' sigma_s^2)^-1.
 * rho is Huber's loss on the per-sample Mahalanobis distance (threshold from the chi-square
   quantile ``huber_prob``). The outlier gate: samples whose force residual at the reference
   angles, under the full first-order covariance Sigma_y + G Sigma_u G', lies beyond the
@@ -89,16 +87,11 @@ Gauss-Legendre nodes in the graph):
 * Slip: regression-calibrated over the window (:func:`_calibrated_slip`), so the slip noise
   gives n1 no information of its own when the slip does not vary.
 * Noise learned from the data: per force channel a nominal and a load-proportional variance
-  component, and one slip-noise component c_s for the segment (shared by W, DP and T: one slip
-  reading moves all three forces, through their slip sensitivity g_s), estimated jointly from
-  the squares and cross-products of the segment's force residuals (the window's at the
-  solution, the retired samples' at the arrival cost's point, their latents projected to the
-  arrival cost's whitening) with a weak prior and iterated with the solve
-  (:class:`MeasurementNoise`, :meth:`WindowEstimator._noise_readings`); the weights, the Huber
-  threshold, the gate, the slip calibration, the arrival cost (its samples re-whitened when
-  the noise moves, :data:`RELINEARISE_NOISE_TOL`) and the posterior all use the learned
-  noise, reported as ``SoilEstimate.noise_scale`` (``slip`` = sqrt(c_s)). Per-sample limb
-  1-sigma replace the nominal model.
+  component, estimated from the segment's residuals (the window's at the solution, the retired
+  samples' at the arrival cost's point) with a weak prior and iterated with the solve
+  (:class:`MeasurementNoise`); the weights, the Huber threshold, the gate, the arrival cost
+  (its samples re-whitened when the noise moves, :data:`RELINEARISE_NOISE_TOL`) and the
+  posterior all use the learned noise. Per-sample limb 1-sigma replace the nominal model.
 * Model mismatch: a chi-square test of the window and runs tests of the force residuals
   against the slip and the load; when one fails the estimate says ``model_mismatch`` and its
   covariance is inflated by the measured excess (:meth:`WindowEstimator._mismatch_tests`).

@@ -77,9 +77,7 @@ class SoilEstimate:
         ``DP_effective``, ``T_effective`` the channel's whole learned noise against the nominal
         noise of the same shape at the window's typical forces
         (:func:`effective_noise_scale`: what a suspect rule reads, as the split between the two
-        components is weakly identified where DP / W varies little); ``slip`` the scale of the
-        slip reading's noise, sqrt(c_s) (sigma_s = lambda_s slip_std, propagated into the three
-        forces through their slip sensitivity, one for the segment); see
+        components is weakly identified where DP / W varies little); see
         :class:`MeasurementNoise`. Empty when not learned.
     log_evidence : float
         Laplace approximation of the log marginal likelihood of the window, log p(y) ~ -J(x*) -

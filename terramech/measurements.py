@@ -71,27 +71,6 @@ class MeasurementNoise:
     beyond the Huber threshold are winsorised in the estimate, with the matching correction).
     W has one component (its nominal noise is already proportional to the load).
 
-    The slip is an input of the model (errors in variables), and its noise is learned with the
-    forces: a measured slip s = s_true + delta moves every predicted force by g_s delta (g_s =
-    dh/ds at the sample), so each force residual's covariance is Sigma_y + c_s g_s g_s'
-    sigma_s^2, the effective-variance method (Clutton-Brock 1967; Orear 1982, eq. 4: the input's
-    variance propagated through the model's slope into the output's), with sigma_s the nominal
-    ``slip_std`` (or the sample's own ``slip_std``) after the window's regression calibration
-    (:func:`_calibrated_slip`). c_s is a third variance component, one for the segment and
-    shared by the three channels, estimated with the (a_c, b_c) in one weighted least-squares
-    fit of the same readings (its regressor g_s,c^2 sigma_s^2 in each channel) under the same
-    weak prior (c_s = 1, worth ``scale_prior_dof`` samples), and reported as
-    ``SoilEstimate.noise_scale["slip"]`` = sqrt(c_s). Why the effective variance and not the slip
-    as a latent per sample (as the camera angles are): a latent slip would add a variable per
-    sample to the NLP for a noise that is first-order small (0.005 against slip spans of
-    0.15-0.55: the model's slip curvature over a sigma is negligible), where the propagation costs
-    nothing in the solve; and why learned: the generator, and a rig, can have a slip noise
-    0.3-5x the nominal one, whose excess the force components otherwise absorb (a force noise
-    learned low on drawbar pull and torque where the slip noise is the larger part, a slip noise
-    at 5x over-gated). The camera geometry (theta1, sinkage, theta2) is not learned: it carries
-    the vision's own per-frame 1-sigma (``wheelsink.uncertainty``), the defaults here only where
-    a sample has none, and its serial correlation and run-constant bias are handled below.
-
     Samples without a departure angle (theta2 NaN: force-only rigs, a sinkage sensor only) keep
     theta2 latent under a rebound prior theta2 = rho theta1, rho ~ N(``theta2_ratio_mean``,
     ``theta2_ratio_std``), theta2 >= 0 (the NLP's bound). For small angles the angle ratio is the
@@ -307,7 +286,7 @@ def _neighbour_median(values: np.ndarray, half: int = 3) -> np.ndarray:
     return np.nanmedian(windows, axis=1)
 
 
-def _calibrated_slip(rows: np.ndarray, slip_var_scale: float = 1.0) -> np.ndarray:
+def _calibrated_slip(rows: np.ndarray) -> np.ndarray:
     """``rows`` with the measured slip replaced by its regression calibration over the window.
 
     The slip enters the model as an input, and n1 acts through n = n0 + n1 s: regressed on the
@@ -320,21 +299,13 @@ def _calibrated_slip(rows: np.ndarray, slip_var_scale: float = 1.0) -> np.ndarra
     error variance kappa sigma_s^2. A constant slip gives kappa = 0: every sample sees the same
     slip, and n1 only as n0 + n1 s (its prior, reported not identified). On the usual schedules
     (spread 0.13-0.16 against a 0.005 noise) kappa is above 0.998 and nothing changes.
-
-    ``slip_var_scale``: the slip-noise variance component the estimator has learned (c_s, the
-    slip noise is c_s times the stored variance; :class:`MeasurementNoise`), so the reliability
-    is read at the learned noise, kappa = max(0, 1 - c_s sigma_s^2 / var(s_meas)) (the estimator
-    passes max(c_s, 1): a slip noise read below the nominal is not trusted to call a noisy
-    constant slip a spread, :meth:`WindowEstimator.estimate`). The stored
-    variance stays in the unit of c_s: kappa sigma_s^2 (the predictor's error variance is c_s
-    times it).
     """
     n = rows.shape[0]
     slip, var_s = rows[:, 1], rows[:, 4]
     spread = float(np.var(slip, ddof=1)) if n > 1 else 0.0
-    kappa = max(0.0, 1.0 - slip_var_scale * float(np.mean(var_s)) / spread) if spread > 0.0 else 0.0
+    kappa = max(0.0, 1.0 - float(np.mean(var_s)) / spread) if spread > 0.0 else 0.0
     out = rows.copy()
     centre = float(np.mean(slip))
     out[:, 1] = np.clip(centre + kappa * (slip - centre), -0.999, 0.999)
-    out[:, 4] = np.maximum(kappa * var_s, 1e-12)  # error variance of the predictor / c_s (kept > 0 for the weights)
+    out[:, 4] = np.maximum(kappa * var_s, 1e-12)  # error variance of the predictor (kept > 0 for the weights)
     return out

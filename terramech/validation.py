@@ -525,45 +525,22 @@ def _rebound_heights(noise, draws: int, rng: np.random.Generator) -> tuple[float
     return float(min(noise.theta2_ratio_mean, 1.0) ** 2), rho**2
 
 
-def _learned_std(estimate, noise, std: ChannelStd, load_n: np.ndarray, radius_m: float,
-                 slip_slope: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+def _learned_std(estimate, noise, std: ChannelStd, load_n: np.ndarray, radius_m: float) -> dict[str, np.ndarray]:
     """1-sigma of DP and torque readings at loads ``load_n`` under the noise the estimator learned.
 
     :class:`~terramech.estimate.MeasurementNoise`'s variance components on the samples' own
-    1-sigma: sigma_DP^2 = lambda_DP^2 sigma_DP,declared^2 + (lambda_DP,load frac W)^2 +
-    (lambda_s g_s sigma_s)^2, for the torque the same with frac W R (``SoilEstimate.noise_scale``).
-    The last term is the learned slip noise (``noise_scale["slip"]`` = lambda_s, sigma_s the
-    nominal ``slip_std``: the trials carry no slip 1-sigma) through the channel's slip
-    sensitivity ``slip_slope[key]`` = g_s (N, N m per unit slip, at each held-out trial; the
-    effective variance, Orear 1982, eq. 4, as the estimator weights its samples): a new reading
-    is taken at a measured slip, and its slip error moves the force the model is compared
-    with. No slip term without ``slip_slope`` or a learned slip scale. Empty where nothing was
-    learned.
+    1-sigma: sigma_DP^2 = lambda_DP^2 sigma_DP,declared^2 + (lambda_DP,load frac W)^2, for the
+    torque the same with frac W R (``SoilEstimate.noise_scale``). Empty where nothing was learned.
     """
     scale = getattr(estimate, "noise_scale", None) or {}
-    slip_part = scale.get("slip", 0.0) * noise.slip_std
     out = {}
     for key, name, declared, arm in (("drawbar_pull_n", "DP", std.drawbar_pull_n, 1.0),
                                      ("torque_nm", "T", std.torque_nm, radius_m)):
         if name not in scale or not math.isfinite(declared):
             continue
-        slope = np.zeros_like(load_n, dtype=float) if slip_slope is None else slip_slope[key]
         out[key] = np.sqrt((scale[name] * declared) ** 2
-                           + (scale.get(f"{name}_load", 0.0) * noise.force_frac * load_n * arm) ** 2
-                           + (slip_part * np.nan_to_num(slope)) ** 2)
+                           + (scale.get(f"{name}_load", 0.0) * noise.force_frac * load_n * arm) ** 2)
     return out
-
-
-def _slip_slopes(load_n, slip, solve, step: float = 1e-3) -> dict[str, np.ndarray]:
-    """d(DP)/ds and d(T)/ds at the loads ``load_n`` and slips ``slip`` (central differences of
-    ``solve(load_n, slip)``, a :func:`terramech.solve_load` at the estimate, over +- ``step``,
-    one-sided inside +-0.999): at the measured load, as the held-out reading is predicted.
-    NaN where a side exceeds the capacity (no slip term there, :func:`_learned_std`)."""
-    lo = np.clip(slip - step, -0.999, 0.999)
-    hi = np.clip(slip + step, -0.999, 0.999)
-    a, b = solve(load_n, lo), solve(load_n, hi)
-    return {key: (np.asarray(getattr(b, key), float) - np.asarray(getattr(a, key), float)) / (hi - lo)
-            for key in ("drawbar_pull_n", "torque_nm")}
 
 
 def default_prior(wheel: Wheel):
@@ -657,14 +634,7 @@ def fit_and_predict(trials: Sequence[Trial], wheel: Wheel, fit_mask, *, prior=No
     over = np.mean(np.asarray(cloud.status) == LoadStatus.EXCEEDS_CAPACITY, axis=0)
     q = (0.5 * (1.0 - BAND_PROBABILITY), 0.5 * (1.0 + BAND_PROBABILITY))
 
-    def at_estimate(load_n, slip_s):
-        if theta2_rad is None:
-            return solve_load(load_n=load_n, slip=slip_s, soil=estimate.to_soil(), wheel=wheel, theta2_rad=None,
-                              rebound_height_ratio=rebound_point)
-        return solve_load(load_n=load_n, slip=slip_s, soil=estimate.to_soil(), wheel=wheel, theta2_rad=theta2_rad)
-
-    slopes = _slip_slopes(load, slip, at_estimate) if "slip" in (estimate.noise_scale or {}) else None
-    learned = _learned_std(estimate, estimator.noise, std, load, float(wheel.radius_m), slopes)
+    learned = _learned_std(estimate, estimator.noise, std, load, float(wheel.radius_m))
 
     def channel(key, sigma, j):
         measured = float(getattr(held[j], key))

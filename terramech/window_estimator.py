@@ -129,20 +129,15 @@ MAX_RELINEARISE_PASSES = 2
 BATCH_GN_STEPS = 4
 #: Relative change of a window sample's force 1-sigma (the learned noise against the one the arrival
 #: cost's samples are whitened with) above which the arrival cost is re-whitened and re-linearised
-#: (:meth:`WindowEstimator._noise_moved`, which also asks a move beyond the components' standard
-#: error): the segment's samples are weighted by one noise model.
+#: (:meth:`WindowEstimator._noise_moved`): the segment's samples are weighted by one noise model.
 RELINEARISE_NOISE_TOL = 0.15
 
 
 #: Per retired sample, the noise context of its last solve in the window (what its noise readings
 #: at the arrival cost's point need, :meth:`WindowEstimator._noise_readings`): noise basis
-#: v1, v2 per force channel, the slip sensitivity g_s sigma_s of each channel (signed: the slip
-#: part of the covariance is c_s times its outer product), the modelled variance a v1 + b v2 its
-#: whitening used, the force group's serial factor, residual dof, the slip component c_s its
-#: whitening used.
-_NOISE_CONTEXT = 6 + 3 + 3 + 1 + 1 + 1
-#: Columns of a noise reading (:meth:`WindowEstimator._noise_readings`).
-_NOISE_READING = 36 + 6 + 6 + 3
+#: v1, v2 per force channel, slip part of each channel's variance, the modelled variance
+#: a v1 + b v2 its whitening used, the force group's serial factor, residual dof.
+_NOISE_CONTEXT = 6 + 3 + 3 + 1 + 1
 
 
 class _RetiredSamples:
@@ -282,15 +277,10 @@ class WindowEstimator:
         self._x_lin = np.zeros(_DIM)  # linearisation point of the arrival cost (scaled)
         self.relinearisations = 0  # times the whole arrival cost was re-linearised
         self._vc = np.array([[1.0, 0.0]] * 3)  # noise components (a, b) per force channel W, DP, T
-        self._cs = 1.0  # slip-noise variance component c_s (MeasurementNoise)
-        # Fisher information (6, 6) of the components (a_W, a_DP, b_DP, a_T, b_T, c_s), prior
-        # included, of the last noise fit (_learn_noise): the yardstick of a noise move
-        self._noise_info = np.zeros((6, 6))
         # summed noise readings (_noise_readings) of the retired samples, and their residual dof
-        self._noise_retired = np.zeros(_NOISE_READING)
+        self._noise_retired = np.zeros((3, 8))
         self._noise_retired_dof = 0.0
-        # (vc, force serial factor, c_s) the retired samples are whitened with
-        self._arrival_noise = (self._vc.copy(), 1.0, 1.0)
+        self._arrival_noise = (self._vc.copy(), 1.0)  # (vc, force serial factor) the retired samples are whitened with
         self._serial = np.ones(2)  # serial-correlation variance factors (geometry, forces)
         self._bias_G = np.zeros((_DIM, 3))  # arrival cost's d g / d (unit camera bias) at _x_lin
         self._solved_once = False
@@ -388,7 +378,7 @@ class WindowEstimator:
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
         self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
         self._gn_bias = np.zeros((_DIM, 3))  # d g / d (unit camera bias on theta1, z, theta2)
-        self._gn_noise, self._gn_noise_dof = np.zeros(_NOISE_READING), 0.0
+        self._gn_noise, self._gn_noise_dof = np.zeros((3, 8)), 0.0
         N = weight.size
         lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
         size = self.window
@@ -419,20 +409,20 @@ class WindowEstimator:
         return H, g, lat_e, lat_x
 
     def _retired_readings(self, data, e, Jl, context):
-        """Summed noise readings (3, :data:`_NOISE_READING`) and residual dof of retired samples
-        (data columns ``data``, residuals ``e`` and latent Jacobians ``Jl`` at one point, noise
-        ``context``): :meth:`_noise_readings` with each sample's own whitening (its data column's
-        A, from the variances in its context), the IRLS weights at the current noise."""
+        """Summed noise readings (3, 8) and residual dof of retired samples (data columns
+        ``data``, residuals ``e`` and latent Jacobians ``Jl`` at one point, noise ``context``):
+        :meth:`_noise_readings` with each sample's own whitening (its data column's A, from the
+        variances in its context), the IRLS weights at the current noise."""
         n = e.shape[0]
         basis = context[:, :6].reshape(n, 3, 2)
-        gsig, serial, dof = context[:, 6:9], context[:, 12], context[:, 13]
+        x_slip, var_model, serial, dof = context[:, 6:9], context[:, 9:12], context[:, 12], context[:, 13]
         present = basis[:, :, 0] > 0.0  # the nominal variance is positive where a channel is measured
         mask = present[:, :, None] & present[:, None, :]
         A = data[12:21].T.reshape(n, 3, 3).transpose(0, 2, 1)  # column-major per slot (_data)
         L = np.linalg.inv(np.where(mask, A, np.eye(3)[None])) * mask  # chol(S_slip), missing channels 0
-        vc_a, _, cs_a = self._arrival_noise
-        q, d = self._noise_readings((None, e, None, Jl), L, gsig, cs_a, basis, vc_a, present,
-                                    np.zeros(n, bool), dof, serial, share_dof=float(dof.sum()), project=True)
+        whitened = serial[:, None] * var_model + x_slip
+        q, d = self._noise_readings((None, e, None, Jl), L, x_slip, basis, self._arrival_noise[0], present,
+                                    np.zeros(n, bool), dof, whitened=whitened, share_dof=float(dof.sum()))
         return q.sum(axis=0), float(d.sum())
 
     @staticmethod
@@ -490,12 +480,11 @@ class WindowEstimator:
         :attr:`_arrival_noise` = (components vc, force serial factor): the segment's noise is one
         model, so its arrival cost weights every retired sample by it, not by the noise of the
         sample's last window. S = L L' (L = A^-1) loses the variance it was whitened with,
-        serial a v1 + b v2 from the context, and gains the one of now; the slip part c_s g g'
-        sigma_s^2 changes by the change of c_s from the context's to now's."""
+        serial a v1 + b v2 from the context, and gains the one of now; the slip part stays."""
         n = context.shape[0]
         if n == 0:
             return
-        vc, serial, cs = self._arrival_noise
+        vc, serial = self._arrival_noise
         basis = context[:, :6].reshape(n, 3, 2)
         present = basis[:, :, 0] > 0.0
         mask = present[:, :, None] & present[:, None, :]
@@ -504,45 +493,24 @@ class WindowEstimator:
         L = np.linalg.inv(np.where(mask, A, eye))
         var_now = np.einsum("nck,ck->nc", basis, vc)
         shift = np.where(present, serial * var_now - context[:, 12:13] * context[:, 9:12], 0.0)
-        gsig = np.where(present, context[:, 6:9], 0.0)
-        S = (L @ np.transpose(L, (0, 2, 1)) + shift[:, :, None] * eye
-             + (cs - context[:, 14])[:, None, None] * np.einsum("ni,nj->nij", gsig, gsig))
+        S = L @ np.transpose(L, (0, 2, 1)) + shift[:, :, None] * eye
         A_new = np.linalg.inv(np.linalg.cholesky(np.where(mask, S, eye))) * mask
         data[12:21] = A_new.transpose(0, 2, 1).reshape(n, 9).T
         context[:, 9:12] = var_now
         context[:, 12] = serial
-        context[:, 14] = cs
 
-    def _noise_step(self, vc_a, cs_a, vc_b, cs_b) -> float:
-        """Squared size of the move of the noise components from (``vc_a``, ``cs_a``) to
-        (``vc_b``, ``cs_b``) in their own standard errors: d' I d, I the Fisher information of
-        the last noise fit (:attr:`_noise_info`; zero before one, then every move counts)."""
-        if not self._noise_info.any():
-            return math.inf
-        d = (np.array([vc_b[0, 0], vc_b[1, 0], vc_b[1, 1], vc_b[2, 0], vc_b[2, 1], cs_b])
-             - np.array([vc_a[0, 0], vc_a[1, 0], vc_a[1, 1], vc_a[2, 0], vc_a[2, 1], cs_a]))
-        return float(d @ self._noise_info @ d)
-
-    def _noise_moved(self, basis, gsig, vc, serial, cs) -> bool:
-        """Has the noise (components ``vc``, force serial factor ``serial``, slip component
-        ``cs`` on the slip sensitivities ``gsig``) moved from the one the arrival cost is whitened
-        with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's force 1-sigma
-        (slip part included), and the serial factor by more than :data:`SERIAL_TOL` or the
-        components by more than their standard error (:meth:`_noise_step`)? The
-        second condition keeps components the data hardly fix from re-whitening the arrival
-        cost on every push: a component near its floor (a DP or slip component at 0.003
-        against a standard error of 0.1-0.4) doubles from push to push, a 1-sigma ratio far
-        beyond the tolerance that moves nothing the data can tell apart."""
+    def _noise_moved(self, basis, x_slip, vc, serial) -> bool:
+        """Has the noise (components ``vc``, force serial factor ``serial``) moved from the one
+        the arrival cost is whitened with by more than :data:`RELINEARISE_NOISE_TOL` in any window sample's
+        force 1-sigma (slip part included)?"""
         if not len(self._retired) or not self.noise.learn_scale:
             return False
-        vc_a, serial_a, cs_a = self._arrival_noise
+        vc_a, serial_a = self._arrival_noise
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2)
-                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + cs_a * gsig**2))
+            ratio = ((serial * np.einsum("nck,ck->nc", basis, vc) + x_slip)
+                     / (serial_a * np.einsum("nck,ck->nc", basis, vc_a) + x_slip))
         ok = np.isfinite(ratio) & (ratio > 0.0)
-        if not np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL):
-            return False
-        return abs(serial / serial_a - 1.0) > SERIAL_TOL or self._noise_step(vc_a, cs_a, vc, cs) > 1.0
+        return bool(np.any(np.abs(np.sqrt(ratio[ok]) - 1.0) > RELINEARISE_NOISE_TOL))
 
     def _fold_retired(self) -> None:
         """Add the samples retired since the last solve to the arrival cost, at its point x_a."""
@@ -552,7 +520,7 @@ class WindowEstimator:
         if start == 0:  # the first retired samples: linearised at the estimate of their last solve
             self._x_lin = self._x.copy()
         if start == 0:
-            self._arrival_noise = (self._vc.copy(), float(self._serial[1]), float(self._cs))
+            self._arrival_noise = (self._vc.copy(), float(self._serial[1]))
         H, g = self._linearise_retired(self._x_lin, start)
         self._retired.folded = len(self._retired)
         if start == 0:
@@ -595,13 +563,13 @@ class WindowEstimator:
         return (self._x_lin.copy(), self._H.copy(), self._g.copy(), self._m.copy(), self._U.copy(),
                 self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy(),
                 self._noise_retired.copy(), self._noise_retired_dof, self._arrival_noise,
-                self._retired.view()[0][12:21].copy(), self._retired.noise_context()[:, 9:15].copy())
+                self._retired.view()[0][12:21].copy(), self._retired.noise_context()[:, 9:13].copy())
 
     def _set_arrival_state(self, state: tuple) -> None:
         (self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G,
          self._noise_retired, self._noise_retired_dof, self._arrival_noise, whitening, context) = state
         self._retired.view()[0][12:21] = whitening
-        self._retired.noise_context()[:, 9:15] = context
+        self._retired.noise_context()[:, 9:13] = context
         self._retired.view()[1][:] = lat
 
     def _relinearise(self, x, window=None, noise=None) -> np.ndarray:
@@ -667,9 +635,7 @@ class WindowEstimator:
         Each pass: whitening and gate at the current estimate and noise components, a solve, then
         (``noise.learn_scale``) the noise components re-estimated from the solution's residuals.
         Passes repeat while the gate or the learned noise (by more than :data:`SCALE_TOL`, warm
-        :data:`SCALE_TOL_WARM`, in some sample's force 1-sigma, and, warm, by more than the
-        components' own standard error, :meth:`_noise_step`) still change, up to
-        ``max_passes`` solves. With
+        :data:`SCALE_TOL_WARM`) still change, up to ``max_passes`` solves. With
         ``noise.serial_correlation`` each pass also re-reads the residuals' serial-correlation
         factors (:meth:`_serial_factors`), which scale the next pass's geometry variances and
         force noise (weights and gate); a change beyond :data:`SERIAL_TOL` is another pass. With
@@ -685,11 +651,7 @@ class WindowEstimator:
             self._gated_last = 0
             self._last = self._prior_estimate("empty_window")
             return self._last
-        # the reliability at a slip noise no smaller than the nominal: a c_s read low (its 1-sigma
-        # is 0.35-0.46 at 1x) took the noise of a constant slip for a spread, and n1 its
-        # information from the noise (std ratio 0.48 at a constant slip 0.3); read high, it
-        # shrinks the slip towards its mean, the cautious side
-        rows = _calibrated_slip(np.array(self._rows), max(self._cs, 1.0))
+        rows = _calibrated_slip(np.array(self._rows))
         present = np.isfinite(rows[:, 6:9])
         n_force = present.sum(axis=1)
         n_geom = 1 + np.isfinite(rows[:, 13]).astype(int) + np.isfinite(rows[:, 15]).astype(int)
@@ -699,7 +661,7 @@ class WindowEstimator:
         cold = not self._solved_once
         x = self._x.copy()
         lat = np.array(self._lat)
-        vc, cs = self._vc.copy(), self._cs
+        vc = self._vc.copy()
         serial = self._serial.copy() if self.noise.serial_correlation else np.ones(2)
         serial_used = serial
         gate_prev = None
@@ -716,7 +678,7 @@ class WindowEstimator:
                 # far off)
                 basis = self._noise_basis(rows, present, x)
             rows_it = self._serial_rows(rows, serial[0])
-            A_it, L_it, d2, gsig = self._weights(x, rows_it, present, basis, vc * serial[1], cs)
+            A_it, L_it, d2, x_slip = self._weights(x, rows_it, present, basis, vc * serial[1])
             gate = d2 > gate_thr if (it > 0 or not cold) else np.zeros(n, bool)
             if it == 0 and gate.mean() > MAX_GATED_SHARE:
                 # Outliers are a few per cent of a stream: a gate that rejects most of the window
@@ -750,7 +712,7 @@ class WindowEstimator:
             self._lam_x, self._lam_g = sol["lam_x"], sol["lam_g"]
             gate_prev = gate
             L_used = L_it
-            learned_from = (L_it, gsig, vc.copy(), cs, gate, serial[1], basis)  # the noise readings of this solve
+            learned_from = (L_it, x_slip, vc.copy(), gate, serial[1], basis)  # the noise readings of this solve
             lin = (data, *self._linear(x, lat, data, n))
             # the solution left the arrival cost's linearisation point: re-linearise it there and
             # solve again (a pass of its own), so the window and the retired samples share a point
@@ -760,28 +722,20 @@ class WindowEstimator:
                 stale = self._arrival_stale(x, lat, data[:, :n], w_it, info_it, lin[1:], self._window_at_a)
                 # the noise moved but not the estimate: re-whitened at the solution, without the
                 # batch Gauss-Newton steps (each one evaluates every retired sample again)
-                if stale or self._noise_moved(basis, gsig, vc, serial[1], cs):
+                if stale or self._noise_moved(basis, x_slip, vc, serial[1]):
                     undo = (self._arrival_state(), x.copy(), lat.copy(), cost, lin, gate, L_it, status, learned_from)
                     x = self._relinearise(x, (data[:, :n], lat.copy(), w_it) if stale else None,
-                                          noise=(vc.copy(), float(serial[1]), float(cs)))
+                                          noise=(vc.copy(), float(serial[1])))
                     relinearised += 1
                     settled = False
             if self.noise.learn_scale:
-                new, new_cs = self._learn_noise(lin, L_it, gsig, cs, basis, vc, present, gate, dof, serial[1])
+                new = self._learn_noise(lin, L_it, x_slip, basis, vc, present, gate, dof, serial[1])
                 tol = SCALE_TOL if cold else SCALE_TOL_WARM
-                # settled when no sample's force 1-sigma (its slip part included) moves by more than tol
+                # settled when no sample's force 1-sigma moves by more than tol
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    ratio = ((np.einsum("nck,ck->nc", basis, new) + new_cs * gsig**2)
-                             / (np.einsum("nck,ck->nc", basis, vc) + cs * gsig**2))
-                # ... or, warm, by less than the components' own standard error (_noise_step: a
-                # component near its floor, its 1-sigma ratio large for a move the data cannot
-                # see, went round between active sets for the whole max_passes); a cold fit
-                # iterates to SCALE_TOL (a 9-trial measured set stopped at a step within its
-                # large standard errors predicted its held-out DP 8.2 % of the load off, 7.1 %
-                # converged)
-                settled = settled and (bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
-                                       or (not cold and self._noise_step(vc, cs, new, new_cs) <= 1.0))
-                vc, cs = new, new_cs
+                    ratio = np.einsum("nck,ck->nc", basis, new) / np.einsum("nck,ck->nc", basis, vc)
+                settled = settled and bool(np.all(np.abs(np.sqrt(ratio[present]) - 1.0) <= tol))
+                vc = new
             if self.noise.serial_correlation:
                 new_serial = self._serial_factors(lin[1], ~gate)
                 settled = settled and bool(np.all(np.abs(new_serial / serial - 1.0) <= SERIAL_TOL))
@@ -792,7 +746,7 @@ class WindowEstimator:
             self.last_stats = {"update_ms": (time.perf_counter() - t0) * 1e3, **stats}
             return self._last
         self._x = x
-        self._vc, self._cs = vc, cs
+        self._vc = vc
         self._serial = serial
         self._solved_once = True
         for i in range(n):
@@ -802,9 +756,9 @@ class WindowEstimator:
         d2_prof = np.einsum("ni,ni->n", e, e)
         info, weight, resid = self._posterior_info(lat, lin, kh, gate_prev)
         # each sample's noise context: its readings join the segment's noise once it retires
-        _, gsig_r, vc_r, cs_r, _, serial_r, basis = learned_from
-        context = np.concatenate([basis.reshape(n, 6), gsig_r, np.einsum("nck,ck->nc", basis, vc_r),
-                                  np.full((n, 1), serial_r), dof[:, None], np.full((n, 1), cs_r)], axis=1)
+        _, slip_r, vc_r, _, serial_r, basis = learned_from
+        context = np.concatenate([basis.reshape(n, 6), slip_r, np.einsum("nck,ck->nc", basis, vc_r),
+                                  np.full((n, 1), serial_r), dof[:, None]], axis=1)
         for i in range(n):
             self._lin[i] = (data[:, i].copy(), lat[i].copy(), float(weight[i]), context[i])
         used = ~gate_prev
@@ -822,7 +776,7 @@ class WindowEstimator:
         # samples, the clay prior's 2, and the simulant won that block by 22 nats).
         LtL = np.einsum("nri,nrj->nij", Jl, Jl)
         diag_L = np.diagonal(L_used, axis1=1, axis2=2)
-        d2_sol = self._weights(x, self._serial_rows(rows, serial_used[0]), present, basis, vc_r * serial_r, cs_r)[2]
+        d2_sol = self._weights(x, self._serial_rows(rows, serial_used[0]), present, basis, vc_r * serial_r)[2]
         rho_gated = self._gated_loss(d2_sol, gate_thr, kh)[gate_prev]
         log_evidence = (-cost - 0.5 * float(np.sum(rho_gated))
                         - 0.5 * np.linalg.slogdet(0.5 * (info + info.T))[1]
@@ -840,7 +794,7 @@ class WindowEstimator:
         noise_scale = {}
         if self.noise.learn_scale:
             noise_scale = {"W": math.sqrt(vc[0, 0]), "DP": math.sqrt(vc[1, 0]), "T": math.sqrt(vc[2, 0]),
-                           "DP_load": math.sqrt(vc[1, 1]), "T_load": math.sqrt(vc[2, 1]), "slip": math.sqrt(cs)}
+                           "DP_load": math.sqrt(vc[1, 1]), "T_load": math.sqrt(vc[2, 1])}
             effective = effective_noise_scale(vc, basis[used])
             for c, name in ((1, "DP"), (2, "T")):
                 if math.isfinite(effective[c]):
@@ -965,12 +919,10 @@ class WindowEstimator:
         x_res = self._U @ (self._x - self._m)
         q_prior = float(x_res @ x_res)
         rows_dof = int(dof[used].sum())  # data rows minus latents; + 8 prior rows - 8 parameters
-        # W 1, DP 2, T 2, and the slip component shared by the channels present (one more)
         components = np.array([1, 2, 2]) * pres.any(axis=0) if self.noise.learn_scale else np.zeros(3, int)
-        learned_slip = int(self.noise.learn_scale and bool(pres.any()))
         q_geometry = float(np.einsum("ni,ni->", e_u[:, 3:], e_u[:, 3:]))
         q = float(np.einsum("ni,ni->", e_u[:, :3], e_u[:, :3])) + q_geometry + q_prior
-        nu = rows_dof - int(components.sum()) - learned_slip
+        nu = rows_dof - int(components.sum())
         tests = {}
         if nu >= 1:
             tests["chi2"] = (q, nu, float(chi2.sf(q, nu)))
@@ -1001,7 +953,7 @@ class WindowEstimator:
         declared_rows = _declared_force_noise(rows, self.noise)[used]
         channels = pres.any(axis=0) & ~(pres & ~declared_rows).any(axis=0)
         detail = ""
-        nu_dec = rows_dof - int(components[~channels].sum()) - learned_slip
+        nu_dec = rows_dof - int(components[~channels].sum())
         if channels.any() and nu_dec >= 1:
             level = alpha / (len(tests) + 1)
             e_dec = self._declared_residuals(rows, present, data, lat, channels)[used]
@@ -1056,10 +1008,9 @@ class WindowEstimator:
         """Force residuals at the solution whitened at the declared 1-sigma (n, 3).
 
         The raw residual y - h(theta1, s, theta2) at the latent angles of the solution, whitened
-        by chol(Sigma_y + c_s g_s g_s' sigma_s^2)^-1 (g_s = dh/ds: the slip noise, first order, at
-        the learned slip component c_s, as in the solve), Sigma_y the declared variance on the
-        declared ``channels`` (3,) and the learned one (:attr:`_vc`) on the others; 0 where a
-        channel is missing.
+        by chol(Sigma_y + g_s g_s' sigma_s^2)^-1 (g_s = dh/ds: the slip noise, first order, as in
+        the solve), Sigma_y the declared variance on the declared ``channels`` (3,) and the
+        learned one (:attr:`_vc`) on the others; 0 where a channel is missing.
         """
         theta = self.prior.mean + self.prior.std * self._x
         col = {name: i for i, name in enumerate(_DATA)}
@@ -1072,7 +1023,7 @@ class WindowEstimator:
         var_y = np.where(present, var_y, 1.0)
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]
-        S = np.einsum("ni,nj->nij", g_s, g_s) * (self._cs * rows[:, 4])[:, None, None] + var_y[:, :, None] * eye
+        S = np.einsum("ni,nj->nij", g_s, g_s) * rows[:, 4, None, None] + var_y[:, :, None] * eye
         chol = np.linalg.cholesky(np.where(mask, S, eye))
         r = np.where(present, rows[:, 6:9] - h, 0.0)
         return np.linalg.solve(chol, r[:, :, None])[:, :, 0] * present
@@ -1088,7 +1039,7 @@ class WindowEstimator:
         """
         n = rows.shape[0]
         basis = self._noise_basis(rows, present, self._x)
-        A, _, _, _ = self._weights(self._x, rows, present, basis, self._declared_components(channels), self._cs)
+        A, _, _, _ = self._weights(self._x, rows, present, basis, self._declared_components(channels))
         data = self._data(rows, present, A, np.full(n, 1e6), used)
         sol = self._solve_nlp(self._x, lat, data, rows)
         if not sol["success"]:
@@ -1134,171 +1085,100 @@ class WindowEstimator:
         out[:, 2, 1] = np.where(present[:, 2], load_var * self.radius_m**2, 0.0)
         return out
 
-    def _noise_readings(self, lin, L, gsig, cs, basis, vc, present, gate, dof, serial=1.0, *, share_dof=None,
-                        project=False):
-        """Each sample's readings of its noise components at a solution, as sums for
-        :meth:`_learn_noise`: ``(q, dof_used)``, q (n, :data:`_NOISE_READING`) per sample, the
-        flattened [N (6 x 6), T (6), P (6), counted (3)] below (zero for gated samples, missing
-        channels and rows without redundancy); ``dof_used`` (n,) the residual rows minus latents
+    def _noise_readings(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0, *, whitened=None,
+                        share_dof=None):
+        """Each sample's readings of its force noise at a solution, as sums for
+        :meth:`_learn_noise`: ``(q, dof_used)``, q (n, 3, 8) per sample and channel
+        [counted, S11, S12, S22, T1, T2, X1, X2] (below), zero for gated samples, missing
+        channels and rows without redundancy; ``dof_used`` (n,) the residual rows minus latents
         of the used samples (0 for gated ones).
 
-        The components are theta = (a_W, a_DP, b_DP, a_T, b_T, c_s): per frame the force noise
-        eps has the covariance Q(theta) = diag(a_c v1 + b_c v2) + c_s gsig gsig' (v1, v2 the
-        ``basis``, gsig = g_s sigma_s the slip noise through the model's slip sensitivity,
-        :meth:`_weights`). The solve whitens the forces by A = L^-1 (``L``) and eliminates the
-        two latent angles, so the whitened residual is e = R e~ with R = I - P the latent
-        residual projector (6 x 6) and e~ the whitened noise; the raw force residual is then
-        r = L e_f = B eps + L R_fg e~_g with B = L R_ff A, and, to first order,
-        E[r r'] = sum_k theta_k B Q_k B' + M_g, M_g = L R_fg R_gf L' / serial the camera
-        geometry's share (its whitened noise has variance 1 / serial per frame). Each
-        channel's squared residual is read against that exact expectation, E[r_c^2] = f (z_c'
-        theta + M_g,cc), z_c = diag(B Q_k B')_c per component, f = 1 - 8 / (residual degrees of
-        freedom) the parameters' share (Foerstner 1979: the redundancy of each reading; Koch
-        1999, sec. 3.6). Reading the expectation component by component, rather than scaling the
-        whole residual variance by one redundancy share, matters for the slip: its part is one
-        direction in (W, DP, T) that the latent angles largely absorb (an entry angle a little
-        deeper mimics a slip a little higher), and a share averaged over the components
-        learned the slip noise at about 0.5-0.8 of its truth. The readings are weighted by
-        1 / (2 E^2) (var(r^2) = 2 E^2, E at the current noise ``vc``, ``cs``: iterated with the
-        solve); N = sum z z' / E0^2, T = sum z r^2 / E0^2, P = sum z M_g / E0^2 (E0 = E / f), so
-        that f, applied when the readings of a segment are summed, enters as N theta = T / f - P.
-        Squared residuals are winsorised at the Huber threshold (cap k^2 E, with this window's
-        f), with the matching correction E[min(chi2_1, k^2)], so one gross reading does not
-        inflate the noise the gate then uses. ``serial``: the serial-correlation factor of the
-        whitening (both groups', :meth:`_serial_factors`; one, or one per sample); the readings
-        are per-frame ones.
-        ``share_dof``: the residual dof of f's cap instead of the window's. ``project``: read
-        the latent-projected residual R e instead of e, for samples whose latents are not at
-        their optimum under the whitening ``L`` (retired samples re-whitened with the segment's
-        noise, :meth:`_retired_readings`): R e is e after the latents' Gauss-Newton step, so the
-        reading matches its expectation above. Read unprojected, the part of the old latent
-        fit that the new whitening no longer explains counted as slip noise: the arrival cost
-        whitened at a larger c_s read a smaller one and the reverse, and on a dry-sand stream
-        c_s swung 0.5 -> 0.07 -> 0.6 within one push, each swing a re-whitening and a solve
-        (5-6 solves a push). At a window solution R e = e (the latents' stationarity), so the
-        window's readings need no projection.
+        The raw force residual r = y - h (unwhitened from the solve's residual) is set against
+        its expected value under the current noise, E[r_c^2] = rho_c V_c, with
+        V_c = a_c v1 + b_c v2 + (slip part) and rho_c = rho0_c f the redundancy share of that
+        row: rho0_c from the residual projector I - P of the whitened rows (latents eliminated),
+        f = 1 - 8 / (residual degrees of freedom) the parameters' share on average. The
+        reading o = r^2 / rho - (slip part) is then unbiased for a_c v1 + b_c v2, with weight
+        w = rho / V^2 (var(r^2) = 2 (rho V)^2); with u = rho0 / V^2 and G = (v1, v2) its
+        normal-equation terms are w G G' = f u G G' (S), w G o = G r^2 / V^2 (T) - f u (slip
+        part) G (X). Kept apart, f is applied when the readings of a segment are summed
+        (:meth:`_learn_noise`: f of all of them). Squared residuals are winsorised at the Huber
+        threshold (cap k^2 rho V, with this window's f), with the matching correction
+        E[min(chi2_1, k^2)], so one gross reading does not inflate the noise the gate then uses.
+        ``serial``: the force group's serial-correlation factor in the whitening ``L`` (its
+        variance = serial V_c + slip part); the redundancy shares are read under that whitening,
+        the readings are per-reading ones. ``whitened`` (n, 3): the variances ``L`` whitens
+        instead (a retired sample's, from an earlier noise ``vc``); ``share_dof``: the residual
+        dof of f's cap instead of the window's.
         """
         _, e, _, Jl = lin
         n = e.shape[0]
         keep = ~gate
+        q = np.zeros((n, 3, 8))
+        r = np.einsum("nij,nj->ni", L, e[:, :3])  # y - h: e = L^-1 r
         R = np.eye(6)[None] - self._latent_projector(Jl)
-        if project:
-            e = np.einsum("nij,nj->ni", R, e)
+        cov_r = np.einsum("nij,njk,nlk->nil", L, R[:, :3, :3], L)  # Cov(r) = L (I - P)_ff L'
+        var_now = np.einsum("nck,ck->nc", basis, vc) + x_slip
+        if whitened is None:
+            whitened = serial * (var_now - x_slip) + x_slip
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho0 = np.where(present, np.diagonal(cov_r, axis1=1, axis2=2) / whitened, 0.0)
         if share_dof is None:
             share_dof = float(dof[keep].sum())
         f = max(0.0, 1.0 - _DIM / max(share_dof, _DIM + 1.0))  # parameters' share
-        redundancy = np.diagonal(R[:, :3, :3], axis1=1, axis2=2) * f
-        ok = keep[:, None] & present & (redundancy > 1e-3)  # the channels read
-        mask = ok[:, :, None] & ok[:, None, :]
-        eye = np.eye(3)[None]
-        Lm = L * mask
-        A = np.linalg.inv(np.where(mask, L, eye)) * mask
-        r = np.where(ok, np.einsum("nij,nj->ni", L, e[:, :3]), 0.0)  # y - h: e = L^-1 r
-        B = Lm @ R[:, :3, :3] @ A
+        rho = rho0 * f
+        ok = keep[:, None] & present & (rho > 1e-3)
+        v = np.where(ok, var_now, 1.0)
+        rr = np.minimum(r**2, self._winsor_k2 * rho * v) / self._winsor_mean
+        u = np.where(ok, rho0, 0.0) / v**2
         v1, v2 = basis[:, :, 0], basis[:, :, 1]
-        outer = np.einsum("nic,njc->ncij", B, B)  # (n, channel c', 3, 3): B e_c' e_c'' B'
-        Bg = np.einsum("nij,nj->ni", B, gsig)
-        M = np.stack([outer[:, 0] * v1[:, 0, None, None], outer[:, 1] * v1[:, 1, None, None],
-                      outer[:, 1] * v2[:, 1, None, None], outer[:, 2] * v1[:, 2, None, None],
-                      outer[:, 2] * v2[:, 2, None, None], np.einsum("ni,nj->nij", Bg, Bg)], axis=1)  # (n, 6, 3, 3)
-        LRg = Lm @ R[:, :3, 3:]
-        Mg = np.einsum("nik,njk->nij", LRg, LRg) / np.reshape(serial, (-1, 1, 1))  # a factor per sample or one
-        theta = np.array([vc[0, 0], vc[1, 0], vc[1, 1], vc[2, 0], vc[2, 1], cs])
-        E0 = np.einsum("k,nkij->nij", theta, M) + Mg
-        E0 = np.where(mask, E0, eye)
-        C = np.linalg.cholesky(E0)
-        z = np.linalg.solve(C, r[:, :, None])[:, :, 0]  # whitened at E0: N(0, f I) under the model
-        zw = np.sign(z) * np.sqrt(np.minimum(z**2, self._winsor_k2 * f) / self._winsor_mean)
-        rw = np.einsum("nij,nj->ni", C, zw)
-        Einv = np.linalg.inv(E0) * mask
-        EM = np.einsum("nij,nkjl->nkil", Einv, M)  # E0^-1 M_k
-        u = np.einsum("nij,nj->ni", Einv, rw)  # E0^-1 r
-        q = np.empty((n, _NOISE_READING))
-        q[:, :36] = 0.5 * np.einsum("nkij,nlji->nkl", EM, EM).reshape(n, 36)
-        q[:, 36:42] = 0.5 * np.einsum("ni,nkij,nj->nk", u, M, u)
-        q[:, 42:48] = 0.5 * np.einsum("nkij,nji->nk", EM, np.einsum("nij,njk->nik", Einv, Mg))
-        q[:, 48:51] = ok
+        q[:, :, 0] = ok
+        q[:, :, 1], q[:, :, 2], q[:, :, 3] = u * v1 * v1, u * v1 * v2, u * v2 * v2
+        t = np.where(ok, rr, 0.0) / v**2
+        q[:, :, 4], q[:, :, 5] = t * v1, t * v2
+        xs = u * x_slip
+        q[:, :, 6], q[:, :, 7] = xs * v1, xs * v2
         return q, np.where(keep, dof, 0).astype(float)
 
-    def _learn_noise(self, lin, L, gsig, cs, basis, vc, present, gate, dof, serial=1.0):
-        """Variance components (a_c, b_c) per force channel and the slip component c_s from the
-        segment's residuals: ``(vc (3, 2), c_s)``.
+    def _learn_noise(self, lin, L, x_slip, basis, vc, present, gate, dof, serial=1.0):
+        """Variance components (a_c, b_c) per force channel from the segment's residuals.
 
         The readings (:meth:`_noise_readings`) are those of the window's samples at the solution
         and, with the arrival cost, of every sample of the segment that has left the window, at
         its last solve in the window (:attr:`_noise_retired`): learned per window, the scale
         followed each window's residuals and the offline schedule (a solve per window) ended
         0.1-0.2 sigma from solving at every sample; over the segment both see the same readings.
-        theta = (a_W, a_DP, b_DP, a_T, b_T, c_s) >= 0 is one weighted least-squares fit of the
-        squared residuals of all channels on their expectations (c_s common to the channels:
-        one slip noise moves all three forces), iterated with the solve, with the prior as
-        ``scale_prior_dof`` pseudo-readings at the nominal model (a = 1, b = 0, c_s = 1;
-        Foerstner 1979, Koch 1999; a scaled inverse chi-square for one component, Gelman et al.
-        2013 sec. 2.6): for (a_c, b_c) each worth the mean weight of a_c's readings, for c_s the
-        mean slip information of a sample. A component fitted below 0 is held at its bound and
-        the others refitted (an active set); a and c_s are kept at least :data:`_SCALE_MIN`^2.
-        The parameters' share f of the redundancy is taken over all readings. A channel with
-        fewer than two readings keeps its components, and c_s its value without a slip reading
-        (no slip sensitivity anywhere).
-
-        c_s is steady because its sufficient statistics are the segment's (the retired samples'
-        readings kept in :attr:`_noise_retired`, the window's added at each solve), as the force
-        components' are, and the retired ones are read consistently with the whitening they
-        carry (``project`` in :meth:`_noise_readings`): whitened at 0.5x or 2x c_s they read
-        a c_s moved the same way by less than half (a contraction, settled in a pass or two).
-        Read inconsistently they moved the opposite way by more, and c_s swung by 0.3-0.5 from
-        push to push, each swing a re-whitening and a solve (warm pushes 2-3x slower): not the
-        sampling noise of c_s (its 1-sigma 0.35-0.46 at 1x on a 200-sample stream) but a
-        fixed-point iteration that oscillated. With it fixed, c_s moves by 0.01-0.06 a push on
-        a dry-sand stream. Not a dead band or an update every K solves: either makes the held
-        c_s depend on the solve schedule (the offline path solves once a window, the online
-        one at every sample), and the two schedules must give the same estimate (holding the
-        slip component back from the settle test put them 0.9 sigma apart on c).
+        (a_c, b_c) >= 0 are the weighted least-squares fit of the readings o on (v1, v2), each
+        reading weighted by rho / V^2 (iterated with the solve: V at the current noise), with the
+        prior as ``scale_prior_dof`` pseudo-readings at the nominal model (a = 1, b = 0; Foerstner
+        1979, Koch 1999). The parameters' share f of the redundancy is taken over all readings.
         """
-        q, d = self._noise_readings(lin, L, gsig, cs, basis, vc, present, gate, dof, serial)
+        q, d = self._noise_readings(lin, L, x_slip, basis, vc, present, gate, dof, serial)
         sums = q.sum(axis=0) + self._noise_retired
         total_dof = float(d.sum()) + self._noise_retired_dof
         f = max(0.0, 1.0 - _DIM / max(total_dof, _DIM + 1.0))
-        N = sums[:36].reshape(6, 6).copy()
-        counts = sums[48:51]
+        out = vc.copy()
         nu = self.noise.scale_prior_dof
-        current = np.array([vc[0, 0], vc[1, 0], vc[1, 1], vc[2, 0], vc[2, 1], cs])
-        rhs = (sums[36:42] / f - sums[42:48]) if f > 0.0 else np.zeros(6)
-        index = ([0], [1, 2], [3, 4])  # (a_c, b_c) of W (a only: its nominal noise is proportional to the load), DP, T
-        slip = 5
-        free = np.zeros(6, bool)
         for c in range(3):
-            k = index[c]
-            if counts[c] < 2 or N[k[0], k[0]] <= 0.0:
+            count, s11, s12, s22, t1, t2, x1, x2 = sums[c]
+            if count < 2:
                 continue
-            # the prior: nu pseudo-readings of the nominal variance, each worth a_c's mean reading weight
-            scale = N[k[0], k[0]] / counts[c]
-            N[k, k] += nu * scale
-            rhs[k[0]] += nu * scale
-            free[k] = True
-        samples = float(counts.max())
-        if free.any() and N[slip, slip] > 0.0:
-            scale = N[slip, slip] / samples  # the mean slip information of a sample
-            N[slip, slip] += nu * scale
-            rhs[slip] += nu * scale
-            free[slip] = True
-        if f <= 0.0 or not free.any():
-            return vc.copy(), cs
-        self._noise_info = N * f  # the readings' expectations are f times theta's (above)
-        rhs = rhs - N[:, ~free] @ current[~free]  # components not learned stay at their values
-        theta = current.copy()
-        while free.any():
-            ix = np.flatnonzero(free)
-            theta[ix] = np.linalg.solve(N[np.ix_(ix, ix)], rhs[ix])
-            if theta[ix].min() >= 0.0:
-                break
-            worst = ix[np.argmin(theta[ix])]  # the most negative component at its bound, the rest refitted
-            theta[worst] = 0.0
-            free[worst] = False
-        out = np.array([[theta[0], 0.0], [theta[1], theta[2]], [theta[3], theta[4]]])
-        out = np.where(counts[:, None] >= 2, np.maximum(out, 0.0), vc)
-        out[:, 0] = np.where(counts >= 2, np.maximum(out[:, 0], _SCALE_MIN**2), out[:, 0])
-        return out, max(float(theta[slip]), _SCALE_MIN**2) if N[slip, slip] > 0.0 else cs
+            m = 1 if c == 0 else 2  # W has one component (its nominal noise is proportional to the load)
+            N = f * np.array([[s11, s12], [s12, s22]])[:m, :m]
+            rhs = np.array([t1, t2])[:m] - f * np.array([x1, x2])[:m]
+            # normal equations with the prior: nu pseudo-readings of the nominal variance, each
+            # worth the readings' mean weight
+            scale = f * s11 / count
+            N = N + nu * scale * np.eye(m)
+            rhs = rhs + nu * scale * np.array([1.0, 0.0][:m])
+            theta = np.linalg.solve(N, rhs)
+            if m == 2 and theta[1] < 0.0:  # the load component at its bound: refit a alone
+                theta = np.array([(rhs[0]) / N[0, 0], 0.0])
+            if m == 2 and theta[0] < 0.0:
+                theta = np.array([0.0, max(rhs[1] / N[1, 1], 0.0)])
+            out[c, :m] = np.maximum(theta, 0.0)
+            out[c, 0] = max(out[c, 0], _SCALE_MIN**2)
+        return out
 
     @staticmethod
     def _serial_rows(rows, factor):
@@ -1374,37 +1254,33 @@ class WindowEstimator:
         cov = np.linalg.inv(info) + np.outer(S, S)
         return np.linalg.inv(0.5 * (cov + cov.T))
 
-    def _weights(self, x, rows, present, basis, vc, cs=1.0):
+    def _weights(self, x, rows, present, basis, vc):
         """Whitening of the force residuals and the linearised distance of each sample.
 
         The force covariance is Sigma_y = diag(a_c v1 + b_c v2) from the noise components
         ``vc`` (3, 2) on the ``basis`` (n, 3, 2) (:meth:`_noise_basis`; a = 1, b = 0 is the
         nominal model). Returns ``A`` (n, 3, 3), chol(S_slip)^-1 with S_slip = Sigma_y +
-        c_s g_s g_s' sigma_s^2 (the slip noise propagated through the model's slip sensitivity
-        g_s = dh/ds, first order: the effective-variance method, Orear 1982; ``cs`` the learned
-        slip component c_s; the angles are latent in the NLP), its inverse ``L`` =
-        chol(S_slip), ``d2`` (n,), the squared Mahalanobis distance of the force residual at the
-        reference angles under the full first-order covariance Sigma_y + G Sigma_u G' (G =
-        dh/d(theta1, s, theta2), the slip variance times c_s): the gate, and ``gsig`` (n, 3),
-        each channel's g_s sigma_s (signed; the slip part of the covariance is c_s gsig gsig').
-        Missing channels get zero rows and columns (and gsig 0).
+        g_s g_s' sigma_s^2 (the slip noise, first order; the angles are latent in the NLP), its
+        inverse ``L`` = chol(S_slip), ``d2`` (n,), the squared Mahalanobis distance of the force
+        residual at the reference angles under the full first-order covariance
+        Sigma_y + G Sigma_u G' (G = dh/d(theta1, s, theta2)): the gate, and the slip part of each
+        channel's variance (n, 3). Missing channels get zero rows and columns.
         """
         h, G = self._predict(self.prior.mean + self.prior.std * x, rows[:, 0:3])
-        var_u = rows[:, 3:6].copy()
-        var_u[:, 1] *= cs
+        var_u = rows[:, 3:6]
         mask = present[:, :, None] & present[:, None, :]
         eye = np.eye(3)[None]
         var_y = np.einsum("nck,ck->nc", basis, vc)
         diag_y = np.where(present, var_y, 1.0)[:, :, None] * eye
-        gsig = np.where(present, G[:, :, 1] * np.sqrt(rows[:, 4:5]), 0.0)
-        S_slip = cs * np.einsum("ni,nj->nij", gsig, gsig) + diag_y
+        slip_part = G[:, :, 1] ** 2 * var_u[:, 1, None]
+        S_slip = np.einsum("ni,nj->nij", G[:, :, 1], G[:, :, 1]) * var_u[:, 1, None, None] + diag_y
         S_full = np.einsum("nij,nj,nkj->nik", G, var_u, G) + diag_y  # S = Sy + G Su G'
         r = np.where(present, rows[:, 6:9] - h, 0.0)
         L_slip = np.linalg.cholesky(np.where(mask, S_slip, eye))
         A_slip = np.linalg.inv(L_slip) * mask
         A_full = np.linalg.inv(np.linalg.cholesky(np.where(mask, S_full, eye))) * mask
         e = np.einsum("nij,nj->ni", A_full, r)
-        return A_slip, L_slip * mask, np.einsum("ni,ni->n", e, e), gsig
+        return A_slip, L_slip * mask, np.einsum("ni,ni->n", e, e), np.where(present, slip_part, 0.0)
 
     def _data(self, rows, present, A, kh, weight):
         """The NLP's per-slot data matrix (see ``_DATA``), padded to the window size."""

@@ -57,23 +57,16 @@ def test_load_proportional_noise_is_learned_on_its_component_and_not_suspect(see
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_force_proportional_noise_is_learned_on_its_component_and_not_suspect(seed):
-    """sigma_F = f |F| at 2.5x nominal (and the slip noise 2.5x nominal): the force-proportional
-    components of W and T carry it (within 1.5x: the torque's 5 % noise is small beside the
-    angle noise the latent angles carry, so it is read from few residual dof), the slip
-    component its share (within 1.5x), the load components stay below 0.3x the truth's scale,
-    the effective scale does not over-read, and the belief is not suspect.
-
-    The drawbar pull's force-proportional component is not asserted: beside a slip noise at
-    2.5x its 5 % is the smaller part of the channel's residual (its variance component's
-    1-sigma is about 3.4 against the truth's 6.25 on these streams, read from the fit's
-    normal equations), so it is weakly identified. Before the slip noise was learned it was
-    asserted within 1.5x, a match the unlearned slip noise (fixed at 1x, its excess taken by
-    the force components) made."""
+    """sigma_F = f |F| at 2.5x nominal: the force-proportional components carry it (within 1.5x:
+    the drawbar pull's 5 % noise is small beside the angle noise the latent angles carry, so it
+    is read from few residual dof), the load components stay below 0.3x the truth's scale (what
+    is there is the slip noise, 2.5x nominal in the stream and not learned, which looks
+    load-shaped at low slip), the effective scale does not over-read, and the belief is not
+    suspect."""
     result, _ = _fit("proportional", 2.5, seed)
     scales = result.noise_scale
-    for channel in ("W", "T", "slip"):
+    for channel in ("W", "DP", "T"):
         assert 2.5 / 1.5 <= scales[channel] <= 2.5 * 1.5, scales
-    assert scales["DP"] <= 2.5 * 1.5, scales
     for channel in ("DP", "T"):
         assert scales[f"{channel}_load"] <= 0.3 * 2.5, scales
         assert scales[f"{channel}_effective"] <= 2.5 * 1.5, scales
