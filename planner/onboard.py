@@ -392,7 +392,6 @@ class OnboardChain:
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
         self._suspect_prev = False  # the previous frame was suspect (or held)
         self._decided = None  # the current segment's decided verdict name (None: undecided)
-        self._ever_decided = False  # the current segment has been decided once
         #: the :class:`DecisionEvent` records so far, in frame order
         self.decisions: list[DecisionEvent] = []
 
@@ -555,14 +554,14 @@ class OnboardChain:
         """The segment's decision at this frame (module notes); the :class:`DecisionEvent` of the
         frame or None."""
         if seg.new_segment:
-            self._decided, self._ever_decided = None, False
+            self._decided = None
         now = self._decisive.get(a.verdict) if a is not None and not withheld else None
         before = self._decided
         self._decided = now
         kind = None
         if now is not None and before is None:
-            kind = "redecided" if self._ever_decided else "decided"
-            self._ever_decided = True
+            # a segment's events all follow its first ``decided`` (segments only grow)
+            kind = "redecided" if self.decisions and self.decisions[-1].segment == seg.segment else "decided"
         elif now is not None and now != before:
             kind = "flipped"
         elif now is None and before is not None:

@@ -397,8 +397,7 @@ class ForceSetpoint:
                 # this sinkage was measured under: a Newton step on the power law, on either
                 # side of z0. The taper alone has a loop gain (its dF/dz times the soil's dz/dW)
                 # above 1 on soft soil and cycled there (DLR simulant: 38-50 N every 0.8 s).
-                f_now = _finite_or(load_n, self._force)
-                guarded = min(guarded, f_now * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5))
+                guarded = min(guarded, self._bekker_cap(z, z0, load_n, estimate))
             if guarded < target:
                 target = guarded
                 # a cap the rate limit would not reach this step leaves the command as it is:
@@ -417,6 +416,11 @@ class ForceSetpoint:
         return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
                                reason=reason, slip=self.slip)
 
+    def _bekker_cap(self, z: float, z0: float, load_n: float, estimate: Any) -> float:
+        """The load that gives the guard's start ``z0`` by Bekker's W ~ z^(n + 1/2), from the load
+        ``load_n`` (NaN: the last command) the sinkage ``z`` was measured under, N."""
+        return _finite_or(load_n, self._force) * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5)
+
     def _decide(self, estimate: Any, assessment: Assessment | None, z: float, load_n: float,
                 slip_meas: float) -> tuple[float, float, str]:
         """The optimal policies' (load target, slip target, reason) at a decision point."""
@@ -426,7 +430,7 @@ class ForceSetpoint:
         loads = np.clip(loads, cfg.force_min_n, cfg.force_max_n)
         z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
         if math.isfinite(z) and z > 1e-3 * z0:  # the guard's Bekker cap (update), from this sinkage
-            cap = _finite_or(load_n, self._force) * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5)
+            cap = self._bekker_cap(z, z0, load_n, estimate)
             loads = loads[loads <= max(cap, cfg.force_min_n)]
             if loads.size == 0:
                 loads = np.array([cfg.force_min_n])
@@ -451,17 +455,18 @@ class ForceSetpoint:
         path_s = slip_now + np.clip((S - slip_now)[:, None], -cfg.slip_rate_per_s * t_nodes,
                                     cfg.slip_rate_per_s * t_nodes)
         samples = cfg.dwell_s * self._rate_hz / _DESIGN_PATH_NODES
+        def choose(criterion, assessment=None):
+            return self.design.choose(estimate, path_l, path_s if limb else None, samples, criterion=criterion,
+                                      assessment=assessment, current=(self._force, slip_now), sinkage_max_m=z0,
+                                      nuisance_slips=None if limb else slips)
+
         try:
-            choice = self.design.choose(estimate, path_l, path_s if limb else None, samples, criterion=criterion,
-                                        assessment=assessment, current=(self._force, slip_now),
-                                        sinkage_max_m=z0, nuisance_slips=None if limb else slips)
+            choice = choose(criterion, assessment)
             if criterion == "margin" and not choice.value_now > 0.0:
                 # the margin does not move with the parameters here (clipped, or beyond capacity):
                 # no candidate is better than another for it, so learn the soil instead
                 criterion = "parameters"
-                choice = self.design.choose(estimate, path_l, path_s if limb else None, samples,
-                                            criterion=criterion, current=(self._force, slip_now),
-                                            sinkage_max_m=z0, nuisance_slips=None if limb else slips)
+                choice = choose(criterion)
         except (PlannerError, np.linalg.LinAlgError, ValueError, AttributeError) as exc:
             self.last_design = None
             return self.baseline_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"

@@ -232,8 +232,7 @@ def _seam_metrics(summary: dict, frames: dict, scenario: dict, model) -> dict:
     x = np.asarray(frames["x_m"], float)
     seg = np.asarray(frames["segment"], int)
     p_go = np.asarray(frames["p_go"], float)
-    edges = np.array([float(p["to_m"]) for p in patches])
-    pidx = np.minimum(np.searchsorted(edges, x, side="right"), len(patches) - 1)
+    pidx = _patch_index(scenario, x)
     code = verdict_codes(p_go)
     out, seams, found, runs_reached = {}, 0, 0, 0
     majority = {}
