@@ -412,6 +412,7 @@ class OnboardChain:
                       sinkage_std_m=getattr(measurement, "sinkage_std_m", NAN),
                       theta1_std_rad=getattr(measurement, "entry_angle_std_rad", NAN),
                       theta2_std_rad=getattr(measurement, "departure_angle_std_rad", NAN),
+                      sinkage_bias_m=getattr(measurement, "sinkage_bias_m", NAN),
                       status=measurement.status, x_m=limb.x_m)
         values.update({key: getattr(limb, key, NAN) for key in self._limb_std_fields})
         return self._probe_sample(**values)

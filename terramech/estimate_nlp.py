@@ -56,7 +56,8 @@ class _SymbolicParameters:
 
 # Per-sample data column of the window NLP (one column per window slot).
 _DATA = ("theta1_ref", "theta1_scale", "slip", "theta2_meas", "theta2_scale", "theta1_meas", "w_theta1",
-         "sinkage_meas", "w_sinkage", "W", "DP", "T", *(f"A{i}" for i in range(9)), "k", "wt")
+         "sinkage_meas", "w_sinkage", "W", "DP", "T", *(f"A{i}" for i in range(9)), "k", "wt",
+         "bias_z")  # bias_z: the thin-strip bias scale (m), read by the consider term only
 _ND = len(_DATA)
 _PAD = np.zeros(_ND)
 _PAD[[0, 1, 2, 3, 4]] = (0.4, 0.01, 0.1, 0.1, 0.01)  # any valid contact; weight 0, latents pinned

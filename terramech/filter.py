@@ -164,6 +164,9 @@ class FilteredSample:
     load_std_n, drawbar_pull_std_n, torque_std_nm, slip_std : float
         The sample's limb 1-sigma figures as given (NaN: the consumer's default), passed on so
         the estimator sees them through the filter's records.
+    sinkage_bias_m : float
+        The sample's thin-strip bias scale as given (:attr:`terramech.ProbeSample.sinkage_bias_m`),
+        passed on likewise.
 
     Notes
     -----
@@ -199,6 +202,7 @@ class FilteredSample:
     drawbar_pull_std_n: float = NAN
     torque_std_nm: float = NAN
     slip_std: float = NAN
+    sinkage_bias_m: float = NAN
 
     @property
     def frame_theta1_rad(self) -> float:
@@ -632,12 +636,12 @@ class FilteredStream:
             return self._emit(self._blank("bad_type", NAN, ""))
         t, z, th1, th2, load, slip, dp, torque, z_std, th1_std, th2_std, status = fields
         x_m = _position(sample)
-        limb_std = tuple(getattr(sample, k, NAN) for k in _LIMB_STD)
+        passed = (*(getattr(sample, k, NAN) for k in _LIMB_STD), getattr(sample, "sinkage_bias_m", NAN))
         raw = (z, th1, th2, z_std, th1_std, th2_std)
         if not math.isfinite(t):
-            return self._emit(self._blank("nan_input", t, status, raw, x_m=x_m, limb_std=limb_std))
+            return self._emit(self._blank("nan_input", t, status, raw, x_m=x_m, passed=passed))
         if not t > self._last_time:
-            return self._emit(self._blank("time_not_increasing", t, status, raw, x_m=x_m, limb_std=limb_std))
+            return self._emit(self._blank("time_not_increasing", t, status, raw, x_m=x_m, passed=passed))
         self._last_time = t
         if kf.initialised:
             kf.predict(t)
@@ -697,22 +701,22 @@ class FilteredStream:
                     updated = not reason
         if not kf.initialised:
             return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out, x_m,
-                                          limb_std))
+                                          passed))
         x, P = kf.x, kf.P
         var = P.diagonal().tolist()
         xs = x.tolist()
         out = FilteredSample(
             t, xs[0], xs[1], xs[2], math.sqrt(var[0]), math.sqrt(var[1]), math.sqrt(var[2]),
             load_out, slip_out, dp_out, torque_out, status,
-            _read_only(x), _read_only(P), updated, reason, nis, *raw, x_m, *limb_std)
+            _read_only(x), _read_only(P), updated, reason, nis, *raw, x_m, *passed)
         return self._emit(out)
 
     @staticmethod
     def _blank(reason: str, t: float, status: str, raw=(NAN,) * 6, load=NAN, slip=NAN, dp=NAN,
-               torque=NAN, x_m=NAN, limb_std=(NAN,) * 4) -> FilteredSample:
+               torque=NAN, x_m=NAN, passed=(NAN,) * 5) -> FilteredSample:
         """A record without an estimate (no usable time, or before the first usable frame)."""
         return FilteredSample(t, NAN, NAN, NAN, NAN, NAN, NAN, load, slip, dp, torque, status,
-                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw, x_m, *limb_std)
+                              _NAN_X, _NAN_P, not reason, reason, NAN, *raw, x_m, *passed)
 
     def _emit(self, out: FilteredSample) -> FilteredSample:
         self.counts[out.reason or "updated"] += 1

@@ -136,7 +136,7 @@ class MeasurementNoise:
 #: measurements follow with their variances (inf where absent or not used).
 _ROW = ("theta1", "slip", "theta2", "var_theta1", "var_slip", "var_theta2",
         "W", "DP", "T", "var_W", "var_DP", "var_T",
-        "theta1_meas", "var_theta1_meas", "sinkage_meas", "var_sinkage")
+        "theta1_meas", "var_theta1_meas", "sinkage_meas", "var_sinkage", "bias_sinkage")
 _NROW = len(_ROW)
 
 
@@ -199,6 +199,7 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
         s_theta2 = _number(sample, prefix + "theta2_std_rad")
         s_sinkage = _number(sample, prefix + "sinkage_std_m")
         s_limb = [_optional_number(sample, key) for key in _LIMB_STD]
+        bias_z = _optional_number(sample, "sinkage_bias_m")
     except (AttributeError, TypeError, ValueError):
         return None, "bad_type"
     if not math.isfinite(load):
@@ -223,7 +224,8 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     s_theta2 = _std(s_theta2, noise.angle_std_rad)
     s_sinkage = _std(s_sinkage, noise.sinkage_std_m)
     s_load, s_dp, s_torque, s_slip = (_std(v, math.nan) for v in s_limb)
-    if s_theta1 is None or s_theta2 is None or s_sinkage is None or None in (s_load, s_dp, s_torque, s_slip):
+    if s_theta1 is None or s_theta2 is None or s_sinkage is None or None in (s_load, s_dp, s_torque, s_slip) \
+            or math.isinf(bias_z) or bias_z < 0.0:
         return None, "bad_std"
     use_z = not math.isnan(sinkage) and (noise.fuse_sinkage or math.isnan(theta1))
     if math.isnan(theta1) and not 0.0 < sinkage < radius_m:
@@ -254,7 +256,8 @@ def prepare_sample(sample: Any, noise: MeasurementNoise, radius_m: float) -> tup
     row = np.array([theta1_ref, slip, theta2, 1.0 / info, var_slip, var_theta2,
                     load, dp, torque, var_force, var_dp, var_t,
                     0.0 if math.isnan(theta1) else theta1, inf if math.isnan(theta1) else s_theta1 * s_theta1,
-                    sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf])
+                    sinkage if use_z else 0.0, s_sinkage * s_sinkage if use_z else inf,
+                    0.0 if math.isnan(bias_z) else bias_z])
     return row, ""
 
 

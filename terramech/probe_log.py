@@ -27,6 +27,9 @@ measurements CSV carries the vision ones, the force / slip log the limb ones:
 ``drawbar_pull_std_n``       1-sigma of the drawbar pull DP, N
 ``torque_std_nm``            1-sigma of the wheel torque T, N m
 ``slip_std``                 1-sigma of the slip reading, dimensionless
+``sinkage_bias_mm``          1-sigma of the vision's thin-strip sinkage bias, mm (hard-edged
+                             cameras: :func:`wheelsink.uncertainty.thin_strip_bias_m`; one
+                             unknown amplitude shared by the frames, considered by the estimator)
 ===========================  ================================================================
 
 One file may also carry both parts (the measurement columns and the force columns in the same
@@ -182,6 +185,7 @@ def read_probe_log(measurements_csv, forces_csv=None, *, rate_hz: float = 10.0) 
             sinkage_std_m=_num(row, "sinkage_std_mm", 1e-3),
             theta1_std_rad=_num(row, "entry_angle_std_deg", math.pi / 180),
             theta2_std_rad=_num(row, "departure_angle_std_deg", math.pi / 180),
+            sinkage_bias_m=_num(row, "sinkage_bias_mm", 1e-3),
             status=status, x_m=_num(frow, "x_m"),
             **{col: _num(frow, col) for col in LIMB_STD_COLUMNS}))
     samples.sort(key=lambda s: s.time_s if math.isfinite(s.time_s) else math.inf)
@@ -200,6 +204,7 @@ def _simulate_samples(path: Path, columns, rows) -> list[ProbeSample]:
             raise ProbeLogError(f"{path}: missing column {col!r} of a `wheelsink simulate` frames.csv")
     samples = [ProbeSample(time_s=_num(row, "time_s"), status=(row.get("status") or "").strip() or "bad_frame",
                            **{field: _num(row, col) for field, col in SIMULATE_COLUMNS.items()},
+                           sinkage_bias_m=_num(row, "meas_sinkage_bias_m"),
                            **{col: NAN for col in LIMB_STD_COLUMNS})
                for row in rows]
     samples.sort(key=lambda s: s.time_s if math.isfinite(s.time_s) else math.inf)
@@ -213,7 +218,7 @@ def write_probe_log(path, samples) -> None:
     records without the limb 1-sigma fields (older ProbeSample-like objects) write them empty.
     """
     cols = ["frame", "time_s", "status", *_GEOMETRY_COLUMNS, "sinkage_std_mm", "entry_angle_std_deg",
-            "departure_angle_std_deg", *FORCE_COLUMNS, *_OPTIONAL_FORCE_COLUMNS, *LIMB_STD_COLUMNS]
+            "departure_angle_std_deg", *FORCE_COLUMNS, *_OPTIONAL_FORCE_COLUMNS, *LIMB_STD_COLUMNS, "sinkage_bias_mm"]
 
     def fmt(v, scale=1.0):
         return "" if not math.isfinite(v) else repr(v * scale)
@@ -229,4 +234,5 @@ def write_probe_log(path, samples) -> None:
                         fmt(s.theta2_rad, deg), fmt(s.sinkage_std_m, 1e3), fmt(s.theta1_std_rad, deg),
                         fmt(s.theta2_std_rad, deg), fmt(s.load_n), fmt(s.slip), fmt(s.drawbar_pull_n),
                         fmt(s.torque_nm), fmt(getattr(s, "x_m", NAN)),
-                        *(fmt(getattr(s, col, NAN)) for col in LIMB_STD_COLUMNS)])
+                        *(fmt(getattr(s, col, NAN)) for col in LIMB_STD_COLUMNS),
+                        fmt(getattr(s, "sinkage_bias_m", NAN), 1e3)])

@@ -62,6 +62,10 @@ class ProbeSample:
         1-sigma of the torque reading, N m; NaN = consumer's default.
     slip_std : float
         1-sigma of the slip reading (dimensionless); NaN = consumer's default.
+    sinkage_bias_m : float
+        1-sigma of the vision's run-constant sinkage bias at this frame's depth, m (a hard-edged
+        camera's thin soil strip, :func:`wheelsink.uncertainty.thin_strip_bias_m`): frames share
+        one unknown amplitude of it, so it does not average out over the window; NaN or 0 = none.
 
     The limb 1-sigma fields come last so that positional construction written before they
     existed keeps its meaning.
@@ -84,6 +88,7 @@ class ProbeSample:
     drawbar_pull_std_n: float = NAN
     torque_std_nm: float = NAN
     slip_std: float = NAN
+    sinkage_bias_m: float = NAN
 
 
 class OwnRutGate:

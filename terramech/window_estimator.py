@@ -138,6 +138,10 @@ RELINEARISE_NOISE_TOL = 0.15
 #: v1, v2 per force channel, slip part of each channel's variance, the modelled variance
 #: a v1 + b v2 its whitening used, the force group's serial factor, residual dof.
 _NOISE_CONTEXT = 6 + 3 + 3 + 1 + 1
+_BIAS_Z = _DATA.index("bias_z")
+#: depth bins of the run-constant camera bias (_consider_bias): frames within one bin share it
+BIAS_DEPTH_BIN_M = 0.4e-3
+_BIAS_BINS = 256
 
 
 class _RetiredSamples:
@@ -282,7 +286,8 @@ class WindowEstimator:
         self._noise_retired_dof = 0.0
         self._arrival_noise = (self._vc.copy(), 1.0)  # (vc, force serial factor) the retired samples are whitened with
         self._serial = np.ones(2)  # serial-correlation variance factors (geometry, forces)
-        self._bias_G = np.zeros((_DIM, 3))  # arrival cost's d g / d (unit camera bias) at _x_lin
+        self._bias_G = np.zeros((_BIAS_BINS, _DIM, 3))  # arrival cost's d g / d (unit camera bias) per depth bin
+        self._thin_G = np.zeros(_DIM)  # and d g / d (unit thin-strip bias amplitude)
         self._solved_once = False
         self._pending = 0
         self._last: SoilEstimate | None = None
@@ -377,7 +382,8 @@ class WindowEstimator:
         """
         H, g = np.zeros((_DIM, _DIM)), np.zeros(_DIM)
         self._gn_cost = 0.0  # 1/2 sum w |e|^2 at (x, lat): the line search of _relinearise
-        self._gn_bias = np.zeros((_DIM, 3))  # d g / d (unit camera bias on theta1, z, theta2)
+        self._gn_bias = np.zeros((_BIAS_BINS, _DIM, 3))  # d g / d (unit bias on theta1, z, theta2) per depth bin
+        self._gn_thin = np.zeros(_DIM)  # d g / d (unit amplitude of the thin-strip bias)
         self._gn_noise, self._gn_noise_dof = np.zeros((3, 8)), 0.0
         N = weight.size
         lat_e, lat_x = np.empty((N, 2)), np.empty((N, 2, _DIM))
@@ -401,7 +407,9 @@ class WindowEstimator:
             g += np.einsum("n,nri,nr->i", w, Jx, e) - np.einsum("n,nki,nk->i", w, JlJx, lat_e[a:b])
             self._gn_cost += 0.5 * float(np.einsum("n,nr,nr->", w, e, e))
             if self.noise.geometry_bias_share > 0.0:  # only the consider term reads it (_consider_bias)
-                self._gn_bias += self._bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
+                self._gn_bias += self._binned_bias_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
+            if np.any(data[_BIAS_Z, a:b] > 0.0):
+                self._gn_thin += self._thin_gradient(data[:, a:b], Jx[:b - a], Jl[:b - a], w)
             if noise_context is not None:
                 q, d = self._retired_readings(data[:, a:b], e[:b - a], Jl[:b - a], noise_context[a:b])
                 self._gn_noise += q
@@ -425,19 +433,44 @@ class WindowEstimator:
                                     np.zeros(n, bool), dof, whitened=whitened, share_dof=float(dof.sum()))
         return q.sum(axis=0), float(d.sum())
 
+    def _thin_gradient(self, data, Jx, Jl, w):
+        """d g / d beta (8,) for the thin-strip bias beta b_i of each sample's readings: the line
+        found b_i too deep (``bias_z``) reads z by b_i and both contact angles by b_i / (R sin h),
+        h the half angle (a shift of the chord along its normal turns both ends by the same angle,
+        as :func:`wheelsink.uncertainty.measurement_std` has it), with one beta ~ N(0, 1) over the
+        window (the bias is a function of the depth, so frames at every load share its amplitude)."""
+        half = 0.5 * (np.abs(data[0]) + np.abs(data[3]))
+        b = data[_BIAS_Z]
+        d_angle = b / (self.radius_m * np.maximum(np.sin(half), 0.05))
+        return self._bias_gradient(data, Jx, Jl, w, np.stack([d_angle, b, d_angle], axis=1)).sum(axis=1)
+
+    def _binned_bias_gradient(self, data, Jx, Jl, w):
+        """:meth:`_bias_gradient` summed per depth bin (_BIAS_BINS, 8, 3): the bin of a sample is
+        its reference sinkage R (1 - cos theta1_ref) over :data:`BIAS_DEPTH_BIN_M`."""
+        per = self._bias_gradient(data, Jx, Jl, w, per_sample=True)
+        z = self.radius_m * (1.0 - np.cos(data[0]))
+        k = np.minimum((z / BIAS_DEPTH_BIN_M).astype(int), _BIAS_BINS - 1)
+        out = np.zeros((_BIAS_BINS, _DIM, 3))
+        np.add.at(out, k, per)
+        return out
+
     @staticmethod
-    def _bias_gradient(data, Jx, Jl, w):
+    def _bias_gradient(data, Jx, Jl, w, scale=None, per_sample=False):
         """sum_i w_i Jx_i' (I - P_i) D_i (8, 3): the change of the Gauss-Newton gradient per unit
         (1 rad, 1 m, 1 rad) bias of the camera theta1, sinkage and theta2 readings, D_i the
         whitened residual's derivative (rows 3-5: -w_theta1, -w_z, -1 / sigma_theta2; the
         reference theta1 moves with the readings, but that direction is the latent's and
         projected out)."""
         D = -np.stack([data[6], data[8], 1.0 / data[4]], axis=1)  # (n, 3)
+        if scale is not None:  # per-sample bias (n, 3) in place of the unit one
+            D = D * scale
         JxD = Jx[:, 3:6, :] * D[:, :, None]  # (n, 3 rows = bias k, 8)
         JlD = Jl[:, 3:6, :] * D[:, :, None]  # (n, 3, 2)
         LtL = np.einsum("nri,nrj->nij", Jl, Jl)
         lat_d = np.linalg.solve(LtL, np.transpose(JlD, (0, 2, 1)))  # (n, 2, 3)
         JlJx = np.einsum("nri,nrj->nij", Jl, Jx)  # (n, 2, 8)
+        if per_sample:
+            return np.einsum("n,nki->nik", w, JxD) - np.einsum("n,nji,njk->nik", w, JlJx, lat_d)
         return np.einsum("n,nki->ik", w, JxD) - np.einsum("n,nji,njk->ik", w, JlJx, lat_d)
 
     @staticmethod
@@ -524,11 +557,11 @@ class WindowEstimator:
         H, g = self._linearise_retired(self._x_lin, start)
         self._retired.folded = len(self._retired)
         if start == 0:
-            self._bias_G = self._gn_bias.copy()
+            self._bias_G, self._thin_G = self._gn_bias.copy(), self._gn_thin.copy()
             self._noise_retired, self._noise_retired_dof = self._gn_noise.copy(), self._gn_noise_dof
             self._set_arrival_cost(H, g)
         else:
-            self._bias_G = self._bias_G + self._gn_bias
+            self._bias_G, self._thin_G = self._bias_G + self._gn_bias, self._thin_G + self._gn_thin
             self._noise_retired = self._noise_retired + self._gn_noise
             self._noise_retired_dof += self._gn_noise_dof
             self._set_arrival_cost(self._H + H, self._g + g)
@@ -561,12 +594,12 @@ class WindowEstimator:
     def _arrival_state(self) -> tuple:
         """A copy of the arrival cost (point, quadratic, retired latents) for :meth:`_set_arrival_state`."""
         return (self._x_lin.copy(), self._H.copy(), self._g.copy(), self._m.copy(), self._U.copy(),
-                self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy(),
+                self._retired.view()[1].copy(), self._retired.folded, self._bias_G.copy(), self._thin_G.copy(),
                 self._noise_retired.copy(), self._noise_retired_dof, self._arrival_noise,
                 self._retired.view()[0][12:21].copy(), self._retired.noise_context()[:, 9:13].copy())
 
     def _set_arrival_state(self, state: tuple) -> None:
-        (self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G,
+        (self._x_lin, self._H, self._g, self._m, self._U, lat, self._retired.folded, self._bias_G, self._thin_G,
          self._noise_retired, self._noise_retired_dof, self._arrival_noise, whitening, context) = state
         self._retired.view()[0][12:21] = whitening
         self._retired.noise_context()[:, 9:13] = context
@@ -621,7 +654,7 @@ class WindowEstimator:
             r_lat[:] = lat[:len(r_w)]
         self._x_lin = x
         H, g = self._linearise_retired(self._x_lin)
-        self._bias_G = self._gn_bias.copy()
+        self._bias_G, self._thin_G = self._gn_bias.copy(), self._gn_thin.copy()
         self._noise_retired, self._noise_retired_dof = self._gn_noise.copy(), self._gn_noise_dof
         self._retired.folded = len(self._retired)
         self._set_arrival_cost(H, g)
@@ -789,7 +822,7 @@ class WindowEstimator:
         mismatch = self._mismatch_tests(rows, present, e_frame, L_used, used, dof, data[:, :n], lat)
         factor = mismatch["inflation"] if mismatch["flagged"] else 1.0
         info = info / factor
-        if self.noise.geometry_bias_share > 0.0:
+        if self.noise.geometry_bias_share > 0.0 or np.any(rows[:, 16] > 0.0) or np.any(self._thin_G != 0.0):
             info = self._consider_bias(info, rows, data[:, :n], Jx, Jl, weight)
         noise_scale = {}
         if self.noise.learn_scale:
@@ -1234,24 +1267,34 @@ class WindowEstimator:
         return np.full(2, out.max())
 
     def _consider_bias(self, info, rows, data, Jx, Jl, weight):
-        """Posterior information with a run-constant camera bias considered (Schmidt 1966;
-        Tapley, Schutz & Born 2004, sec. 6.3): (info^-1 + S S')^-1, S = -info^-1 G b.
+        """Posterior information with the camera's biases considered (Schmidt 1966; Tapley, Schutz
+        & Born 2004, sec. 6.3): (info^-1 + sum_k S_k S_k')^-1, S_k = -info^-1 G_k, one term per
+        bias amplitude beta_k ~ N(0, 1), each over the window and the arrival cost's samples
+        (kept with it), at the solution with the Huber weights ``weight``.
 
-        G (8, 3) = d g / d (bias of theta1, z, theta2) over the window (:meth:`_bias_gradient`
-        at the solution, Huber weights ``weight``) and the arrival cost's samples (kept with
-        it); b = sqrt(geometry_bias_share) times the window's RMS per-frame 1-sigma of each
-        reading (one bias beta ~ N(0, 1) on all three: one fitted line).
+        - The run-constant bias (``noise.geometry_bias_share``): G (8, 3) = d g / d (bias of
+          theta1, z, theta2) (:meth:`_bias_gradient`) times b = sqrt(share) times the window's
+          RMS per-frame 1-sigma of each reading (one beta on all three: one fitted line).
+        - The thin-strip bias (the samples' ``sinkage_bias_m``, :meth:`_thin_gradient`): a bias
+          that follows the depth, so it tilts the sinkage-load curve that a constant bias only
+          shifts, and n and k_eq move along their ridge.
         """
+        cov = np.linalg.inv(info)
         share = self.noise.geometry_bias_share
-        with np.errstate(invalid="ignore"):
-            rms = [math.sqrt(float(np.mean(v[np.isfinite(v)]))) if np.isfinite(v).any() else 0.0
-                   for v in (rows[:, 13], rows[:, 15], rows[:, 5])]
-        b = math.sqrt(share) * np.array(rms)
-        G = self._bias_gradient(data, Jx, Jl, weight)
-        if len(self._retired):
-            G = G + self._bias_G
-        S = -np.linalg.solve(info, G @ b)
-        cov = np.linalg.inv(info) + np.outer(S, S)
+        if share > 0.0:
+            with np.errstate(invalid="ignore"):
+                rms = [math.sqrt(float(np.mean(v[np.isfinite(v)]))) if np.isfinite(v).any() else 0.0
+                       for v in (rows[:, 13], rows[:, 15], rows[:, 5])]
+            G = self._binned_bias_gradient(data, Jx, Jl, weight)
+            if len(self._retired):
+                G = G + self._bias_G
+            G = G[np.any(G != 0.0, axis=(1, 2))]
+            S = -np.linalg.solve(info, (G @ (math.sqrt(share) * np.array(rms))).T)  # (8, bins)
+            cov = cov + S @ S.T
+        G_thin = self._thin_gradient(data, Jx, Jl, weight) + (self._thin_G if len(self._retired) else 0.0)
+        if np.any(G_thin != 0.0):
+            S = -np.linalg.solve(info, G_thin)
+            cov = cov + np.outer(S, S)
         return np.linalg.inv(0.5 * (cov + cov.T))
 
     def _weights(self, x, rows, present, basis, vc):
@@ -1300,6 +1343,7 @@ class WindowEstimator:
         cols[12:21] = A.transpose(0, 2, 1).reshape(n, 9).T  # column-major 3 x 3 per slot
         cols[21] = kh
         cols[22] = weight.astype(float)
+        cols[23] = rows[:, 16]
         return data
 
     def _bounds(self, rows):

@@ -42,7 +42,7 @@ from .calibration import ViewMapping
 from .config import Config
 from .mono import BoundaryCue  # boundary cue hook: colour or mono (intensity and texture)
 from .types import CircleFit, FrameQuality, LineFit, Measurement
-from .uncertainty import chord_raster_extent, measurement_std, view_px_per_camera_px
+from .uncertainty import chord_raster_extent, measurement_std, thin_strip_bias_m, view_px_per_camera_px
 from .wcp import (
     edge_peaks,
     fit_circle,
@@ -1018,8 +1018,10 @@ class Detector:
         self._last_circle, self._jumps = circle, 0
         # the camera pixel's size across the boundary, at the chord's midpoint
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)
-        raster = {}
+        raster, bias_z = {}, math.nan
         if self.config.detection.hard_edged_raster:
+            bias_z = thin_strip_bias_m(radius_px=circle.radius_px, entry_angle_rad=th1, departure_angle_rad=th2,
+                                       wheel_radius_m=R, view_px_per_camera_px=g)
             steps, chord = chord_raster_extent(self.mapping, pe, pd)
             raster = dict(raster_steps=steps, chord_camera_px=chord,
                           column_step_px=self.config.detection.column_step_px)
@@ -1032,7 +1034,8 @@ class Detector:
             blockiness=quality.blockiness, **raster)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
                            entry_point_px=pe, departure_point_px=pd, sinkage_std_m=s_z,
-                           entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, quality=quality, **common)
+                           entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, sinkage_bias_m=bias_z,
+                           quality=quality, **common)
 
 
 def _refresh_soil(model: ColourModel, soil_samples) -> ColourModel | None:

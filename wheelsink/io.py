@@ -219,7 +219,7 @@ CSV_COLUMNS = [
     "frame", "source", "method", "status", "reason", "sinkage_mm", "entry_angle_deg",
     "departure_angle_deg", "center_x_px", "center_y_px", "radius_px", "line_a", "line_b",
     "rim_inlier_fraction", "rim_residual_px", "line_residual_px", "boundary_points", "tracking",
-    "time_ms", "sinkage_std_mm", "entry_angle_std_deg", "departure_angle_std_deg",
+    "time_ms", "sinkage_std_mm", "entry_angle_std_deg", "departure_angle_std_deg", "sinkage_bias_mm",
 ]
 
 
@@ -245,6 +245,7 @@ def measurement_row(index: int, source: str, method: str, m: Measurement) -> dic
         "sinkage_std_mm": _fmt(m.sinkage_std_m * 1e3) if ok else "",
         "entry_angle_std_deg": _fmt(math.degrees(m.entry_angle_std_rad), 4) if ok else "",
         "departure_angle_std_deg": _fmt(math.degrees(m.departure_angle_std_rad), 4) if ok else "",
+        "sinkage_bias_mm": _fmt(m.sinkage_bias_m * 1e3) if ok else "",
     }
 
 

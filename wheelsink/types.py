@@ -130,6 +130,9 @@ class Measurement:
     entry_angle_std_rad: float = float("nan")
     departure_angle_std_rad: float = float("nan")
     time_ms: float = float("nan")
+    #: 1-sigma of the run-constant thin-strip bias of the sinkage, m, on hard-edged rasters
+    #: (:func:`wheelsink.uncertainty.thin_strip_bias_m`); NaN where not modelled
+    sinkage_bias_m: float = float("nan")
     #: the frame's quality where it was read (None when no boundary was fitted, and for the baselines)
     quality: FrameQuality | None = field(default=None, compare=False)
     boundary_polyline_px: np.ndarray = field(default_factory=lambda: np.empty((0, 2)), repr=False, compare=False)

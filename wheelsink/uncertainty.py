@@ -142,7 +142,7 @@ import numpy as np
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
            "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
-           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
+           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
            "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX", "SAG_ROUGH_SHARE",
            "BLOCKINESS_FREE", "JPEG_GAIN"]
 
@@ -165,6 +165,8 @@ RASTER_TILT_CAMERA_PX = 0.88
 #: sinkage, in camera px) is thin, and the strip depth over which it decays (module docstring)
 THIN_STRIP_CAMERA_PX = 1.0
 THIN_STRIP_SCALE_CAMERA_PX = 1.0
+#: the thin-strip bias the closed loops show against the mean curve above (thin_strip_bias_m)
+THIN_STRIP_BIAS_GAIN = 1.5
 #: box-equivalent edge width a sharp frame may show, view px per unit g (so camera px): the
 #: generator's anti-aliased edges under its 0-1.5 px Gaussian lens blur read 1.3-4 px at g 1-1.2
 #: (:class:`wheelsink.types.FrameQuality`)
@@ -318,6 +320,51 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2)
 
 
+def _thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, g) -> float:
+    """Mean thin-strip bias of the soil edge, view px (module docstring, "Thin soil strip"): the
+    line sits z_px = r (1 - cos(half angle)) above the rim's lowest point, and below a camera pixel
+    or two of soil the edge is found too high."""
+    half = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
+    z_camera_px = radius_px * (1.0 - math.cos(half)) / g
+    return THIN_STRIP_CAMERA_PX * g * math.exp(-z_camera_px / THIN_STRIP_SCALE_CAMERA_PX)
+
+
+def thin_strip_bias_m(*, radius_px, entry_angle_rad, departure_angle_rad, wheel_radius_m,
+                      view_px_per_camera_px=1.0) -> float:
+    """1-sigma of the run-constant thin-strip bias of a hard-edged frame's sinkage, m.
+
+    The soil edge's bias where the strip below the line is thin is a deterministic function of
+    the strip's depth in camera px (module docstring, "Thin soil strip"), so frames at one depth
+    share it and frames at other depths carry it scaled by :func:`_thin_strip_px`: an error that
+    does not average out over frames and that changes with the load, which read as a soil whose
+    sinkage grows less with load (n too high by 0.1-0.2 and k_eq 2-3x too high, with 2-sigma
+    intervals that missed, on the closed-loop study's clayey soils at 1-2.5 mm of view
+    sinkage). :data:`THIN_STRIP_BIAS_GAIN` times the mean curve, in metres of sinkage; the
+    estimator considers it as one unknown amplitude over its window
+    (:class:`terramech.MeasurementNoise`, ``ProbeSample.sinkage_bias_m``).
+
+    Parameters
+    ----------
+    radius_px : float
+        Fitted rim radius, view px.
+    entry_angle_rad, departure_angle_rad : float
+        Measured contact angles, rad.
+    wheel_radius_m : float
+        Wheel radius R, m.
+    view_px_per_camera_px : float
+        g at the boundary.
+
+    Returns
+    -------
+    float, m (NaN where an input is not finite).
+    """
+    vals = (radius_px, entry_angle_rad, departure_angle_rad, view_px_per_camera_px)
+    if not all(math.isfinite(v) for v in vals) or radius_px <= 0.0 or view_px_per_camera_px <= 0.0:
+        return math.nan
+    s_px = _thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, view_px_per_camera_px)
+    return THIN_STRIP_BIAS_GAIN * s_px * wheel_radius_m / radius_px
+
+
 def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residual_px, rim_points,
                     entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0,
                     raster_steps=None, chord_camera_px=None, column_step_px=3.0,
@@ -383,9 +430,7 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         quantised = 1.0 / math.sqrt(1.0 + float(raster_steps) ** 2)
         # the line sits z_px = r (1 - cos(half angle)) above the rim's lowest point; below a camera
         # pixel or two of soil the edge is found too high (a bias, not noise: carried as sigma)
-        half = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
-        z_camera_px = r * (1.0 - math.cos(half)) / g
-        s_thin = THIN_STRIP_CAMERA_PX * g * math.exp(-z_camera_px / THIN_STRIP_SCALE_CAMERA_PX)
+        s_thin = _thin_strip_px(r, entry_angle_rad, departure_angle_rad, g)
         s_pose = math.hypot(RASTER_OFFSET_CAMERA_PX * g * quantised, s_thin)
         lever_px = min(max(column_step_px * boundary_points, 10.0), chord_px)
         s_tilt = RASTER_TILT_CAMERA_PX * quantised / max(float(chord_camera_px), 1.0)
