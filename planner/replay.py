@@ -25,7 +25,8 @@ Outputs (``out_dir``), those of ``wheelsink simulate`` without the truth columns
 setpoint, P(go) and the verdict), ``estimates.csv`` (one row per solve), ``summary.json``,
 ``report.html`` (:func:`planner.report.write_report`, matplotlib only), and ``results.mcap``
 (:mod:`planner.ros_messages`: per-frame measurement, limb sample, filtered geometry, assessment,
-setpoint as geometry_msgs/WrenchStamped, each estimate with its covariance, and at the end the
+setpoint as geometry_msgs/WrenchStamped, each estimate with its covariance, each segment's decision
+events (decided at x, lost, redecided, flipped) as they happen, and at the end the
 passability map as nav_msgs/OccupancyGrid and grid_map_msgs/GridMap). The per-frame rows and
 messages are written as they come; Ctrl-C (KeyboardInterrupt) stops the stream and writes every
 output for the frames done (``summary.json`` says where it stopped).
@@ -721,7 +722,8 @@ def replay_session(session, config, out_dir, *, forces=None, progress: bool = Tr
     out.mkdir(parents=True, exist_ok=True)
     prefix = cfg.topic_prefix.rstrip("/")
     topics = {f"{prefix}/{name}": rm.MSG_TYPES[name] for name in
-              ("measurement", "limb", "filtered", "estimate", "passability", "setpoint", "map", "grid_map")}
+              ("measurement", "limb", "filtered", "estimate", "passability", "decision", "setpoint", "map",
+               "grid_map")}
     topic = {name: f"{prefix}/{name}" for name in rm.MSG_TYPES}
     writer = rm.ResultsWriter(out / "results.mcap", topics)
     try:
@@ -754,6 +756,7 @@ def _stream(chain, items, total, writer, topic, out, session, setup, forces, lim
         bar = tqdm(total=total, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
     wall0 = time.perf_counter()
     last = None
+    n_events = 0  # the chain's decision events written so far
     try:
         for item, t, fields, extra, limb_status in items:
             if max_frames is not None and summary.frames >= max_frames:
@@ -792,6 +795,9 @@ def _stream(chain, items, total, writer, topic, out, session, setup, forces, lim
                     assessments[step.segment] = step.assessment
                     writer.write(topic["passability"], t,
                                  rm.passability_msg(t, cfg.frame_id, k, step.assessment, stale=step.stale))
+                for event in chain.decisions[n_events:]:
+                    writer.write(topic["decision"], t, rm.decision_msg(t, cfg.frame_id, k, event))
+                n_events = len(chain.decisions)
                 if step.command is not None:
                     writer.write(topic["setpoint"], t, rm.setpoint_msg(t, cfg.wrench_frame_id or cfg.frame_id,
                                                                        step.command.force_n, cfg.load_axis))

@@ -3,7 +3,7 @@
 The message definitions ship as ``.msg`` text in this package (``planner/msg/<package>/*.msg``)
 and are registered with a rosbags type store built on the ROS 2 Humble standard types
 (:func:`typestore`): ``wheelsink_msgs/msg/SinkageMeasurement``, ``LimbSample``,
-``FilteredGeometry``, ``SoilEstimate``, ``Passability``, and the ROS 2 grid_map package's
+``FilteredGeometry``, ``SoilEstimate``, ``Passability``, ``Decision``, and the ROS 2 grid_map package's
 ``grid_map_msgs/msg/GridMap`` and ``GridMapInfo`` (so a reader needs no grid_map install). Why
 rosbags: it writes MCAP (and reads ROS 1 and ROS 2 bags) in pure Python, without a ROS install,
 so the rover stack's logs are read and written the same way on a desk and on the rover.
@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["MSG_PACKAGES", "MSG_TYPES", "typestore", "stamp", "header", "occupancy_from_cost", "grid_map_arrays",
-           "measurement_msg", "limb_msg", "filtered_msg", "estimate_msg", "passability_msg", "setpoint_msg",
+           "measurement_msg", "limb_msg", "filtered_msg", "estimate_msg", "passability_msg", "decision_msg", "setpoint_msg",
            "occupancy_grid_msg", "grid_map_msg", "ResultsWriter"]
 
 NAN = float("nan")
@@ -53,6 +53,7 @@ MSG_TYPES = {
     "filtered": "wheelsink_msgs/msg/FilteredGeometry",
     "estimate": "wheelsink_msgs/msg/SoilEstimate",
     "passability": "wheelsink_msgs/msg/Passability",
+    "decision": "wheelsink_msgs/msg/Decision",
     "setpoint": "geometry_msgs/msg/WrenchStamped",
     "map": "nav_msgs/msg/OccupancyGrid",
     "grid_map": "grid_map_msgs/msg/GridMap",
@@ -163,6 +164,13 @@ def passability_msg(time_s: float, frame_id: str, frame: int, assessment, *, sta
              p_go=_f(a.p_go), slope_rad=_f(a.slope_rad), binding=str(a.binding),
              margin_slip=_f(margins.get("slip")), margin_sinkage=_f(margins.get("sinkage")),
              margin_torque=_f(margins.get("torque")), stale=bool(stale), reasons=[str(r) for r in a.reasons])
+
+
+def decision_msg(time_s: float, frame_id: str, frame: int, event):
+    """``Decision`` of a :class:`planner.onboard.DecisionEvent` (``frame``: the log's frame index)."""
+    T = typestore().types[MSG_TYPES["decision"]]
+    return T(header=header(time_s, frame_id), frame=int(frame), segment=int(event.segment), kind=str(event.kind),
+             verdict=str(event.verdict), x_m=_f(event.x_m), p_go=_f(event.p_go), reason=str(event.reason))
 
 
 def setpoint_msg(time_s: float, frame_id: str, force_n: float, axis: tuple[str, str, float]):

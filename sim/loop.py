@@ -381,6 +381,16 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
     return seg, held.get((name, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
 
 
+def lasting_start(ok) -> int | None:
+    """Index of the first entry of ``ok`` from which every entry to the end is true (a verdict
+    that is right and stays so); None when the last one is false or ``ok`` is empty."""
+    ok = np.asarray(ok, bool)
+    bad = np.flatnonzero(~ok)
+    if not ok.size or (bad.size and bad[-1] == ok.size - 1):
+        return None
+    return int(bad[-1]) + 1 if bad.size else 0
+
+
 def _patch_decision(frames: dict, sel: np.ndarray, truth: str, from_m: float, decisions) -> dict:
     """When the chain's verdict on one patch was right (issue 17): ``decided_at_m`` (travel from
     the patch's start, ``from_m``, or the run's first position where the run starts inside the
@@ -391,13 +401,11 @@ def _patch_decision(frames: dict, sel: np.ndarray, truth: str, from_m: float, de
     x = np.asarray(frames["x_m"], float)
     if rows.size:
         from_m = max(from_m, float(x[rows[0]]))
-    verdict = np.asarray(frames["verdict"])
-    wrong = rows[verdict[rows] != truth]
-    lasting = rows[rows > wrong[-1]] if wrong.size else rows
+    k = lasting_start(np.asarray(frames["verdict"])[rows] == truth)
     first = [e for e in decisions if e.kind == "decided" and rows[0] <= e.frame <= rows[-1]] if rows.size else []
     return {"decided_at_m": round_json(first[0].x_m - from_m) if first else None,
             "decided_verdict": first[0].verdict if first else None,
-            "correct_lasting_from_m": round_json(float(x[lasting[0]]) - from_m) if lasting.size else None}
+            "correct_lasting_from_m": round_json(float(x[rows[k]]) - from_m) if k is not None else None}
 
 
 def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, split, rover, held,

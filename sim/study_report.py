@@ -402,8 +402,11 @@ def reliability(p, y, bins: int = _BINS) -> dict:
     GO by the truth).
 
     Returns a dict: ``edges`` (bins + 1), per bin ``count``, ``mean_p`` and ``freq`` (NaN where
-    empty), ``max_error`` (largest |mean_p - freq| over the non-empty bins), ``ece`` (expected
-    calibration error, the count-weighted mean of |mean_p - freq|) and ``n``.
+    empty), ``max_error`` (largest |mean_p - freq| over the non-empty bins) with that bin's
+    ``max_error_count`` and the 95 % Clopper-Pearson interval of its frequency
+    (``max_error_ci``), ``inconsistent_bins`` (the bins whose frequency interval misses their
+    mean P(go)) of ``bins_used``, ``ece`` (expected calibration error, the count-weighted mean of
+    |mean_p - freq|) and ``n``.
     """
     p = np.asarray(p, float)
     y = np.asarray(y, float)
@@ -418,8 +421,17 @@ def reliability(p, y, bins: int = _BINS) -> dict:
     err = np.abs(mean_p - freq)
     full = count > 0
     n = int(count.sum())
+    worst = int(np.nanargmax(np.where(full, err, np.nan))) if n else -1
+    hits = np.bincount(idx, weights=y, minlength=bins).round().astype(int)
+    # a bin of one or two patches has a frequency of 0, 0.5 or 1 whatever P(go) says: the
+    # Clopper-Pearson interval of its frequency says whether its error is evidence of anything
+    ci = [binomial_interval(int(hits[b]), int(count[b])) for b in range(bins)]
+    inconsistent = [b for b in range(bins) if count[b] and not ci[b][0] <= mean_p[b] <= ci[b][1]]
     return {"edges": edges, "count": count, "mean_p": mean_p, "freq": freq, "n": n,
             "max_error": float(err[full].max()) if n else math.nan,
+            "max_error_count": int(count[worst]) if n else 0,
+            "max_error_ci": ci[worst] if n else (math.nan, math.nan),
+            "inconsistent_bins": inconsistent, "bins_used": int(full.sum()),
             "ece": float(np.sum(count[full] * err[full]) / n) if n else math.nan}
 
 
@@ -617,7 +629,11 @@ def _verdict_rows(v: dict) -> list[list]:
             ["wrong-way verdicts, all cases", v["wrong_way_all"]],
             ["UNKNOWN on clear cases", v["unknown_clear"]],
             ["P(go) reliability: largest bin error (target <= 0.1)",
-             f"{rel['max_error']:.3f}" if math.isfinite(rel["max_error"]) else "-"],
+             (f"{rel['max_error']:.3f} (a bin of {rel['max_error_count']}, its frequency's 95 % interval "
+              f"{rel['max_error_ci'][0]:.2f}-{rel['max_error_ci'][1]:.2f})")
+             if math.isfinite(rel["max_error"]) else "-"],
+            ["P(go) reliability: bins whose 95 % frequency interval misses their mean P(go)",
+             f"{len(rel['inconsistent_bins'])} of {rel['bins_used']}" if rel["n"] else "-"],
             ["P(go) reliability: ECE (target <= 0.05)", f"{rel['ece']:.3f}" if math.isfinite(rel["ece"]) else "-"]]
     return rows
 

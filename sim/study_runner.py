@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .loop import lasting_start
 from .study import RunSpec, Study, _canonical, result_columns
 from .study_backends import ProcessBackend
 
@@ -187,11 +188,9 @@ def _decision_metrics(frames: dict, estimates: dict, scenario: dict, model, radi
         out[pre + "wrong_way_past_contact_frames"] = wrong_way
         total += wrong_way
         out[pre + "travel_in_patch_m"] = round(float(x[sel[-1]]) - start, 5)
-        not_right = np.flatnonzero(code[sel] != truth)
-        if not not_right.size:
-            out[pre + "decision_travel_m"] = round(max(float(x[sel[0]]) - start, 0.0), 5)
-        elif not_right[-1] + 1 < sel.size:
-            out[pre + "decision_travel_m"] = round(float(x[sel[not_right[-1] + 1]]) - start, 5)
+        k = lasting_start(code[sel] == truth)
+        if k is not None:
+            out[pre + "decision_travel_m"] = round(max(float(x[sel[k]]) - start, 0.0), 5)
         k_true = float(truth_by_patch.get(p["soil"], {}).get("k_eq", math.nan))
         by = np.flatnonzero((e_pidx == i) & (e_t <= float(t[sel[0]]) + KEQ_DECISION_S))
         if by.size and math.isfinite(k_true) and k_true > 0:

@@ -102,8 +102,16 @@ class MeasurementNoise:
     come from one fitted line, so one bias shifts all three the same way), and the posterior
     covariance gains S S', S = d x_hat / d beta = -H^-1 sum_i w_i Jx_i' (I - P_i) d_i over the
     window and the arrival cost's samples (d_i the whitened shift of sample i's residual, P_i
-    its latent hat matrix). The default 0 suits iid generated streams; behind the project's own
-    camera use the measured wheelsink.uncertainty.BIAS_SHARE (0.3).
+    its latent hat matrix). The bias is constant at one depth, not over the whole window: the
+    samples are grouped by their reference sinkage in bins of
+    :data:`terramech.window_estimator.BIAS_DEPTH_BIN_M` (0.4 mm), one beta per bin, the S S' of
+    the bins summed (a block-diagonal stand-in for an error that is a random function of where
+    the line sits). The default 0 suits iid generated streams; behind the project's own camera
+    use the measured wheelsink.uncertainty.BIAS_SHARE (0.3).
+
+    A thin-strip bias (the samples' ``sinkage_bias_m``, whatever the share): one more beta over
+    the window, shifting sample i's line by beta b_i (z by b_i, both angles by b_i / (R sin h));
+    a shape given per frame by the camera, so it tilts the sinkage-load curve as it did.
     """
 
     force_frac: float = 0.02

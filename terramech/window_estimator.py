@@ -139,7 +139,12 @@ RELINEARISE_NOISE_TOL = 0.15
 #: a v1 + b v2 its whitening used, the force group's serial factor, residual dof.
 _NOISE_CONTEXT = 6 + 3 + 3 + 1 + 1
 _BIAS_Z = _DATA.index("bias_z")
-#: depth bins of the run-constant camera bias (_consider_bias): frames within one bin share it
+#: depth bins of the run-constant camera bias (_consider_bias): frames within one bin share it,
+#: frames of other bins have their own. The rendered frames' raster errors decorrelate once the
+#: soil line has moved 0.25-0.5 camera px (wheelsink.uncertainty), 0.2-0.4 mm at the closed-loop
+#: cameras' 1.3-1.5 px per mm: one constant bias over the window read a 2-3 % compression of
+#: theta1 over a deep soil's load range (HIT-LSS1: -0.1 deg at 40-50 deg, +0.06 at 25-30) as no
+#: uncertainty, and k_eq came out 5-14 % off with a 4 % 1-sigma on 11 of 28 patches
 BIAS_DEPTH_BIN_M = 0.4e-3
 _BIAS_BINS = 256
 

@@ -117,6 +117,17 @@ falls past it, so the 0.5 crossing is found on its upper half. Cutting 2 px beyo
 leaves +0.07 mm below 3 mm of sinkage (+0.16 mm with today's cut, the same 24 runs of pose seed 3).
 Until the cut moves, the raster model carries the bias as sigma, ``THIN_STRIP_CAMERA_PX g exp(-z_px
 / (g THIN_STRIP_SCALE_CAMERA_PX))`` on the offset (its mean curve above, not fitted to the RMS).
+As sigma alone it averaged away: a bias that follows the depth tilts the sinkage-load curve, and
+on the closed-loop study's clayey soils (1-2.5 mm of view sinkage, 1-2 camera px at its 1.3-1.5
+camera px per mm) the angles read +1.0 to +1.4 deg at the lightest loads and +0.2 deg at the
+heaviest, n came out 0.1-0.2 high and k_eq 2-3x with 2-sigma intervals that missed (11 of the
+study's 30 clay patches). So each hard-edged frame also reports the bias's 1-sigma scale in
+sinkage, :func:`thin_strip_bias_m` (``Measurement.sinkage_bias_m``), which the estimator
+considers as one amplitude over its window (``terramech.ProbeSample.sinkage_bias_m``).
+:data:`THIN_STRIP_BIAS_GAIN` = 1.5 times the mean curve: on two of the study's runs (24 and 26,
+clayey loam and clayey soil) the measured z bias was 1.3-1.9 times the curve below 1.2 mm of
+view sinkage, 0.8-1.4 at 1.2-1.6 mm, 0.65-0.9 at 1.6-2 mm; on the held-out pose seed 2 frames
+it is 1.0 / 0.59 / 0.68 of the 1.5x curve in the bands below 1.5, 1.5-2 and 2-3 camera px.
 
 The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_constants`) on 8
 poses (pose seed 1, 5 soils, 594 frames) and checked on 8 others (pose seed 2, 4 soils, the three
@@ -165,7 +176,7 @@ RASTER_TILT_CAMERA_PX = 0.88
 #: sinkage, in camera px) is thin, and the strip depth over which it decays (module docstring)
 THIN_STRIP_CAMERA_PX = 1.0
 THIN_STRIP_SCALE_CAMERA_PX = 1.0
-#: the thin-strip bias the closed loops show against the mean curve above (thin_strip_bias_m)
+#: 1-sigma of the thin-strip bias against the mean curve above (thin_strip_bias_m: measured 0.65-1.9)
 THIN_STRIP_BIAS_GAIN = 1.5
 #: box-equivalent edge width a sharp frame may show, view px per unit g (so camera px): the
 #: generator's anti-aliased edges under its 0-1.5 px Gaussian lens blur read 1.3-4 px at g 1-1.2

@@ -181,6 +181,12 @@ def test_the_replay_gives_the_estimates_of_the_same_samples_stepped_directly(ses
     assert [r["change_suspect"] == "True" for r in rows] == [s.change_suspect for s in direct]
     events = [s.decision for s in direct if s.decision is not None]
     assert data["decisions"] == decision_summary(events)
+    # and results.mcap carries each as a Decision message at its frame
+    dec = [m for _, m in msgs.get("/wheelsink/decision", [])]
+    assert [(m.kind, m.segment, m.verdict, m.frame) for m in dec] == \
+        [(e.kind, e.segment, e.verdict, k) for k, s in enumerate(direct) for e in [s.decision] if e is not None]
+    np.testing.assert_allclose([m.p_go for m in dec], [e.p_go for e in events], rtol=1e-12)
+    assert len(dec) >= 1, "the session decides its soil"
     if events:
         assert "Decided at x, per segment" in (out / "report.html").read_text()
 

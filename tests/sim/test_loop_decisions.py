@@ -22,3 +22,12 @@ def test_patch_decision_reads_the_first_decision_and_the_lasting_correct_verdict
         assert abs(out["correct_lasting_from_m"] - 0.06) < 1e-12
     none = _patch_decision(frames, np.array(sel), "GO", 0.015, [])
     assert none == {"decided_at_m": None, "decided_verdict": None, "correct_lasting_from_m": None}
+
+
+def test_lasting_start_is_the_first_entry_after_the_last_false():
+    from sim.loop import lasting_start
+
+    assert lasting_start([False, True, False, True, True]) == 3
+    assert lasting_start([True, True]) == 0
+    assert lasting_start([True, False]) is None
+    assert lasting_start([]) is None

@@ -41,6 +41,11 @@ def test_reliability_by_hand():
     assert rel["ece"] == pytest.approx((2 * 0.45 + 2 * 0.025) / 4)
     assert math.isnan(rel["freq"][5])
     assert reliability([np.nan, 0.3], [1, 0])["n"] == 1  # NaN P(go) (no estimate) is left out
+    # the worst bin holds 2 patches, 1 GO: Clopper-Pearson 0.013-0.987 holds its mean 0.05, and bin
+    # 9's (2 of 2 GO: 0.158-1) holds 0.975: no bin is evidence of miscalibration
+    assert rel["max_error_count"] == 2
+    assert rel["max_error_ci"] == pytest.approx((0.0126, 0.9874), abs=1e-3)
+    assert rel["inconsistent_bins"] == [] and rel["bins_used"] == 2
 
 
 def test_calibrated_draws_give_ece_near_zero_and_a_shift_gives_the_shift():
@@ -56,6 +61,9 @@ def test_calibrated_draws_give_ece_near_zero_and_a_shift_gives_the_shift():
     shifted = reliability(p_true + 0.2, y)
     assert shifted["ece"] == pytest.approx(0.2, abs=0.015)
     assert shifted["max_error"] == pytest.approx(0.2, abs=0.04)
+    # with 2000 draws a bin, a 0.2 shift lies far outside every bin's frequency interval
+    assert len(shifted["inconsistent_bins"]) == shifted["bins_used"] == 8  # P 0.2-1.0: bins 2-9
+    assert len(rel["inconsistent_bins"]) <= 1
 
 
 # -- coverage and verdicts from results rows (strings, as results.csv gives them) -----------------------

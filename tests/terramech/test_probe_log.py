@@ -21,9 +21,9 @@ def _stream(wheel, **noise):
 
 def test_round_trip_keeps_every_field(tmp_path, probe_wheel):
     samples = _stream(probe_wheel, force_model="load", write_limb_std=True)
-    # a sample with some 1-sigmas missing (NaN) and a position
+    # a sample with some 1-sigmas missing (NaN), a position and a thin-strip bias
     samples[3] = ProbeSample(**{**{f: getattr(samples[3], f) for f in ProbeSample.__dataclass_fields__},
-                                "torque_std_nm": math.nan, "x_m": 0.25})
+                                "torque_std_nm": math.nan, "x_m": 0.25, "sinkage_bias_m": 1.5e-4})
     path = tmp_path / "log.csv"
     write_probe_log(path, samples)
     with open(path, newline="") as fh:
@@ -37,6 +37,7 @@ def test_round_trip_keeps_every_field(tmp_path, probe_wheel):
         b = np.array([getattr(s, f) for s in back])
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=0, equal_nan=True, err_msg=f)
     assert math.isnan(back[3].torque_std_nm) and back[3].x_m == 0.25
+    assert back[3].sinkage_bias_m == pytest.approx(1.5e-4, rel=1e-12) and math.isnan(back[2].sinkage_bias_m)
     assert np.all(np.isfinite([s.load_std_n for s in back])) and back[0].slip_std == 0.005
 
 

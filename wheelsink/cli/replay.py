@@ -32,7 +32,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                                    "(planner.replay).",
                        epilog="outputs (--out DIR): frames.csv, estimates.csv, summary.json, report.html and "
                               "results.mcap (ROS 2 messages:\n  measurements, filtered geometry, estimates with "
-                              "covariance, setpoint, nav_msgs/OccupancyGrid, grid_map_msgs/GridMap).\n"
+                              "covariance, decision events, setpoint, nav_msgs/OccupancyGrid, grid_map_msgs/GridMap).\n"
                               "exit codes: 0 replayed; 2 bad input; 130 interrupted (outputs hold the frames done).")
     p.add_argument("session", metavar="SESSION", help="a .bag or .mcap file, a ROS 2 bag folder, or a folder of frames")
     p.add_argument("--config", required=True, metavar="CFG.yaml",
