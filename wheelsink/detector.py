@@ -42,7 +42,7 @@ from .calibration import ViewMapping
 from .config import Config
 from .mono import BoundaryCue  # boundary cue hook: colour or mono (intensity and texture)
 from .types import CircleFit, FrameQuality, LineFit, Measurement
-from .uncertainty import chord_raster_extent, measurement_std, thin_strip_bias_m, view_px_per_camera_px
+from .uncertainty import chord_raster_extent, measurement_std, thin_strip_bias_m, thin_strip_px, view_px_per_camera_px
 from .wcp import (
     edge_peaks,
     fit_circle,
@@ -1020,8 +1020,18 @@ class Detector:
         g = view_px_per_camera_px(self.mapping, ((pe[0] + pd[0]) / 2, (pe[1] + pd[1]) / 2), line.a)
         raster, bias_z = {}, math.nan
         if self.config.detection.hard_edged_raster:
+            # a thin soil strip's edge is found too high by a known mean (wheelsink.uncertainty, "Thin
+            # soil strip"): the reported line moves down by it, the residual's scale goes with the
+            # frame; tracking keeps the line as found
             bias_z = thin_strip_bias_m(radius_px=circle.radius_px, entry_angle_rad=th1, departure_angle_rad=th2,
                                        wheel_radius_m=R, view_px_per_camera_px=g)
+            down = thin_strip_px(circle.radius_px, th1, th2, g) * math.hypot(1.0, line.a)
+            ab_c = (line.a, line.b + down)
+            z_c = geometry.sinkage_from_fit(circle.center_px, circle.radius_px, ab_c, R)
+            ang_c = geometry.contact_angles(circle.center_px, circle.radius_px, ab_c, self.config.wheel.travel_direction)
+            if z_c > 0 and ang_c is not None:
+                z, (th1, th2, pe, pd) = z_c, ang_c
+                common["line"] = ab_c
             steps, chord = chord_raster_extent(self.mapping, pe, pd)
             raster = dict(raster_steps=steps, chord_camera_px=chord,
                           column_step_px=self.config.detection.column_step_px)

@@ -121,13 +121,17 @@ As sigma alone it averaged away: a bias that follows the depth tilts the sinkage
 on the closed-loop study's clayey soils (1-2.5 mm of view sinkage, 1-2 camera px at its 1.3-1.5
 camera px per mm) the angles read +1.0 to +1.4 deg at the lightest loads and +0.2 deg at the
 heaviest, n came out 0.1-0.2 high and k_eq 2-3x with 2-sigma intervals that missed (11 of the
-study's 30 clay patches). So each hard-edged frame also reports the bias's 1-sigma scale in
-sinkage, :func:`thin_strip_bias_m` (``Measurement.sinkage_bias_m``), which the estimator
-considers as one amplitude over its window (``terramech.ProbeSample.sinkage_bias_m``).
-:data:`THIN_STRIP_BIAS_GAIN` = 1.5 times the mean curve: on two of the study's runs (24 and 26,
-clayey loam and clayey soil) the measured z bias was 1.3-1.9 times the curve below 1.2 mm of
-view sinkage, 0.8-1.4 at 1.2-1.6 mm, 0.65-0.9 at 1.6-2 mm; on the held-out pose seed 2 frames
-it is 1.0 / 0.59 / 0.68 of the 1.5x curve in the bands below 1.5, 1.5-2 and 2-3 camera px.
+study's 30 clay patches). So the detector now moves a hard-edged frame's reported line down by
+the mean curve (:func:`thin_strip_px`; tracking keeps the line as found), and the frame reports
+the residual's 1-sigma scale in sinkage, :func:`thin_strip_bias_m` (``Measurement.sinkage_bias_m``,
+:data:`THIN_STRIP_BIAS_GAIN` = 1.0 times the curve), which the estimator considers as one
+amplitude over its window (``terramech.ProbeSample.sinkage_bias_m``). On the held-out pose seed 2
+frames the mean z error in the bands below 1.5, 1.5-2 and 2-3 camera px goes from +0.23 / +0.10
+/ +0.065 mm to +0.08 / -0.01 / 0.00 mm, against residual scales of 0.15 / 0.12 / 0.06 mm. On
+two of the closed-loop study's runs (24 and 26, clayey loam and clayey soil, where the frames
+near the detection limit are also selected: below 1.2 mm of view sinkage 5-38 % are ok) the raw
+z bias was 1.3-1.9 times the curve below 1.2 mm, 0.8-1.4 at 1.2-1.6 mm and 0.65-0.9 at 1.6-2 mm,
+so the residual is within 1 sigma of the gain-1 scale there.
 
 The two raster constants were fitted (:func:`sim.vision_error_study.fit_raster_constants`) on 8
 poses (pose seed 1, 5 soils, 594 frames) and checked on 8 others (pose seed 2, 4 soils, the three
@@ -153,7 +157,7 @@ import numpy as np
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
            "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
-           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
+           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m", "thin_strip_px", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
            "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX", "SAG_ROUGH_SHARE",
            "BLOCKINESS_FREE", "JPEG_GAIN"]
 
@@ -176,8 +180,8 @@ RASTER_TILT_CAMERA_PX = 0.88
 #: sinkage, in camera px) is thin, and the strip depth over which it decays (module docstring)
 THIN_STRIP_CAMERA_PX = 1.0
 THIN_STRIP_SCALE_CAMERA_PX = 1.0
-#: 1-sigma of the thin-strip bias against the mean curve above (thin_strip_bias_m: measured 0.65-1.9)
-THIN_STRIP_BIAS_GAIN = 1.5
+#: 1-sigma of the thin-strip bias left after the correction, against the mean curve above (module docstring)
+THIN_STRIP_BIAS_GAIN = 1.0
 #: box-equivalent edge width a sharp frame may show, view px per unit g (so camera px): the
 #: generator's anti-aliased edges under its 0-1.5 px Gaussian lens blur read 1.3-4 px at g 1-1.2
 #: (:class:`wheelsink.types.FrameQuality`)
@@ -331,10 +335,12 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2)
 
 
-def _thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, g) -> float:
-    """Mean thin-strip bias of the soil edge, view px (module docstring, "Thin soil strip"): the
-    line sits z_px = r (1 - cos(half angle)) above the rim's lowest point, and below a camera pixel
-    or two of soil the edge is found too high."""
+def thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, g) -> float:
+    """Mean thin-strip bias of the soil edge, view px along the line's normal (module docstring,
+    "Thin soil strip"): the line sits z_px = r (1 - cos(half angle)) above the rim's lowest point,
+    and below a camera pixel or two of soil the edge is found too high by
+    ``THIN_STRIP_CAMERA_PX g exp(-z_px / (g THIN_STRIP_SCALE_CAMERA_PX))``. The detector moves a
+    hard-edged frame's line down by it (:class:`wheelsink.Detector`)."""
     half = 0.5 * (abs(entry_angle_rad) + abs(departure_angle_rad))
     z_camera_px = radius_px * (1.0 - math.cos(half)) / g
     return THIN_STRIP_CAMERA_PX * g * math.exp(-z_camera_px / THIN_STRIP_SCALE_CAMERA_PX)
@@ -346,12 +352,13 @@ def thin_strip_bias_m(*, radius_px, entry_angle_rad, departure_angle_rad, wheel_
 
     The soil edge's bias where the strip below the line is thin is a deterministic function of
     the strip's depth in camera px (module docstring, "Thin soil strip"), so frames at one depth
-    share it and frames at other depths carry it scaled by :func:`_thin_strip_px`: an error that
+    share it and frames at other depths carry it scaled by :func:`thin_strip_px`: an error that
     does not average out over frames and that changes with the load, which read as a soil whose
     sinkage grows less with load (n too high by 0.1-0.2 and k_eq 2-3x too high, with 2-sigma
     intervals that missed, on the closed-loop study's clayey soils at 1-2.5 mm of view
-    sinkage). :data:`THIN_STRIP_BIAS_GAIN` times the mean curve, in metres of sinkage; the
-    estimator considers it as one unknown amplitude over its window
+    sinkage). The detector removes the mean curve (:func:`thin_strip_px`); this is the residual's
+    scale, :data:`THIN_STRIP_BIAS_GAIN` times the curve, in metres of sinkage; the estimator
+    considers it as one unknown amplitude over its window
     (:class:`terramech.MeasurementNoise`, ``ProbeSample.sinkage_bias_m``).
 
     Parameters
@@ -372,7 +379,7 @@ def thin_strip_bias_m(*, radius_px, entry_angle_rad, departure_angle_rad, wheel_
     vals = (radius_px, entry_angle_rad, departure_angle_rad, view_px_per_camera_px)
     if not all(math.isfinite(v) for v in vals) or radius_px <= 0.0 or view_px_per_camera_px <= 0.0:
         return math.nan
-    s_px = _thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, view_px_per_camera_px)
+    s_px = thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, view_px_per_camera_px)
     return THIN_STRIP_BIAS_GAIN * s_px * wheel_radius_m / radius_px
 
 
@@ -441,7 +448,7 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         quantised = 1.0 / math.sqrt(1.0 + float(raster_steps) ** 2)
         # the line sits z_px = r (1 - cos(half angle)) above the rim's lowest point; below a camera
         # pixel or two of soil the edge is found too high (a bias, not noise: carried as sigma)
-        s_thin = _thin_strip_px(r, entry_angle_rad, departure_angle_rad, g)
+        s_thin = thin_strip_px(r, entry_angle_rad, departure_angle_rad, g)
         s_pose = math.hypot(RASTER_OFFSET_CAMERA_PX * g * quantised, s_thin)
         lever_px = min(max(column_step_px * boundary_points, 10.0), chord_px)
         s_tilt = RASTER_TILT_CAMERA_PX * quantised / max(float(chord_camera_px), 1.0)
