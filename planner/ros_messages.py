@@ -40,7 +40,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["MSG_PACKAGES", "MSG_TYPES", "typestore", "stamp", "header", "occupancy_from_cost", "grid_map_arrays",
-           "measurement_msg", "limb_msg", "filtered_msg", "estimate_msg", "passability_msg", "decision_msg", "setpoint_msg",
+           "measurement_msg", "limb_msg", "filtered_msg", "estimate_msg", "passability_msg", "decision_msg",
+           "setpoint_msg",
            "occupancy_grid_msg", "grid_map_msg", "ResultsWriter"]
 
 NAN = float("nan")

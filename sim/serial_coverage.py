@@ -11,20 +11,23 @@ which is 1 for an honest estimator.
 Run: ``python -m sim.serial_coverage [streams]`` (about 1.5 s per stream and case on one core).
 
 Measured (30 streams, 6 soils, forces on and off, 5 % outliers; coverage of k_eq / n / phi,
-std of the z of ln k_eq):
+std of the z of ln k_eq; 2026-12-18, the run-constant share considered per 0.4 mm depth bin,
+``terramech.window_estimator.BIAS_DEPTH_BIN_M``; in brackets the one constant bias before it):
 
-==================  =====================  ==================  =====
+==================  =====================  ==================  ============
 errors              estimator              coverage            z std
-==================  =====================  ==================  =====
-iid                 independent (before)   0.93 / 0.97 / 0.80  0.98
-iid                 serial                 0.93 / 0.97 / 0.80  0.98
-iid                 serial + bias 0.3      1.00 / 1.00 / 0.80  0.50
-bias 0.3, tau 7     independent (before)   0.63 / 0.60 / 0.80  2.44
-bias 0.3, tau 7     serial                 0.80 / 0.67 / 0.83  1.73
-bias 0.3, tau 7     serial + bias 0.3      0.90 / 0.90 / 0.83  1.19
-==================  =====================  ==================  =====
+==================  =====================  ==================  ============
+iid                 independent (before)   0.93 / 0.97 / 0.97  0.93
+iid                 serial                 0.93 / 0.97 / 0.97  0.93
+iid                 serial + bias 0.3      1.00 / 1.00 / 1.00  0.30 (0.50)
+bias 0.3, tau 7     independent (before)   0.60 / 0.53 / 0.73  2.73
+bias 0.3, tau 7     serial                 0.77 / 0.73 / 0.80  1.84
+bias 0.3, tau 7     serial + bias 0.3      0.97 / 0.97 / 0.83  0.93 (1.19)
+==================  =====================  ==================  ============
 
-(phi's 0.80 is the same in every row: not a matter of the vision errors.)
+These streams' bias is one constant for every depth, so the bins (each its own bias) over-cover
+it; the rendered frames' error changes with the depth (tests/terramech/test_depth_bias.py has
+both kinds).
 """
 
 from __future__ import annotations

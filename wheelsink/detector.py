@@ -1028,7 +1028,8 @@ class Detector:
             down = thin_strip_px(circle.radius_px, th1, th2, g) * math.hypot(1.0, line.a)
             ab_c = (line.a, line.b + down)
             z_c = geometry.sinkage_from_fit(circle.center_px, circle.radius_px, ab_c, R)
-            ang_c = geometry.contact_angles(circle.center_px, circle.radius_px, ab_c, self.config.wheel.travel_direction)
+            ang_c = geometry.contact_angles(circle.center_px, circle.radius_px, ab_c,
+                                            self.config.wheel.travel_direction)
             if z_c > 0 and ang_c is not None:
                 z, (th1, th2, pe, pd) = z_c, ang_c
                 common["line"] = ab_c

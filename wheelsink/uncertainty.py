@@ -157,7 +157,8 @@ import numpy as np
 __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS", "FLOOR_PX", "ANGLE_FLOOR_RAD",
            "SLOPE_GAIN", "POSE_FLOOR_CAMERA_PX", "POSE_TILT_CAMERA_PX", "BIAS_SHARE", "CORRELATION_FRAMES",
            "window_std", "chord_raster_extent", "RASTER_OFFSET_CAMERA_PX", "RASTER_TILT_CAMERA_PX",
-           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m", "thin_strip_px", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
+           "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m",
+           "thin_strip_px", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
            "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX", "SAG_ROUGH_SHARE",
            "BLOCKINESS_FREE", "JPEG_GAIN"]
 
