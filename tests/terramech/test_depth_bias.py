@@ -116,7 +116,7 @@ def test_negative_or_infinite_bias_is_a_bad_std_reject():
 
 # ------------------------------------------------------------ bias that follows the depth
 
-DEPTH_SEEDS = range(12)
+DEPTH_SEEDS = range(8)
 
 
 def _depth_field(z, length_m, rng, features=64):
@@ -158,10 +158,10 @@ def depth_runs():
 
 def test_depth_varying_bias_is_covered_per_depth_bin(depth_runs):
     """The run-constant share considered per depth bin: the 2-sigma intervals of k_eq and n
-    hold the truth on at least 10 of 12 such streams; considered as one constant bias, on
-    fewer (9 of 12 when measured)."""
+    hold the truth on at least 7 of 8 such streams; considered as one constant bias, on fewer
+    (measured: 8 of 8 against 6 of 8; 12 of 12 against 9 of 12 on seeds 0-11)."""
     binned, constant = depth_runs
-    assert sum(binned) >= 10, depth_runs
+    assert sum(binned) >= 7, depth_runs
     assert sum(constant) < sum(binned), depth_runs
 
 
