@@ -70,15 +70,13 @@ def seam_stream(names, counts, *, seed: int, blend_frames: int | None = None, sl
     """
     import terramech as tm
     from planner import PassabilityModel, load_rover
-    from terramech.stream import load_schedule, slip_schedule
 
-    from .seam_study import baseline_load_n
+    from .seam_study import joint_schedules
 
     wheel = wheel if wheel is not None else tm.load_wheel("probe_wheel")
     soils = [tm.load_soil(n) for n in names]
     total = int(sum(counts))
-    base = math.exp(float(np.mean([math.log(baseline_load_n(s, wheel)) for s in soils])))
-    load, slip = load_schedule(total, base), slip_schedule(total, high=slip_high)
+    _, load, slip = joint_schedules(soils, wheel, total, slip_high)
     streams = [tm.simulate_stream(s, wheel, load_n=load, slip=slip, seed=seed)[0] for s in soils]
     starts = tuple(int(v) for v in np.cumsum([0, *counts[:-1]]))
     radius = float(wheel.radius_m)

@@ -98,6 +98,17 @@ def _draw_settings(rng: np.random.Generator, camera: str = "white") -> dict:
     return out
 
 
+def joint_schedules(soils, wheel, total: int, slip_high: float, load_factor: float = 1.0) -> tuple:
+    """One load and slip schedule across soils in a row: ``(base_n, load, slip)``, the load steps
+    (:func:`terramech.stream.load_schedule`) around ``load_factor`` times the geometric mean of
+    the soils' baseline loads (:func:`sim.stream_study.baseline_load_n`, N) and the slip triangle
+    from 0.05 to ``slip_high``, ``total`` samples each."""
+    from terramech.stream import load_schedule, slip_schedule
+
+    base = math.exp(float(np.mean([math.log(baseline_load_n(s, wheel)) for s in soils]))) * load_factor
+    return base, load_schedule(total, base), slip_schedule(total, low=0.05, high=slip_high)
+
+
 def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list | None:
     """Noisy samples of the soils ``names`` for ``counts`` frames each, one load and slip
     schedule across them, or None when a soil does not carry the loads within the sinkage range.
@@ -124,13 +135,10 @@ def concatenated_stream(names, counts, settings: dict, wheel, seed: int) -> list
     seed : int
     """
     import terramech as tm
-    from terramech.stream import load_schedule, slip_schedule
 
     soils = [tm.load_soil(n) for n in names]
-    base = math.exp(np.mean([math.log(baseline_load_n(s, wheel)) for s in soils])) * settings["load_factor"]
     total = int(sum(counts))
-    load = load_schedule(total, base)
-    slip = slip_schedule(total, low=0.05, high=settings["slip_high"])
+    base, load, slip = joint_schedules(soils, wheel, total, settings["slip_high"], settings["load_factor"])
     camera = {"geometry_bias_share": float(settings.get("geometry_bias_share", 0.0)),
               "geometry_corr_frames": float(settings.get("geometry_corr_frames", 0.0))}
     specs = []
