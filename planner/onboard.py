@@ -595,8 +595,17 @@ class OnboardChain:
         return self.estimation.close(solve_pending=solve_pending)
 
 
+#: The probe's sinkage floor, fraction of its radius (planner.SetpointConfig.sinkage_floor_m): 6 %,
+#: 4.8 mm on the seed probe, about 2.5 mm of soil strip in the camera's view (the visible edge on
+#: the rut sits near R (1 - cos((theta1 + theta2) / 2)), about half the sinkage ahead at a rebound
+#: of 0.2), where the thin-strip bias of the soil edge has died out
+#: (wheelsink.uncertainty.thin_strip_px: 0 beyond about 2 mm on the closed-loop cameras).
+SINKAGE_FLOOR_FRAC = 0.06
+
+
 def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, detector=None,
-                sinkage_limit_frac: float = 0.55, excitation: str = "verdict", step_fraction: float = 0.3,
+                sinkage_limit_frac: float = 0.55, sinkage_floor_frac: float = SINKAGE_FLOOR_FRAC,
+                excitation: str = "verdict", step_fraction: float = 0.3,
                 initial_force_n: float | None = None, window: int = 100, solve_every: int = 5,
                 assess_every: int = 5, slope_rad: float = 0.0, seam_aware: bool = True,
                 slip_control: str = "schedule") -> OnboardChain:
@@ -617,6 +626,8 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
     sinkage_limit_frac : float
         The probe's sinkage limit, fraction of its radius (0.55: theta1 about 63 deg, inside the
         model's range and the camera's view of the rim).
+    sinkage_floor_frac : float
+        The setpoint's sinkage floor, fraction of the radius (:data:`SINKAGE_FLOOR_FRAC`; 0: none).
     excitation, step_fraction, initial_force_n, slip_control
         The setpoint's (:class:`planner.SetpointConfig`, :class:`planner.ForceSetpoint`); an optimal
         excitation designs for this wheel (grousers included), the rover's passability model and
@@ -644,7 +655,8 @@ def probe_chain(wheel, rover, *, prior_name: str, geometry_bias_share: float, de
         raise ValueError(f"prior {prior_name!r}: expected generic or one of {', '.join(PRIOR_CLASSES)}")
     radius = float(wheel.radius_m)
     noise = MeasurementNoise(fuse_sinkage=False, geometry_bias_share=geometry_bias_share)
-    config = SetpointConfig(probe_sinkage_limit_m=sinkage_limit_frac * radius, excitation=excitation,
+    config = SetpointConfig(probe_sinkage_limit_m=sinkage_limit_frac * radius,
+                            sinkage_floor_m=sinkage_floor_frac * radius, excitation=excitation,
                             step_fraction=step_fraction, slip_control=slip_control)
     design = design_for(wheel, rover, noise=noise) if excitation.startswith("optimal") else None
     setpoint = ForceSetpoint(baseline_load(rover, radius, float(wheel.width_m)), config, initial_force_n, design)

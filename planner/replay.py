@@ -66,6 +66,7 @@ Config: the measurement config (``wheelsink.load_config``'s YAML) with one more 
                                              # wheelsink.uncertainty.BIAS_SHARE, measured on the closed loops)
         setpoint:
           probe_sinkage_limit_frac: 0.55     # the probe's own sinkage limit, fraction of R
+          probe_sinkage_floor_frac: 0.06     # the load rises on soil that leaves less in view (0: off)
           excitation: verdict                # or until_resolved
           step_fraction: 0.3
           initial_force_n: null              # load at the start (null: the setpoint's floor)
@@ -147,6 +148,7 @@ class ReplayConfig:
     slope_deg: float = 0.0
     geometry_bias_share: float | None = None  # None: wheelsink.uncertainty.BIAS_SHARE
     probe_sinkage_limit_frac: float = 0.55
+    probe_sinkage_floor_frac: float = 0.06
     excitation: str = "verdict"
     step_fraction: float = 0.3
     initial_force_n: float | None = None
@@ -244,6 +246,8 @@ def replay_config_from_dict(data, source: str = "<dict>") -> ReplayConfig:
         geometry_bias_share=ch.number("geometry_bias_share", None, low=0.0, high=0.999),
         probe_sinkage_limit_frac=sp.number("probe_sinkage_limit_frac", d.probe_sinkage_limit_frac, positive=True,
                                            high=1.0),
+        probe_sinkage_floor_frac=sp.number("probe_sinkage_floor_frac", d.probe_sinkage_floor_frac, low=0.0,
+                                           high=0.3),
         excitation=excitation,
         step_fraction=sp.number("step_fraction", d.step_fraction, low=0.0, high=0.99),
         initial_force_n=sp.number("initial_force_n", None, positive=True, high=1e5),
@@ -611,6 +615,7 @@ def _build_chain(setup: ReplaySetup):
     try:
         return probe_chain(wheel, load_rover(cfg.rover), prior_name=cfg.prior, geometry_bias_share=share,
                            detector=Detector(setup.vision), sinkage_limit_frac=cfg.probe_sinkage_limit_frac,
+                           sinkage_floor_frac=cfg.probe_sinkage_floor_frac,
                            excitation=cfg.excitation, step_fraction=cfg.step_fraction,
                            initial_force_n=cfg.initial_force_n, window=cfg.window, solve_every=cfg.solve_every,
                            assess_every=cfg.assess_every, slope_rad=math.radians(cfg.slope_deg))

@@ -21,9 +21,18 @@ Safety (in this order, each step keeps the command inside [force_min_n, force_ma
    W ~ z^(n + 1/2) to the load that gives z0 (n from the estimate, else 1), so the guard settles
    the sinkage at z0 on any soil instead of cycling. A NaN sinkage (vision failed) allows no
    increase.
-2. Clip to [force_min_n, force_max_n]; force_min_n > 0 keeps the wheel in contact (never a
+2. Sinkage floor (``sinkage_floor_m`` > 0; the probe chain sets it): below the floor the base
+   the excitation steps around is raised towards the load that gives the floor, by the same
+   Bekker step ``F (z_floor / z)^(n + 1/2)`` from the load the sinkage was measured under
+   (only once the limb has reached its command, so a transient does not count), smoothed over
+   ``floor_tau_s`` and at most ``floor_max_factor`` x the baseline; the down step never goes
+   below it. On a firm soil the rover-matched baseline can leave the camera a soil strip of a
+   pixel or two (the clayey soils at 45 N: 2.5-3.3 mm below the soil ahead, 1.3-1.7 mm in view),
+   where the soil edge is biased and often not found at all: the seams into them were found
+   late and the estimate ran on the filter's prediction. The guard still acts after it.
+3. Clip to [force_min_n, force_max_n]; force_min_n > 0 keeps the wheel in contact (never a
    lift-off command).
-3. Rate limits: rise at most ``rate_up_n_per_s``, fall at most ``rate_down_n_per_s``. Because
+4. Rate limits: rise at most ``rate_up_n_per_s``, fall at most ``rate_down_n_per_s``. Because
    the previous command and the clipped target both lie in the band, so does every step.
 
 Excitation (aimed at the go/no-go answer)
@@ -168,6 +177,9 @@ class SetpointConfig:
     slip_max: float = 0.5
     slip_rate_per_s: float = 0.1
     slip_baseline: float = 0.2
+    sinkage_floor_m: float = 0.0
+    floor_max_factor: float = 2.0
+    floor_tau_s: float = 1.0
 
     def __post_init__(self) -> None:
         w = "SetpointConfig"
@@ -187,7 +199,7 @@ class SetpointConfig:
             raise PlannerError(f"{w}.slip_baseline = {self.slip_baseline} must be in [slip_min, slip_max] = "
                                f"[{self.slip_min}, {self.slip_max}]")
         for key in ("force_min_n", "force_max_n", "rate_up_n_per_s", "rate_down_n_per_s", "probe_sinkage_limit_m",
-                    "dwell_s", "resolve_ratio"):
+                    "dwell_s", "resolve_ratio", "floor_tau_s"):
             object.__setattr__(self, key, _positive(w, key, getattr(self, key)))
         for key in ("guard_start_frac", "step_fraction", "min_share"):
             v = _positive(w, key, getattr(self, key), allow_zero=True)
@@ -196,6 +208,16 @@ class SetpointConfig:
             object.__setattr__(self, key, v)
         if self.force_max_n <= self.force_min_n:
             raise PlannerError(f"{w}.force_max_n = {self.force_max_n} must exceed force_min_n = {self.force_min_n}")
+        object.__setattr__(self, "sinkage_floor_m", _positive(w, "sinkage_floor_m", self.sinkage_floor_m,
+                                                              allow_zero=True))
+        if self.sinkage_floor_m >= self.guard_start_frac * self.probe_sinkage_limit_m:
+            raise PlannerError(f"{w}.sinkage_floor_m = {self.sinkage_floor_m} must be below the guard's start "
+                               f"guard_start_frac x probe_sinkage_limit_m = "
+                               f"{self.guard_start_frac * self.probe_sinkage_limit_m:.4g} m")
+        v = _positive(w, "floor_max_factor", self.floor_max_factor)
+        if v < 1.0:
+            raise PlannerError(f"{w}.floor_max_factor = {v!r} must be >= 1 (times the baseline)")
+        object.__setattr__(self, "floor_max_factor", v)
 
 
 @dataclass(frozen=True)
@@ -207,7 +229,7 @@ class SetpointCommand:
     force_n: float
     target_n: float
     baseline_n: float
-    mode: str  # "baseline" | "excite_up" | "excite_down" | "sinkage_guard" | "sinkage_unknown"
+    mode: str  # "baseline" | "sinkage_floor" | "excite_up" | "excite_down" | "sinkage_guard" | "sinkage_unknown"
     reason: str
     slip: float = math.nan
 
@@ -275,6 +297,7 @@ class ForceSetpoint:
         self._decision_t: float | None = None
         self._design_target: tuple[float, float, str] | None = None
         self._rate_hz = _DEFAULT_RATE_HZ
+        self._floor_n = 0.0  # the load that gives the sinkage floor (0: not known, or no floor)
         self.last_design = None
 
     @property
@@ -285,6 +308,24 @@ class ForceSetpoint:
     @property
     def force_n(self) -> float:
         return self._force
+
+    @property
+    def base_n(self) -> float:
+        """The load the excitation steps around: the baseline, or the sinkage floor's load above it, N."""
+        return max(self.baseline_n, self._floor_n)
+
+    def _update_floor(self, z: float, load_n: float, dt: float, estimate: Any) -> None:
+        """Move the sinkage floor's load towards the Bekker step to ``sinkage_floor_m`` (module
+        docstring, safety 2) from the sinkage ``z`` measured under ``load_n`` (NaN: the command)."""
+        cfg = self.config
+        load = _finite_or(load_n, self._force)
+        # only a settled pair: while the limb still ramps the sinkage lags the load
+        if not (math.isfinite(z) and z >= 0.0 and dt > 0.0 and load >= 0.9 * self._force):
+            return
+        z_eff = max(z, 0.25 * cfg.sinkage_floor_m)  # a soil line at the rim: at most 4^(n + 1/2) at once
+        goal = load * (cfg.sinkage_floor_m / z_eff) ** (_sinkage_exponent(estimate) + 0.5)
+        goal = min(goal, cfg.floor_max_factor * self.baseline_n, cfg.force_max_n)
+        self._floor_n += min(dt / cfg.floor_tau_s, 1.0) * (goal - self._floor_n)
 
     # ----------------------------------------------------------------- excitation decision
     def excitation_needed(self, estimate: Any = None, assessment: Assessment | None = None) -> tuple[bool, str]:
@@ -361,9 +402,16 @@ class ForceSetpoint:
         except (TypeError, ValueError):
             z = math.nan
         excite, reason = self.excitation_needed(estimate, assessment)
-        target = self.baseline_n
+        if cfg.sinkage_floor_m > 0.0:
+            self._update_floor(z, load_n, dt, estimate)
+        base = self.base_n
+        target = base
         slip_target = cfg.slip_baseline
         mode = "baseline"
+        if base > self.baseline_n and not excite:
+            mode = "sinkage_floor"
+            reason = (f"probe sinkage {z * 1e3:.1f} mm under the floor's {cfg.sinkage_floor_m * 1e3:.1f} mm: "
+                      f"load raised to {base:.1f} N from the baseline {self.baseline_n:.1f} N; " + reason)
         if excite:
             now = self._t if self._t is not None else 0.0
             if self._excite_t0 is None:
@@ -373,11 +421,11 @@ class ForceSetpoint:
                     self._decision_t = now
                     self._design_target = self._decide(estimate, assessment, z, load_n, slip)
                 target, slip_target, reason = self._design_target
-                mode = "excite_up" if target >= self.baseline_n else "excite_down"
+                mode = "excite_up" if target >= base else "excite_down"
             else:
                 dwell = int((now - self._excite_t0) // cfg.dwell_s)
                 sign = 1.0 if dwell % 2 == 0 else -1.0
-                target = self.baseline_n * (1.0 + sign * cfg.step_fraction)
+                target = max(base * (1.0 + sign * cfg.step_fraction), self._floor_n)
                 mode = "excite_up" if sign > 0 else "excite_down"
                 # with a commanded slip: low for two dwells, high for two (a 2 x 2 factorial)
                 slip_target = cfg.slip_min if (dwell // 2) % 2 == 0 else cfg.slip_max
@@ -426,8 +474,8 @@ class ForceSetpoint:
         """The optimal policies' (load target, slip target, reason) at a decision point."""
         cfg = self.config
         criterion = "parameters" if cfg.excitation == "optimal_until_resolved" else "margin"
-        loads = self.baseline_n * (1.0 + cfg.step_fraction * _DESIGN_LOAD_LEVELS)
-        loads = np.clip(loads, cfg.force_min_n, cfg.force_max_n)
+        loads = self.base_n * (1.0 + cfg.step_fraction * _DESIGN_LOAD_LEVELS)
+        loads = np.unique(np.clip(loads, max(cfg.force_min_n, self._floor_n), cfg.force_max_n))
         z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
         if math.isfinite(z) and z > 1e-3 * z0:  # the guard's Bekker cap (update), from this sinkage
             cap = self._bekker_cap(z, z0, load_n, estimate)
@@ -469,7 +517,7 @@ class ForceSetpoint:
                 choice = choose(criterion)
         except (PlannerError, np.linalg.LinAlgError, ValueError, AttributeError) as exc:
             self.last_design = None
-            return self.baseline_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"
+            return self.base_n, cfg.slip_baseline, f"optimal design failed ({exc}): baseline"
         self.last_design = choice
         what = "binding margin's variance" if criterion == "margin" else "k_eq, n, c, phi variance (tolerance units)"
         load, slip = float(L[choice.index]), float(S[choice.index])

@@ -150,6 +150,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     # starting settled under the scene's load
     chain = probe_chain(wheel, load_rover(rover), prior_name=sc.prior, geometry_bias_share=BIAS_SHARE, detector=det,
                         excitation=sc.excitation, step_fraction=sc.load_step_fraction,
+                        sinkage_floor_frac=sc.sinkage_floor_frac,
                         initial_force_n=sc.normal_load_n, window=window, solve_every=solve_every,
                         assess_every=assess_every, slip_control=sc.slip_control)
     model, setpoint = chain.model, chain.setpoint

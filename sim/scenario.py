@@ -53,6 +53,7 @@ class Scenario:
     normal_load_n: float
     excitation: str  # planner.SetpointConfig.excitation
     load_step_fraction: float  # planner.SetpointConfig.step_fraction
+    sinkage_floor_frac: float  # planner.SetpointConfig.sinkage_floor_m over the wheel radius
     prior: str  # the onboard estimator's prior: generic (the sand prior) or a class of terramech.priors
     slip_schedule: tuple[tuple[float, float], ...]
     rate_hz: int
@@ -200,6 +201,9 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     if excitation not in EXCITATION_MODES:
         d.fail("excitation", f"expected one of {', '.join(EXCITATION_MODES)}, got {excitation!r}")
     step = d.number("load_step_fraction", 0.5, positive=True, high=0.9)
+    from planner.onboard import SINKAGE_FLOOR_FRAC
+
+    floor = d.number("sinkage_floor_frac", SINKAGE_FLOOR_FRAC, low=0.0, high=0.3)
     from terramech.priors import PRIOR_CLASSES
 
     prior = d.raw("prior", "generic")
@@ -287,7 +291,8 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     return Scenario(
         source=source, seed=seed, wheel=wheel, bin_start_x_m=start, bin_width_m=width, grid_m=grid,
         lateral_grid_m=lat, tile_length_m=tile, patches=tuple(patches), duration_s=duration,
-        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step, prior=prior,
+        carriage_speed_m_s=speed, normal_load_n=load, excitation=excitation, load_step_fraction=step,
+        sinkage_floor_frac=floor, prior=prior,
         slip_schedule=tuple(map(tuple, arr.tolist())),
         rate_hz=rate, rebound_ratio=rebound, moving_mass_kg=mass, damping_ratio=zeta, camera_rate_hz=cam_rate,
         camera=pose, view_size_px=(int(vs[0]), int(vs[1])), view_px_per_m=scale, radius_window_frac=win,
