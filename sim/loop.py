@@ -21,7 +21,9 @@ from that patch's samples (:func:`_patch_estimate`): a segment that lay in a pat
 measuring it (the camera lost the soil line there) or ran on into it (the change unseen) carries
 the soil before it, so the patch has no estimate of its own and its verdict is UNKNOWN; and a
 segment that ran on past a patch is scored there with the estimate it had as it left it, not
-with one made on the soils after it. A suspect estimate (:func:`planner.passability.suspect_reasons`)
+with one made on the soils after it. A patch is its stretch of soil (:func:`soil_runs`): one
+soil met again after another is scored as a patch of its own, two patches of one soil side by
+side as one stretch (each scored with it). A suspect estimate (:func:`planner.passability.suspect_reasons`)
 is UNKNOWN there as in the chain.
 
 Decisions (issue 17): frames.csv carries the chain's ``verdict``, ``change_suspect`` (the verdict
@@ -157,9 +159,9 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     truth_by_patch = {p.soil_name: _true_parameters(p.soil, float(wheel.width_m)) for p in sc.patches}
     verdict_true = {p.soil_name: model.predict(p.soil, 0.0) for p in sc.patches}
 
-    cols = ("time_s", "x_m", "patch", "status", "true_sinkage_m", "true_view_sinkage_m", "true_theta1_rad",
-            "true_theta2_rad", "true_view_theta1_rad", "true_view_theta2_rad", "meas_sinkage_m", "meas_theta1_rad",
-            "meas_theta2_rad", "meas_sinkage_std_m",
+    cols = ("time_s", "x_m", "patch", "patch_index", "status", "true_sinkage_m", "true_view_sinkage_m",
+            "true_theta1_rad", "true_theta2_rad", "true_view_theta1_rad", "true_view_theta2_rad", "meas_sinkage_m",
+            "meas_theta1_rad", "meas_theta2_rad", "meas_sinkage_std_m",
             "meas_theta1_std_rad", "meas_theta2_std_rad", "meas_sinkage_bias_m", "meas_line_residual_px",
             "filt_sinkage_m", "filt_theta1_rad", "filt_theta2_rad", "filt_sinkage_std_m", "filt_theta1_std_rad",
             "filt_theta2_std_rad", "true_load_n", "load_n", "true_drawbar_pull_n", "drawbar_pull_n",
@@ -172,7 +174,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
     estimates = {c: [] for c in est_cols}
     overlay_frames = set(np.linspace(5, sc.n_frames - 1, n_overlays).astype(int).tolist()) if n_overlays else set()
     overlays = []
-    held = {}  # (patch, segment) -> the estimate the chain held at its last frame there
+    held = {}  # (soil run, segment) -> the estimate the chain held at its last frame there
+    run_of = soil_runs([p.soil_name for p in sc.patches])
     split = {"physics_s": 0.0, "render_s": 0.0, "vision_s": 0.0, "estimation_s": 0.0, "planner_s": 0.0}
     force_cmd = setpoint.force_n
     slip_cmd = setpoint.slip  # NaN: the scenario's schedule drives the slip (drive.slip_control)
@@ -198,7 +201,7 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
                 torque_nm=truth.torque_nm * (1.0 + _FORCE_NOISE * rng.standard_normal()), x_m=truth.x_m)
             step = chain.step(limb, frame=frame)
             m, record, est, cmd = step.measurement, step.record, step.estimate, step.command
-            held[(truth.patch_name, step.segment)] = est
+            held[(run_of[truth.patch_index], step.segment)] = est
             if step.solved:
                 if names is None:
                     names = tuple(est.names)
@@ -224,7 +227,8 @@ def run_loop(scenario=None, *, seed: int | None = None, rover: str = "probe_rove
             split["estimation_s"] += step.estimation_s
             split["planner_s"] += step.planner_s
             vt = verdict_true[truth.patch_name]
-            row = dict(time_s=truth.time_s, x_m=truth.x_m, patch=truth.patch_name, status=m.status,
+            row = dict(time_s=truth.time_s, x_m=truth.x_m, patch=truth.patch_name, patch_index=truth.patch_index,
+                       status=m.status,
                        true_sinkage_m=truth.sinkage_m, true_view_sinkage_m=truth.view_sinkage_m,
                        true_theta1_rad=truth.theta1_rad, true_theta2_rad=truth.theta2_rad,
                        true_view_theta1_rad=truth.entry_angle_rad, true_view_theta2_rad=truth.departure_angle_rad,
@@ -354,7 +358,17 @@ def _vision_stats(frames: dict, sel: np.ndarray) -> dict:
             "max_angle_err_deg": r(np.max(ang)) if ang.size else None}
 
 
-def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, held: dict, name: str,
+def soil_runs(names) -> list[int]:
+    """For each patch (soil names in bin order), the index of the first patch of its run of
+    consecutive patches of one soil: two such patches are one stretch of soil with no seam between
+    them, scored as one (a soil met again after another one is a patch of its own)."""
+    out = []
+    for i, name in enumerate(names):
+        out.append(out[i - 1] if i and names[i - 1] == name else i)
+    return out
+
+
+def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, held: dict, run: int,
                     segments: list) -> tuple:
     """The chain's estimate of one patch: (segment, estimate, samples taken on the patch, note).
 
@@ -379,7 +393,7 @@ def _patch_estimate(sel: np.ndarray, seg_of: np.ndarray, accepted: np.ndarray, h
     last_here = int(np.flatnonzero(sel & (seg_of == seg))[-1])
     if int(frames_of[-1]) - last_here <= SEAM_FRAMES:
         return seg, segments[seg].estimate, home[seg], ""
-    return seg, held.get((name, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
+    return seg, held.get((run, seg)), home[seg], "the segment ran on past the patch: its estimate as it left it"
 
 
 def lasting_start(ok) -> int | None:
@@ -415,17 +429,19 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
     from planner.passability import Verdict
     from terramech.estimate import TOLERANCES, within_tolerance
 
-    patch_of = np.asarray(frames["patch"])
+    run_of = soil_runs([p.soil_name for p in sc.patches])
+    # by the patch's stretch of soil, not its soil's name: a soil met twice in a run is two patches
+    run_of_frame = np.asarray(run_of, int)[np.asarray(frames["patch_index"], int)]
     x = np.asarray(frames["x_m"], float)
     seg_of = np.asarray(frames["segment"])
     accepted = np.asarray(frames["accepted"], dtype=bool)
     patches = []
-    for p in sc.patches:
-        sel = patch_of == p.soil_name
+    for i, p in enumerate(sc.patches):
+        sel = run_of_frame == run_of[i]
         info = {"name": p.soil_name, "from_m": p.from_m, "to_m": p.to_m, "vision": _vision_stats(frames, sel)}
         est, note = None, "no estimate for this patch"
         if sel.any():
-            seg, est, taken, why = _patch_estimate(sel, seg_of, accepted, held, p.soil_name, segments)
+            seg, est, taken, why = _patch_estimate(sel, seg_of, accepted, held, run_of[i], segments)
             info["segment"] = seg
             info["segment_frames_on_patch"] = int(np.sum(sel & (seg_of == seg)))
             info["samples_from_patch"] = taken
@@ -436,7 +452,7 @@ def _summary(sc, frames, segments, truth_by_patch, verdict_true, model, wall, sp
         vt = verdict_true[p.soil_name]
         info["verdict_truth"] = "GO" if bool(vt.go) else "NO_GO"
         info["true_binding"] = ("traction", "sinkage", "torque")[int(vt.binding)]
-        info.update(_patch_decision(frames, sel, info["verdict_truth"], p.from_m, decisions))
+        info.update(_patch_decision(frames, sel, info["verdict_truth"], sc.patches[run_of[i]].from_m, decisions))
         if note:
             info["note"] = note
         if est is None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .loop import lasting_start
+from .loop import lasting_start, soil_runs
 from .study import RunSpec, Study, _canonical, result_columns
 from .study_backends import ProcessBackend
 
@@ -93,13 +93,14 @@ def _flatten(summary: dict, frames: dict, scenario: dict | None = None, model=No
            "real_time_factor": run["real_time_factor"]}
     for k in ("physics_s", "render_s", "vision_s", "estimation_s", "planner_s"):
         row[k] = run.get(k)
-    patch_of = np.asarray(frames["patch"])
+    run_of = soil_runs([p["name"] for p in summary["patches"]])
+    run_of_frame = np.asarray(run_of, int)[np.asarray(frames["patch_index"], int)]
     ok = np.asarray(frames["status"]) == "ok"
     z_true = np.asarray(frames["true_view_sinkage_m"], float)
     for i, p in enumerate(summary["patches"]):
         pre = f"p{i}."
         v = p["vision"]
-        sel = (patch_of == p["name"]) & ok & np.isfinite(z_true)
+        sel = (run_of_frame == run_of[i]) & ok & np.isfinite(z_true)
         row.update({pre + "soil": p["name"], pre + "frames": v["frames"], pre + "frames_ok": v["frames_ok"],
                     pre + "true_sinkage_mm": round(float(np.mean(z_true[sel])) * 1e3, 4) if sel.any() else None,
                     pre + "mean_abs_dz_mm": v["mean_abs_sinkage_err_mm"],

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.loop import _patch_estimate, run_loop, write_outputs
+from sim.loop import _patch_estimate, run_loop, soil_runs, write_outputs
 from sim.scenario import default_scenario_path
 
 
@@ -64,6 +64,23 @@ def test_a_patch_is_scored_with_the_estimate_made_from_its_own_samples():
     ran_on_a = [("A", 0, True, 90), ("B", 0, True, 30), ("C", 0, True, 20)]
     assert pick(ran_on_a, "A") == (0, "held A/0", 90, "the segment ran on past the patch: its estimate as it left it")
     assert pick(ran_on_a, "B")[1] is None and pick(ran_on_a, "C")[1] is None
+
+
+def test_a_soil_met_twice_is_two_patches():
+    """Patches are stretches of soil, not soil names: HIT, loam, HIT is three patches (the study
+    scored both HIT patches with one estimate, the later one's, when it selected frames by name);
+    two patches of one soil side by side are one stretch."""
+    assert soil_runs(["hit", "loam", "hit"]) == [0, 1, 2]
+    assert soil_runs(["hit", "hit", "loam"]) == [0, 0, 2]
+    assert soil_runs(["a", "a", "a"]) == [0, 0, 0]
+    assert soil_runs(["a", "b", "b", "a"]) == [0, 1, 1, 3]
+    segments = [SimpleNamespace(estimate=f"final {k}") for k in range(3)]
+    run = np.array([0] * 60 + [1] * 60 + [2] * 60)  # each frame's stretch of soil
+    seg = np.array([0] * 63 + [1] * 60 + [2] * 57)  # each change found 3 frames late
+    acc = np.ones(run.size, bool)
+    held = {(r, k): f"held {r}/{k}" for r, k in zip(run, seg)}
+    assert _patch_estimate(run == 0, seg, acc, held, 0, segments)[1] == "final 0"
+    assert _patch_estimate(run == 2, seg, acc, held, 2, segments)[1] == "final 2"
 
 
 @pytest.mark.slow
