@@ -24,6 +24,7 @@ drive:
   normal_load_n: 50.0             # load the limb starts with (the run starts settled under it)
   excitation: until_resolved      # load steps until k_eq, n, c, phi are resolved (or: verdict, only while go/no-go is open; optimal / optimal_until_resolved: the same, targets chosen by planner.excitation)
   load_step_fraction: 0.5         # the steps: baseline x (1 +- this); +-30 % left k_eq's 1-sigma at 4-6 %
+  sinkage_floor_frac: 0.06        # the load rises where the probe sinks less than this x R (the camera needs a soil strip; 0: off)
   prior: generic                  # the onboard estimator's prior: generic (sand, c 800 Pa) or a class of configs/priors (sand, loam, clay, simulant, default)
   slip_schedule: [[0, 0.10], [8, 0.35], [15, 0.10], [23, 0.35], [30, 0.10], [38, 0.35], [45, 0.15]]  # [t_s, slip], linear between
   slip_control: schedule          # who sets the slip: schedule (the slip_schedule above) or limb (the setpoint's slip command, planner.SetpointConfig slip limits)
