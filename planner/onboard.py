@@ -29,7 +29,12 @@ What the estimate has not seen
     own-rut frames after the excitation's down-steps, were 3-4.5 cm on the studies' runs: a 3 cm
     limit made the verdict flicker on every one.) Without this a probe that stepped from a deep
     loose sand onto a firm loam the camera could not measure kept the sand's NO_GO, P(go) 0.000,
-    over the whole GO patch (three of the closed-loop study's five wrong-way cases).
+    over the whole GO patch (three of the closed-loop study's five wrong-way cases). A gap of
+    frames the camera could not measure at all (a vision status other than ok, not the probe's
+    own rut) is stale sooner, after :data:`STALE_BLIND_M`: that is what a seam onto a soil the
+    camera cannot see looks like, and the old verdict then stood for 4-5 cm past the contact
+    length (16-23 frames a patch on the closed-loop study, a loose sand onto a firm loam on a
+    load down-step, where the setpoint may not raise the load it cannot measure the sinkage of).
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
@@ -73,7 +78,10 @@ The prediction on such frames runs on the last soil's sinkage: fed to the guard 
 a 31 mm sand rut onto firm loam, it cut the load to the 5 N floor, where the loam sinks 0.6 mm
 (0.3 mm visible), and the probe stayed there for the rest of the patch. Held, the load stays at
 22-45 N there; the loam's 1 mm of visible sinkage was still not measured at those camera poses (a
-vision limit), which the rule above then reports as UNKNOWN. Holding on every frame without a
+vision limit), which the rule above then reports as UNKNOWN. The setpoint's sinkage floor
+(:data:`SINKAGE_FLOOR_FRAC`) raises the load wherever the guard reads a sinkage under it (a
+frame's own angle, or zero on a frame not in contact), so such a soil is pressed until the
+camera sees it. Holding on every frame without a
 reading was worse on a clay the camera saw only at the excitation's high step: the load stayed
 on the low one (a setpoint under a NaN sinkage takes no step up) and the patch went unmeasured.
 """
@@ -85,8 +93,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
-           "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary", "lasting_decisions", "unknown_assessment",
-           "probe_chain"]
+           "STALE_BLIND_M", "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary", "lasting_decisions",
+           "unknown_assessment", "probe_chain"]
 
 NAN = float("nan")
 
@@ -99,6 +107,11 @@ STALE_AFTER_M = 0.07
 
 #: The same in frames, for logs without positions (7 cm at the studies' 3.3 cm/s and 10 Hz).
 STALE_AFTER_FRAMES = 20
+
+#: The same over a gap of frames the camera could not measure (status not ok, not the own rut),
+#: m: about a contact length R sin(theta1) of a firm soil under the seed probe (1.7-2.3 cm on the
+#: clayey loams), the distance past a seam the issue allows the old soil's verdict (module notes).
+STALE_BLIND_M = 0.02
 
 #: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
 #: level (module notes, "A suspected soil change"): the suspect runs of the detector's calibration
@@ -334,6 +347,9 @@ class OnboardChain:
         (default :data:`STALE_AFTER_M`; module notes).
     stale_after_frames : int
         The same in frames where positions are not logged (default :data:`STALE_AFTER_FRAMES`).
+    stale_blind_m : float
+        The same where every frame since that sample was one the camera could not measure
+        (default :data:`STALE_BLIND_M`; at most ``stale_after_m``).
     seam_aware : bool
         UNKNOWN while a soil change is suspected (module notes); False: the old estimate's verdict
         stands until the change is confirmed (the chain before issue 17).
@@ -347,7 +363,8 @@ class OnboardChain:
     def __init__(self, wheel, *, prior=None, noise=None, window: int = 100, solve_every: int = 5, model=None,
                  setpoint=None, detector=None, assess_every: int = 5, slope_rad: float = 0.0, jit: bool = False,
                  detect_changes: bool = True, stale_after_m: float = STALE_AFTER_M,
-                 stale_after_frames: int = STALE_AFTER_FRAMES, seam_aware: bool = True,
+                 stale_after_frames: int = STALE_AFTER_FRAMES, stale_blind_m: float = STALE_BLIND_M,
+                 seam_aware: bool = True,
                  suspect_hold_frames: int = SUSPECT_HOLD_FRAMES, detector_options: dict | None = None):
         from terramech.segments import SegmentedEstimator
         from terramech.stream import LIMB_STD_FIELDS, ProbeSample
@@ -356,10 +373,11 @@ class OnboardChain:
             from .errors import PlannerError
 
             raise PlannerError(f"OnboardChain assess_every = {assess_every!r} must be a positive integer")
-        if isinstance(stale_after_m, bool) or not isinstance(stale_after_m, (int, float)) or not stale_after_m > 0.0:
-            from .errors import PlannerError
+        for key, value in (("stale_after_m", stale_after_m), ("stale_blind_m", stale_blind_m)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0.0:
+                from .errors import PlannerError
 
-            raise PlannerError(f"OnboardChain stale_after_m = {stale_after_m!r} must be a positive distance in m")
+                raise PlannerError(f"OnboardChain {key} = {value!r} must be a positive distance in m")
         if isinstance(stale_after_frames, bool) or not isinstance(stale_after_frames, int) or stale_after_frames < 1:
             from .errors import PlannerError
 
@@ -374,6 +392,7 @@ class OnboardChain:
 
         self._decisive = {Verdict.GO: "GO", Verdict.NO_GO: "NO_GO"}  # verdict -> its name, decided ones only
         self.stale_after_m, self.stale_after_frames = float(stale_after_m), stale_after_frames
+        self.stale_blind_m = min(float(stale_blind_m), self.stale_after_m)
         self.seam_aware, self.suspect_hold_frames = bool(seam_aware), suspect_hold_frames
         self.wheel, self.model, self.setpoint, self.detector = wheel, model, setpoint, detector
         self.assess_every, self.slope_rad = assess_every, float(slope_rad)
@@ -387,6 +406,7 @@ class OnboardChain:
         self._stale_of = None  # (assessment, its stale version): one per assessment, not per frame
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
+        self._blind_gap = False  # every frame since it was one the camera could not measure
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
@@ -449,12 +469,13 @@ class OnboardChain:
         x = getattr(sample, "x_m", None)
         x = float(x) if x is not None else NAN
         if accepted:
-            self._taken_x, self._unseen_frames = x, 0
+            self._taken_x, self._unseen_frames, self._blind_gap = x, 0, True
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
+            self._blind_gap = self._blind_gap and seg.record.status != "ok" and not seg.own_rut
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
         if math.isfinite(unseen_m):
-            stale = unseen_m > self.stale_after_m
+            stale = unseen_m > (self.stale_blind_m if self._blind_gap else self.stale_after_m)
         else:
             stale = self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames
         est = seg.estimate
@@ -579,13 +600,16 @@ class OnboardChain:
     def _stale(self, assessment, unseen_m: float):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
         if self._stale_of is None or self._stale_of[0] is not assessment:
-            limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
-                     else f"{self.stale_after_frames} frames")
+            if not math.isfinite(unseen_m):
+                limit, what = f"{self.stale_after_frames} frames", "frames failed, implausible or on the own rut"
+            elif self._blind_gap:
+                limit, what = f"{self.stale_blind_m * 100:g} cm", "every frame since one the camera could not measure"
+            else:
+                limit, what = f"{self.stale_after_m * 100:g} cm", "frames failed, implausible or on the own rut"
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
             reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "
-                      f"(frames failed, implausible or on the own rut); the estimate is of the ground behind "
-                      f"it ({said})")
+                      f"({what}); the estimate is of the ground behind it ({said})")
             self._stale_of = (assessment, unknown_assessment(assessment, (reason,)))
         return self._stale_of[1]
 
