@@ -30,11 +30,14 @@ What the estimate has not seen
     limit made the verdict flicker on every one.) Without this a probe that stepped from a deep
     loose sand onto a firm loam the camera could not measure kept the sand's NO_GO, P(go) 0.000,
     over the whole GO patch (three of the closed-loop study's five wrong-way cases). A gap of
-    frames the camera could not measure at all (a vision status other than ok, not the probe's
-    own rut) is stale sooner, after :data:`STALE_BLIND_M`: that is what a seam onto a soil the
-    camera cannot see looks like, and the old verdict then stood for 4-5 cm past the contact
-    length (16-23 frames a patch on the closed-loop study, a loose sand onto a firm loam on a
-    load down-step, where the setpoint may not raise the load it cannot measure the sinkage of).
+    frames the camera could not measure at all (a vision status other than ok) is stale sooner,
+    after :data:`STALE_BLIND_M`: that is what a seam onto a soil the camera cannot see looks
+    like, and the old verdict then stood for 4-5 cm past the contact length (16-23 frames a patch
+    on the closed-loop study, a loose sand onto a firm loam on a load down-step, where the
+    setpoint may not raise the load it cannot measure the sinkage of). The own-rut gaps of normal
+    operation are measured frames the estimator skips (93 of 93 own-rut frames on a deep sand
+    run were ok), so they keep the 7 cm; the own-rut flag itself is no sign of a gap's kind: off
+    a 30 mm sand rut onto a firm loam the unmeasured frames carried it too.
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
@@ -108,9 +111,9 @@ STALE_AFTER_M = 0.07
 #: The same in frames, for logs without positions (7 cm at the studies' 3.3 cm/s and 10 Hz).
 STALE_AFTER_FRAMES = 20
 
-#: The same over a gap of frames the camera could not measure (status not ok, not the own rut),
-#: m: about a contact length R sin(theta1) of a firm soil under the seed probe (1.7-2.3 cm on the
-#: clayey loams), the distance past a seam the issue allows the old soil's verdict (module notes).
+#: The same over a gap of frames the camera could not measure (vision status not ok), m: about
+#: a contact length R sin(theta1) of a firm soil under the seed probe (1.7-2.3 cm on the clayey
+#: loams), the distance past a seam the issue allows the old soil's verdict (module notes).
 STALE_BLIND_M = 0.02
 
 #: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
@@ -472,7 +475,7 @@ class OnboardChain:
             self._taken_x, self._unseen_frames, self._blind_gap = x, 0, True
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
-            self._blind_gap = self._blind_gap and seg.record.status != "ok" and not seg.own_rut
+            self._blind_gap = self._blind_gap and seg.record.status != "ok"
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
         if math.isfinite(unseen_m):
             stale = unseen_m > (self.stale_blind_m if self._blind_gap else self.stale_after_m)
