@@ -603,12 +603,12 @@ class OnboardChain:
     def _stale(self, assessment, unseen_m: float):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
         if self._stale_of is None or self._stale_of[0] is not assessment:
-            if not math.isfinite(unseen_m):
-                limit, what = f"{self.stale_after_frames} frames", "frames failed, implausible or on the own rut"
-            elif self._blind_gap:
+            if math.isfinite(unseen_m) and self._blind_gap:
                 limit, what = f"{self.stale_blind_m * 100:g} cm", "every frame since one the camera could not measure"
             else:
-                limit, what = f"{self.stale_after_m * 100:g} cm", "frames failed, implausible or on the own rut"
+                limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
+                         else f"{self.stale_after_frames} frames")
+                what = "frames failed, implausible or on the own rut"
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
             reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "

@@ -93,6 +93,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .onboard import SINKAGE_FLOOR_FRAC
 from .report import round_json
 
 __all__ = ["ReplayError", "ReplayConfig", "ReplaySetup", "load_replay_config", "replay_config_from_dict",
@@ -148,7 +149,7 @@ class ReplayConfig:
     slope_deg: float = 0.0
     geometry_bias_share: float | None = None  # None: wheelsink.uncertainty.BIAS_SHARE
     probe_sinkage_limit_frac: float = 0.55
-    probe_sinkage_floor_frac: float = 0.06
+    probe_sinkage_floor_frac: float = SINKAGE_FLOOR_FRAC
     excitation: str = "verdict"
     step_fraction: float = 0.3
     initial_force_n: float | None = None

@@ -318,12 +318,11 @@ class ForceSetpoint:
         """Move the sinkage floor's load towards the Bekker step to ``sinkage_floor_m`` (module
         docstring, safety 2) from the sinkage ``z`` measured under ``load_n`` (NaN: the command)."""
         cfg = self.config
-        load = _finite_or(load_n, self._force)
         # only a settled pair: while the limb still ramps the sinkage lags the load
-        if not (math.isfinite(z) and z >= 0.0 and dt > 0.0 and load >= 0.9 * self._force):
+        if not (math.isfinite(z) and z >= 0.0 and dt > 0.0 and _finite_or(load_n, self._force) >= 0.9 * self._force):
             return
         z_eff = max(z, 0.25 * cfg.sinkage_floor_m)  # a soil line at the rim: at most 4^(n + 1/2) at once
-        goal = load * (cfg.sinkage_floor_m / z_eff) ** (_sinkage_exponent(estimate) + 0.5)
+        goal = self._bekker_load(z_eff, cfg.sinkage_floor_m, load_n, estimate)
         goal = min(goal, cfg.floor_max_factor * self.baseline_n, cfg.force_max_n)
         self._floor_n += min(dt / cfg.floor_tau_s, 1.0) * (goal - self._floor_n)
 
@@ -445,7 +444,7 @@ class ForceSetpoint:
                 # this sinkage was measured under: a Newton step on the power law, on either
                 # side of z0. The taper alone has a loop gain (its dF/dz times the soil's dz/dW)
                 # above 1 on soft soil and cycled there (DLR simulant: 38-50 N every 0.8 s).
-                guarded = min(guarded, self._bekker_cap(z, z0, load_n, estimate))
+                guarded = min(guarded, self._bekker_load(z, z0, load_n, estimate))
             if guarded < target:
                 target = guarded
                 # a cap the rate limit would not reach this step leaves the command as it is:
@@ -464,10 +463,11 @@ class ForceSetpoint:
         return SetpointCommand(t_s=t, force_n=force, target_n=target, baseline_n=self.baseline_n, mode=mode,
                                reason=reason, slip=self.slip)
 
-    def _bekker_cap(self, z: float, z0: float, load_n: float, estimate: Any) -> float:
-        """The load that gives the guard's start ``z0`` by Bekker's W ~ z^(n + 1/2), from the load
-        ``load_n`` (NaN: the last command) the sinkage ``z`` was measured under, N."""
-        return _finite_or(load_n, self._force) * (z0 / z) ** (_sinkage_exponent(estimate) + 0.5)
+    def _bekker_load(self, z: float, z_target: float, load_n: float, estimate: Any) -> float:
+        """The load that gives the sinkage ``z_target`` by Bekker's W ~ z^(n + 1/2), from the load
+        ``load_n`` (NaN: the last command) the sinkage ``z`` was measured under, N: the guard's cap
+        (``z_target`` its start) and the floor's goal."""
+        return _finite_or(load_n, self._force) * (z_target / z) ** (_sinkage_exponent(estimate) + 0.5)
 
     def _decide(self, estimate: Any, assessment: Assessment | None, z: float, load_n: float,
                 slip_meas: float) -> tuple[float, float, str]:
@@ -478,7 +478,7 @@ class ForceSetpoint:
         loads = np.unique(np.clip(loads, max(cfg.force_min_n, self._floor_n), cfg.force_max_n))
         z0 = cfg.guard_start_frac * cfg.probe_sinkage_limit_m
         if math.isfinite(z) and z > 1e-3 * z0:  # the guard's Bekker cap (update), from this sinkage
-            cap = self._bekker_cap(z, z0, load_n, estimate)
+            cap = self._bekker_load(z, z0, load_n, estimate)
             loads = loads[loads <= max(cap, cfg.force_min_n)]
             if loads.size == 0:
                 loads = np.array([cfg.force_min_n])
