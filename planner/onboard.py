@@ -409,7 +409,8 @@ class OnboardChain:
         self._stale_of = None  # (assessment, its stale version): one per assessment, not per frame
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
-        self._blind_gap = False  # every frame since it was one the camera could not measure
+        self._blind_gap = False  # the frames since the last one the camera measured span STALE_BLIND_M
+        self._measured_x = NAN  # position of the last frame the camera measured (status ok), m
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
@@ -471,14 +472,18 @@ class OnboardChain:
         accepted = seg.accepted
         x = getattr(sample, "x_m", None)
         x = float(x) if x is not None else NAN
+        if seg.record.status == "ok" or accepted:
+            self._measured_x = x
         if accepted:
-            self._taken_x, self._unseen_frames, self._blind_gap = x, 0, True
+            self._taken_x, self._unseen_frames = x, 0
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
-            self._blind_gap = self._blind_gap and seg.record.status != "ok"
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
+        # the trailing run of frames the camera measured none of: a gap that opens with measured
+        # own-rut frames and goes blind (off a deep rut onto a soil the camera cannot see) counts
+        self._blind_gap = bool(self._unseen_frames) and abs(x - self._measured_x) > self.stale_blind_m
         if math.isfinite(unseen_m):
-            stale = unseen_m > (self.stale_blind_m if self._blind_gap else self.stale_after_m)
+            stale = unseen_m > self.stale_after_m or self._blind_gap
         else:
             stale = self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames
         est = seg.estimate
@@ -604,7 +609,7 @@ class OnboardChain:
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
         if self._stale_of is None or self._stale_of[0] is not assessment:
             if math.isfinite(unseen_m) and self._blind_gap:
-                limit, what = f"{self.stale_blind_m * 100:g} cm", "every frame since one the camera could not measure"
+                limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
             else:
                 limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
                          else f"{self.stale_after_frames} frames")

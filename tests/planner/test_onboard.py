@@ -139,11 +139,13 @@ def _lost(sample, status="no_boundary"):
                                theta2_rad=math.nan)
 
 
-@pytest.mark.parametrize("positions, gap", [(True, "mixed"), (False, "mixed"), (True, "blind"), (False, "blind")])
+@pytest.mark.parametrize("positions, gap", [(True, "mixed"), (False, "mixed"), (True, "blind"), (False, "blind"),
+                                            (True, "opens_measured")])
 def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions, gap):
     """Frames the estimator cannot take: stale past 7 cm (20 frames without positions); where the
     camera measured none of them at all (``blind``), past STALE_BLIND_M = 2 cm already. The
-    ``mixed`` gap starts with a measured frame the estimator rejects (its load reading NaN)."""
+    ``mixed`` gap is of measured frames the estimator rejects (their load reading NaN); the
+    ``opens_measured`` one starts with such a frame and goes blind: stale 2 cm after it."""
     samples, _ = stream
     head = [s if positions else dataclasses.replace(s, x_m=math.nan) for s in samples[:50]]
     model = PassabilityModel(load_rover("probe_rover"))
@@ -156,10 +158,10 @@ def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions
     # frames the vision lost, the probe moving on 9.5 mm a frame
     assert (STALE_AFTER_M, STALE_AFTER_FRAMES, STALE_BLIND_M) == (0.07, 20, 0.02)
     # STALE_AFTER_M = 7 cm (7 x 9.5 mm inside it), STALE_BLIND_M = 2 cm (2 x 9.5 mm), STALE_AFTER_FRAMES = 20
-    limit = (7 if gap == "mixed" else 2) if positions else 20
+    limit = {"mixed": 7, "blind": 2, "opens_measured": 3}[gap] if positions else 20
     for k in range(1, limit + 3):
         lost = _lost(head[-1])
-        if k == 1 and gap == "mixed":
+        if gap == "mixed" or (gap == "opens_measured" and k == 1):
             lost = dataclasses.replace(head[-1], load_n=math.nan)
         lost = dataclasses.replace(lost, time_s=head[-1].time_s + 0.1 * k,
                                    x_m=x0 + 0.0095 * k if positions else math.nan)
