@@ -401,7 +401,20 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     None for a row whose innovation is not finite.
 
     R = Sigma_y + H Sigma_u H' with Sigma_y from the nominal variances of the row scaled by the
-    estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`)."""
+    estimate's learned noise components (:meth:`terramech.estimate.WindowEstimator._noise_basis`).
+
+    The load is tested as t(W) = asinh(W / w0), w0 = ``force_floor_n / force_frac`` of the
+    nominal noise: t is the variance-stabilising transform of that noise, sigma^2 = (f W)^2 + b^2
+    (Durbin, Hardin, Hawkins and Rocke 2002, eq. 5: the generalised log of the two-component
+    error model), ln(2 W / w0) above w0. r_W = t(W) - t(h_W), and R and G take the delta method's
+    factor t'(h_W) = 1 / sqrt(h_W^2 + w0^2). Under no change this is the linear test to first
+    order; where it matters is a large miss against a wide estimate: W is linear in k_eq, so the
+    estimate's spread is one of ln W (measured on a loam onto the DLR simulant: a 15x load miss
+    at a k_eq belief 7x wide was 2.9 sigma read linearly, 8 in t).
+
+    Reference: Durbin, B. P., Hardin, J. S., Hawkins, D. M. and Rocke, D. M. (2002), A
+    variance-stabilizing transformation for gene-expression microarray data, Bioinformatics 18
+    (Suppl. 1), S105-S110."""
     f = _predictor(float(wheel.radius_m), float(wheel.width_m), nodes,
                    float(wheel.shear_radius_m) if wheel.grousered else None)
     n = rows.shape[0]
@@ -418,9 +431,20 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
     var_y = a * np.nan_to_num(rows[:, 9:12]) + b * load_var[:, None] * np.array([0.0, 1.0, wheel.radius_m**2])
     var_u = rows[:, 3:6]
     R = np.einsum("nij,nj,nkj->nik", H, var_u, H) + var_y[:, :, None] * np.eye(3)[None]
+    r = y - h
+    # the load channel on its variance-stabilised scale: the load is k_eq times a
+    # geometry term, so a wide k_eq belief is a spread in ln W, which a linear spread in W makes
+    # reach below zero (a 15x miss at a 7x-wide k_eq read as 3 sigma, not 8)
+    w0 = noise.force_floor_n / noise.force_frac if noise.force_frac > 0.0 else math.inf
+    if math.isfinite(w0):
+        r[:, 0] = np.arcsinh(y[:, 0] / w0) - np.arcsinh(h[:, 0] / w0)
+        d = np.ones((n, 3))
+        d[:, 0] = 1.0 / np.sqrt(h[:, 0] ** 2 + w0 * w0)
+        R = R * d[:, :, None] * d[:, None, :]
+        G = G * d[:, :, None]
     mask = present[:, :, None] & present[:, None, :]
     R = np.where(mask, R, 0.0)
-    r = np.where(present, y - h, 0.0)
+    r = np.where(present, r, 0.0)
     G = np.where(present[:, :, None], G, 0.0)
     ok = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(R), axis=(1, 2)) & np.all(np.isfinite(G), axis=(1, 2))
     return [(r[i], R[i], G[i], present[i]) if ok[i] else None for i in range(n)]
