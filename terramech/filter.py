@@ -49,8 +49,9 @@ as q goes to zero. Two mechanisms prevent that lock-out:
   update of the main filter discards the candidate.
 
 Dropped frames (NaN geometry, or a vision status other than ``"ok"``) and rejected samples are
-predict-only steps: the state moves to the frame time and P grows. After a gap longer than
-``max_gap_s`` (10 s) the track restarts from the next usable frame.
+predict-only steps: the state moves to the frame time and P grows; on dropped frames the
+geometry is held inside what a wheel in contact allows (:meth:`GeometryFilter.hold_in_contact`). When the track has taken no sample for longer than ``max_gap_s``
+(10 s), one long gap or a run of dropped frames, it restarts from the next usable frame.
 
 Input checks
 ------------
@@ -73,6 +74,9 @@ treats samples as independent must use the raw measurement (``raw_*`` fields, wi
 
 SI units throughout. Rejected input never raises from :meth:`FilteredStream.push`: the sample gets
 a reason from :data:`REJECT_REASONS`, counted in :attr:`FilteredStream.counts`.
+
+Reference: Simon, D. (2010), Kalman filtering with state constraints: a survey of linear and
+nonlinear algorithms, IET Control Theory & Applications 4(8), 1303-1318.
 """
 from __future__ import annotations
 
@@ -118,6 +122,9 @@ REJECT_REASONS = {
 # Bounds that keep every product in the filter far inside double range (no overflow, no
 # singular S), far outside any real measurement.
 _MAX_GEOMETRY = 1e3
+#: what a wheel in contact allows of (z, theta1, theta2), m and rad: a prediction is held inside it
+_GEOMETRY_LOW = np.array([0.0, 0.0, -0.5 * math.pi])
+_GEOMETRY_HIGH = np.array([math.inf, 0.5 * math.pi, 0.5 * math.pi])
 _STD_RANGE = (1e-9, 1e3)
 #: 1-sigma given to a geometry channel the sample does not measure (m or rad): no information
 _UNMEASURED_STD = 1e3
@@ -299,8 +306,9 @@ class GeometryFilter:
     load_jump_gain : float
         Jump 1-sigma per unit relative load change, relative to the current geometry.
     max_gap_s : float
-        Longest gap (s) predicted over; after a longer one the track restarts from the next
-        usable frame (after 10 s at the defaults the sinkage prior is already ~80 mm wide).
+        Longest time (s) the track is predicted without taking a sample (one gap, or a run of
+        dropped and gated frames); past it the track restarts from the next usable frame (after
+        10 s at the defaults the sinkage prior is already ~80 mm wide).
 
     Attributes
     ----------
@@ -365,6 +373,7 @@ class GeometryFilter:
         self.kf = self._new_track()
         self.nis = NAN
         self.time_s = NAN
+        self._seen_s = NAN  # time of the last sample the track took (update, start, re-initialisation)
         self.initialised = False
         self.reinitialisations = 0
         self.load_steps = 0
@@ -428,7 +437,7 @@ class GeometryFilter:
     def initialise(self, time_s: float, z, R: np.ndarray) -> None:
         """Start the track at ``time_s`` (s) from measurement ``z`` with noise ``R``; rates zero."""
         self._start(self.kf, z, R)
-        self.time_s = float(time_s)
+        self.time_s = self._seen_s = float(time_s)
         self.initialised = True
         self._candidate_count = 0
 
@@ -458,9 +467,10 @@ class GeometryFilter:
     def predict(self, time_s: float) -> bool:
         """Move the state to ``time_s`` (s): x = F x, P = F P F' + Q.
 
-        Returns True; False if the gap exceeds ``max_gap_s``: the track is then dropped
-        (``initialised`` False, ``track_losses`` counted) and the next usable frame starts a new
-        one, since a constant-velocity prediction that long carries no information.
+        Returns True; False if the time since the last sample the track took exceeds
+        ``max_gap_s`` (one long gap, or a run of dropped and gated frames): the track is then
+        dropped (``initialised`` False, ``track_losses`` counted) and the next usable frame starts
+        a new one, since a constant-velocity prediction that long carries no information.
 
         Raises
         ------
@@ -472,7 +482,7 @@ class GeometryFilter:
             raise TerramechError(f"predict to time_s = {time_s!r}: the state is at {self.time_s!r} "
                                  f"(initialised: {self.initialised}); time must increase")
         self.time_s = float(time_s)
-        if dt <= self.max_gap_s:
+        if time_s - self._seen_s <= self.max_gap_s:
             self._predict(self.kf, dt)
             return True
         self.kf = self._new_track()
@@ -480,6 +490,21 @@ class GeometryFilter:
         self._candidate_count = 0
         self.track_losses += 1
         return False
+
+    def hold_in_contact(self) -> None:
+        """Project the state's geometry onto what a wheel in contact allows (z >= 0, theta1 in
+        [0, pi/2], |theta2| <= pi/2), zeroing the rate of a clipped channel: estimate projection
+        onto inequality constraints (Simon 2010). For frames the camera lost: a rate the frames
+        no longer confirm must not carry the state past the bound (on measured frames the
+        filter's linear model is left as it is: the data hold it there)."""
+        kf = self.kf
+        x = kf.x
+        low, high = x[:_DIM_Z] < _GEOMETRY_LOW, x[:_DIM_Z] > _GEOMETRY_HIGH
+        if low.any() or high.any():
+            x = x.copy()
+            x[:_DIM_Z] = np.clip(x[:_DIM_Z], _GEOMETRY_LOW, _GEOMETRY_HIGH)
+            x[_DIM_Z:][low | high] = 0.0
+            kf.x = x
 
     def innovation(self, z, R: np.ndarray) -> float:
         """NIS y' S^-1 y of measurement ``z`` (3,) with noise ``R`` against the current state."""
@@ -533,8 +558,12 @@ class GeometryFilter:
                 kf.x, kf.P = x, P
                 return "numeric_overflow", nis
             self._candidate_count = 0
+            self._seen_s = self.time_s
             return "", nis
-        return ("" if self._feed_candidate(z, R) else "gated_outlier"), nis
+        if self._feed_candidate(z, R):
+            self._seen_s = self.time_s
+            return "", nis
+        return "gated_outlier", nis
 
     def _feed_candidate(self, z, R: np.ndarray) -> bool:
         if self.reinit_count is None:
@@ -702,6 +731,8 @@ class FilteredStream:
         if not kf.initialised:
             return self._emit(self._blank(reason, t, status, raw, load_out, slip_out, dp_out, torque_out, x_m,
                                           passed))
+        if reason == "dropped_frame":
+            kf.hold_in_contact()
         x, P = kf.x, kf.P
         var = P.diagonal().tolist()
         xs = x.tolist()
@@ -752,7 +783,7 @@ def time_update(n: int = 5000, seed: int = 0) -> dict:
         kf.correct(meas[i], R)
     t_update = time.perf_counter() - start
 
-    kf = GeometryFilter()
+    kf = GeometryFilter(max_gap_s=2.0 * times[-1])  # predict-only for all n frames
     kf.initialise(0.0, meas[0], R)
     start = time.perf_counter()
     for i in range(n):

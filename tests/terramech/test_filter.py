@@ -313,7 +313,7 @@ def test_predict_only_over_a_dropout_grows_then_shrinks_the_covariance():
 
 
 def _warm_stream() -> tuple[FilteredStream, list[ProbeSample]]:
-    samples, _, _ = _cv_stream(40, 31)
+    samples, _, _ = _cv_stream(40, 32)  # a seed whose z stays in contact (above 0)
     stream = FilteredStream()
     stream.run(samples[:20])
     return stream, samples
@@ -344,6 +344,8 @@ def test_bad_sample_is_predicted_over_and_counted(changes, reason, field_nan):
     reference = FilteredStream()
     reference.run(samples[:20])
     reference.filter.predict(samples[20].time_s)
+    if reason == "dropped_frame":
+        reference.filter.hold_in_contact()  # inside the bounds: changes nothing
     bad = _with(samples[20], **changes)
     out = stream.push(bad)
     assert out.reason == reason and not out.updated and reason in REJECT_REASONS
@@ -496,3 +498,37 @@ def test_partial_geometry_updates_the_measured_channels_only():
             assert abs(a.theta1_rad - b.theta1_rad) < 0.05 * a.theta1_std_rad
             assert math.isnan(b.raw_theta2_rad)
     assert not any(r.reason == "dropped_frame" for r in partial if r.status == "ok" and np.isfinite(r.raw_theta1_rad))
+
+
+def test_a_run_of_dropped_frames_longer_than_max_gap_restarts_the_track():
+    """Dropped frames at the frame rate are predict-only steps, each far shorter than max_gap_s:
+    the track still restarts once it has taken no sample for max_gap_s (16 s of lost frames in
+    a closed loop once carried theta1 to 2.8 rad on its last rate)."""
+    samples, _, _ = _cv_stream(40, 82)
+    dt = samples[1].time_s - samples[0].time_s
+    lost = [_with(samples[5], time_s=samples[5].time_s + dt * k, status="no_boundary") for k in range(1, 160)]
+    stream = FilteredStream(max_gap_s=10.0)
+    stream.run(samples[:6])
+    out = stream.run(lost)
+    taken = samples[5].time_s
+    for o in out:
+        if o.time_s - taken <= 10.0:
+            assert np.isfinite(o.sinkage_m) and o.reason == "dropped_frame"
+        else:
+            assert math.isnan(o.sinkage_m)  # dropped: no estimate until a usable frame
+    assert stream.filter.track_losses == 1
+
+
+def test_frames_the_camera_lost_stay_inside_the_contact_geometry():
+    """A rate the frames stop confirming is not carried past what a wheel allows: theta1 in
+    [0, pi/2], z >= 0, |theta2| <= pi/2, the rate of a clipped channel zeroed."""
+    samples, _, _ = _cv_stream(6, 83)
+    stream = FilteredStream(max_gap_s=10.0)
+    stream.run(samples)
+    kf = stream.filter.kf
+    kf.x = np.array([0.02, 0.5, 0.1, -0.01, 0.3, -0.3])  # sinking out, entry angle opening, rear closing
+    for k in range(1, 80):
+        out = stream.push(_with(samples[-1], time_s=samples[-1].time_s + 0.1 * k, status="no_boundary"))
+        assert out.sinkage_m >= 0.0 and 0.0 <= out.theta1_rad <= 0.5 * math.pi and abs(out.theta2_rad) <= 0.5 * math.pi
+    x = stream.filter.kf.x
+    assert x[0] == 0.0 and x[1] == 0.5 * math.pi and x[2] == -0.5 * math.pi and np.all(x[3:] == 0.0)
