@@ -50,8 +50,9 @@ as q goes to zero. Two mechanisms prevent that lock-out:
 
 Dropped frames (NaN geometry, or a vision status other than ``"ok"``) and rejected samples are
 predict-only steps: the state moves to the frame time and P grows; on dropped frames the
-geometry is held inside what a wheel in contact allows (:meth:`GeometryFilter.hold_in_contact`). When the track has taken no sample for longer than ``max_gap_s``
-(10 s), one long gap or a run of dropped frames, it restarts from the next usable frame.
+geometry is held inside what a wheel in contact allows (:meth:`GeometryFilter.hold_in_contact`).
+When the track has taken no sample for longer than ``max_gap_s`` (10 s), one long gap or a run
+of dropped frames, it restarts from the next usable frame.
 
 Input checks
 ------------
