@@ -37,7 +37,14 @@ What the estimate has not seen
     setpoint may not raise the load it cannot measure the sinkage of). The own-rut gaps of normal
     operation are measured frames the estimator skips (93 of 93 own-rut frames on a deep sand
     run were ok), so they keep the 7 cm; the own-rut flag itself is no sign of a gap's kind: off
-    a 30 mm sand rut onto a firm loam the unmeasured frames carried it too.
+    a 30 mm sand rut onto a firm loam the unmeasured frames carried it too. A frame the camera
+    sees out of contact while the limb still presses (the load at least
+    :data:`LOADED_CONTACT_FRAC` of the last sample's the estimator took) makes the assessment
+    stale at once, until a sample is taken again: the estimate's soil sank the wheel where the
+    ground now holds it up, so it is not the ground under the probe. On the closed-loop runs
+    replayed every such frame after the first contact was within 2 cm of a seam onto a firmer
+    soil (HIT-LSS1 onto a clayey soil: 9 frames, the old GO standing 3 frames past the new
+    soil's 1.3 cm contact length before the blind gap reached its 2 cm).
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
@@ -96,8 +103,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
-           "STALE_BLIND_M", "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary", "lasting_decisions",
-           "unknown_assessment", "probe_chain"]
+           "STALE_BLIND_M", "LOADED_CONTACT_FRAC", "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary",
+           "lasting_decisions", "unknown_assessment", "probe_chain"]
 
 NAN = float("nan")
 
@@ -115,6 +122,10 @@ STALE_AFTER_FRAMES = 20
 #: a contact length R sin(theta1) of a firm soil under the seed probe (1.7-2.3 cm on the clayey
 #: loams), the distance past a seam the issue allows the old soil's verdict (module notes).
 STALE_BLIND_M = 0.02
+
+#: Share of the last taken sample's load above which a frame the camera sees out of contact is
+#: one where the ground holds the wheel up (module notes): the excitation's down-steps are -50 %
+LOADED_CONTACT_FRAC = 0.25
 
 #: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
 #: level (module notes, "A suspected soil change"): the suspect runs of the detector's calibration
@@ -411,6 +422,8 @@ class OnboardChain:
         self._unseen_frames = None  # frames since it (None: none taken yet)
         self._blind_gap = False  # the frames since the last one the camera measured span STALE_BLIND_M
         self._measured_x = NAN  # position of the last frame the camera measured (status ok), m
+        self._taken_load = NAN  # load of the last sample the estimator took, N
+        self._held_up = NAN  # load of a frame since it the camera saw out of contact under load (NaN: none), N
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
@@ -474,10 +487,13 @@ class OnboardChain:
         x = float(x) if x is not None else NAN
         if seg.record.status == "ok" or accepted:
             self._measured_x = x
+        load = float(getattr(sample, "load_n", NAN))
         if accepted:
-            self._taken_x, self._unseen_frames = x, 0
+            self._taken_x, self._unseen_frames, self._taken_load, self._held_up = x, 0, load, NAN
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
+            if seg.record.status == "not_in_contact" and load >= LOADED_CONTACT_FRAC * self._taken_load:
+                self._held_up = load
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
         # the trailing run of frames the camera measured none of: a gap that opens with measured
         # own-rut frames and goes blind (off a deep rut onto a soil the camera cannot see) counts
@@ -486,6 +502,7 @@ class OnboardChain:
             stale = unseen_m > self.stale_after_m or self._blind_gap
         else:
             stale = self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames
+        stale = stale or math.isfinite(self._held_up)
         est = seg.estimate
         trusted = est if est is not None and est.samples_used >= MIN_ASSESS_SAMPLES else None
         if self.model is not None:
@@ -608,16 +625,21 @@ class OnboardChain:
     def _stale(self, assessment, unseen_m: float):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
         if self._stale_of is None or self._stale_of[0] is not assessment:
-            if math.isfinite(unseen_m) and self._blind_gap:
-                limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
-            else:
-                limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
-                         else f"{self.stale_after_frames} frames")
-                what = "frames failed, implausible or on the own rut"
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
-            reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "
-                      f"({what}); the estimate is of the ground behind it ({said})")
+            if math.isfinite(self._held_up):
+                reason = (f"UNKNOWN: the camera saw the wheel out of contact under {self._held_up:.3g} N (the last "
+                          f"sample the estimator took was at {self._taken_load:.3g} N): the ground holds it up "
+                          f"where the estimate's soil sank it, so the estimate is of the ground behind ({said})")
+            else:
+                if math.isfinite(unseen_m) and self._blind_gap:
+                    limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
+                else:
+                    limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
+                             else f"{self.stale_after_frames} frames")
+                    what = "frames failed, implausible or on the own rut"
+                reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "
+                          f"({what}); the estimate is of the ground behind it ({said})")
             self._stale_of = (assessment, unknown_assessment(assessment, (reason,)))
         return self._stale_of[1]
 

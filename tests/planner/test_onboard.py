@@ -10,6 +10,7 @@ import pytest
 
 from planner import ForceSetpoint, PassabilityModel, PlannerError, SetpointConfig, load_rover
 from planner.onboard import (
+    LOADED_CONTACT_FRAC,
     MIN_ASSESS_SAMPLES,
     STALE_AFTER_FRAMES,
     STALE_AFTER_M,
@@ -185,6 +186,37 @@ def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions
     step = chain.step(back)
     assert step.accepted and not step.stale and step.unseen_frames == 0
     assert step.assessment.verdict.name != "UNKNOWN" or math.isfinite(step.p_go)
+
+
+@pytest.mark.parametrize("load_frac, held_up", [(1.0, True), (0.3, True), (0.2, False), (0.0, False)])
+def test_a_loaded_wheel_out_of_contact_makes_the_assessment_stale_at_once(stream, load_frac, held_up):
+    """The camera sees the wheel out of contact while the limb presses with at least
+    LOADED_CONTACT_FRAC (0.25) of the last taken sample's load: the ground holds the wheel up
+    where the estimate's soil sank it, so the assessment is UNKNOWN from that frame (well inside
+    STALE_BLIND_M) until a sample is taken again. Lifted (a light load), it is an ordinary
+    blind gap."""
+    samples, _ = stream
+    model = PassabilityModel(load_rover("probe_rover"))
+    chain = OnboardChain(WHEEL, window=50, solve_every=5, model=model, assess_every=1)
+    for s in samples[:50]:
+        step = chain.step(s)
+    decided, last = step.assessment, samples[49]
+    assert LOADED_CONTACT_FRAC == 0.25 and step.accepted and decided.verdict.name != "UNKNOWN"
+    out = dataclasses.replace(_lost(last, "not_in_contact"), time_s=last.time_s + 0.1, x_m=last.x_m + 0.003,
+                              load_n=load_frac * last.load_n)
+    step = chain.step(out)
+    assert step.stale == held_up
+    if held_up:
+        assert step.assessment.verdict.name == "UNKNOWN" and math.isnan(step.p_go)
+        assert "out of contact under" in step.assessment.reasons[0]
+        # a measured frame the estimator does not take keeps it UNKNOWN; one it takes clears it
+        rut = dataclasses.replace(last, time_s=last.time_s + 0.2, x_m=last.x_m + 0.006, load_n=math.nan)
+        assert chain.step(rut).stale
+    else:
+        assert step.assessment.verdict == decided.verdict
+    back = dataclasses.replace(samples[50], x_m=last.x_m + 0.009)
+    step = chain.step(back)
+    assert step.accepted and not step.stale
 
 
 def test_guard_holds_the_load_on_a_frame_without_its_own_angle(stream):
