@@ -102,6 +102,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from terramech.segments import SHRINK_RUN
+
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
            "STALE_BLIND_M", "LOADED_CONTACT_FRAC", "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary",
            "lasting_decisions", "unknown_assessment", "probe_chain"]
@@ -417,13 +419,16 @@ class OnboardChain:
         self._limb_std_fields = LIMB_STD_FIELDS
         self._frame = 0
         self._assessment = None
-        self._stale_of = None  # (assessment, its stale version): one per assessment, not per frame
+        self._stale_of = None  # (assessment, kind, its stale version): one per assessment and kind, not per frame
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
         self._blind_gap = False  # the frames since the last one the camera measured span STALE_BLIND_M
         self._measured_x = NAN  # position of the last frame the camera measured (status ok), m
         self._taken_load = NAN  # load of the last sample the estimator took, N
         self._held_up = NAN  # load of a frame since it the camera saw out of contact under load (NaN: none), N
+        self._gap_stale = False  # the gap since that sample went stale
+        self._reacquire = 0  # samples since a stale gap ended, counting down from SHRINK_RUN (<= 1: none to wait)
+        self._positions = False  # the last step's gap was measured in m (positions logged), not in frames
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
@@ -490,19 +495,30 @@ class OnboardChain:
         load = float(getattr(sample, "load_n", NAN))
         if accepted:
             self._taken_x, self._unseen_frames, self._taken_load, self._held_up = x, 0, load, NAN
+            # after a stale gap the change test has to see the new ground before the old estimate
+            # speaks for it again: a clear change alarms on its SHRINK_RUN-th tested frame
+            self._reacquire = SHRINK_RUN if self._gap_stale else max(self._reacquire - 1, 0)
+            self._gap_stale = False
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
             if seg.record.status == "not_in_contact" and load >= LOADED_CONTACT_FRAC * self._taken_load:
                 self._held_up = load
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
+        self._positions = math.isfinite(unseen_m)
         # the trailing run of frames the camera measured none of: a gap that opens with measured
         # own-rut frames and goes blind (off a deep rut onto a soil the camera cannot see) counts
         self._blind_gap = bool(self._unseen_frames) and abs(x - self._measured_x) > self.stale_blind_m
-        if math.isfinite(unseen_m):
-            stale = unseen_m > self.stale_after_m or self._blind_gap
+        if math.isfinite(self._held_up):
+            kind = "held_up"
+        elif math.isfinite(unseen_m) and self._blind_gap:
+            kind = "blind"
+        elif (unseen_m > self.stale_after_m if math.isfinite(unseen_m)
+              else self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames):
+            kind = "gap"
         else:
-            stale = self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames
-        stale = stale or math.isfinite(self._held_up)
+            kind = "reacquire" if self._reacquire > 1 else ""
+        self._gap_stale = self._gap_stale or (kind not in ("", "reacquire") and not accepted)
+        stale = bool(kind)
         est = seg.estimate
         trusted = est if est is not None and est.samples_used >= MIN_ASSESS_SAMPLES else None
         if self.model is not None:
@@ -520,7 +536,7 @@ class OnboardChain:
                 self._assessment = None
         a = own = self._assessment
         if stale and a is not None:
-            a = self._stale(a, unseen_m)
+            a = self._stale(a, kind)
         suspect = self._suspect_step(seg)
         if suspect and a is not None:
             a = self._suspected(a, own)
@@ -622,26 +638,31 @@ class OnboardChain:
         self.decisions.append(event)
         return event
 
-    def _stale(self, assessment, unseen_m: float):
-        """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen."""
-        if self._stale_of is None or self._stale_of[0] is not assessment:
+    def _stale(self, assessment, kind: str):
+        """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen
+        (``kind``: ``held_up``, ``blind``, ``gap`` or ``reacquire``, as :meth:`step` found it)."""
+        if self._stale_of is None or self._stale_of[0] is not assessment or self._stale_of[1] != kind:
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
-            if math.isfinite(self._held_up):
+            if kind == "held_up":
                 reason = (f"UNKNOWN: the camera saw the wheel out of contact under {self._held_up:.3g} N (the last "
                           f"sample the estimator took was at {self._taken_load:.3g} N): the ground holds it up "
                           f"where the estimate's soil sank it, so the estimate is of the ground behind ({said})")
+            elif kind == "reacquire":
+                reason = (f"UNKNOWN: the estimator has taken fewer than {SHRINK_RUN} samples since it was blind past "
+                          f"its limit; the soil-change test needs {SHRINK_RUN} to tell whether the ground is still "
+                          f"the estimate's ({said})")
             else:
-                if math.isfinite(unseen_m) and self._blind_gap:
+                if kind == "blind":
                     limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
                 else:
-                    limit = (f"{self.stale_after_m * 100:g} cm" if math.isfinite(unseen_m)
+                    limit = (f"{self.stale_after_m * 100:g} cm" if self._positions
                              else f"{self.stale_after_frames} frames")
                     what = "frames failed, implausible or on the own rut"
                 reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "
                           f"({what}); the estimate is of the ground behind it ({said})")
-            self._stale_of = (assessment, unknown_assessment(assessment, (reason,)))
-        return self._stale_of[1]
+            self._stale_of = (assessment, kind, unknown_assessment(assessment, (reason,)))
+        return self._stale_of[2]
 
     def close(self, *, solve_pending: bool = False):
         """The last segment's final estimate (:meth:`terramech.segments.SegmentedEstimator.close`);

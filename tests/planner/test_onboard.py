@@ -22,7 +22,7 @@ from planner.onboard import (
 from planner.passability import SUSPECT_NOISE_SCALE, suspect_reasons
 from terramech import load_soil, load_wheel
 from terramech.estimate import MeasurementNoise, SoilPrior
-from terramech.segments import SegmentedEstimator
+from terramech.segments import SHRINK_RUN, SegmentedEstimator
 from terramech.stream import ProbeSample, load_schedule, simulate_stream, slip_schedule
 
 WHEEL = load_wheel("probe_wheel")
@@ -181,10 +181,21 @@ def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions
             assert step.stale and step.assessment.verdict.name == "UNKNOWN" and math.isnan(step.p_go)
             assert "past the last sample" in step.assessment.reasons[0]
             assert step.assessment.reasons[1:] == decided.reasons
-    # a frame the estimator takes again: the estimate speaks for the ground again
-    back = dataclasses.replace(samples[50], x_m=x0 + 0.0095 * (limit + 3) if positions else math.nan)
-    step = chain.step(back)
-    assert step.accepted and not step.stale and step.unseen_frames == 0
+    # samples the estimator takes again: after SHRINK_RUN (4) of them, the change test's delay on a
+    # clear change, the estimate speaks for the ground again
+    assert SHRINK_RUN == 4
+    taken = 0
+    for j in range(1, 30):
+        back = dataclasses.replace(samples[49 + j], x_m=x0 + 0.0095 * (limit + 2 + j) if positions else math.nan)
+        step = chain.step(back)
+        taken += step.accepted
+        if taken == SHRINK_RUN:
+            break
+        if taken:
+            assert step.stale and math.isnan(step.p_go)
+            if step.accepted:
+                assert f"fewer than {SHRINK_RUN} samples" in step.assessment.reasons[0]
+    assert taken == SHRINK_RUN and not step.stale
     assert step.assessment.verdict.name != "UNKNOWN" or math.isfinite(step.p_go)
 
 
@@ -214,9 +225,16 @@ def test_a_loaded_wheel_out_of_contact_makes_the_assessment_stale_at_once(stream
         assert chain.step(rut).stale
     else:
         assert step.assessment.verdict == decided.verdict
-    back = dataclasses.replace(samples[50], x_m=last.x_m + 0.009)
-    step = chain.step(back)
-    assert step.accepted and not step.stale
+    taken = 0
+    for j in range(1, 30):  # stale until the change test has seen SHRINK_RUN samples
+        back = dataclasses.replace(samples[49 + j], x_m=last.x_m + 0.006 + 0.003 * j)
+        step = chain.step(back)
+        taken += step.accepted
+        if taken:
+            assert step.stale == (held_up and taken < SHRINK_RUN)
+        if taken == SHRINK_RUN:
+            break
+    assert taken == SHRINK_RUN
 
 
 def test_guard_holds_the_load_on_a_frame_without_its_own_angle(stream):
