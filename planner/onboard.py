@@ -102,8 +102,6 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from terramech.segments import SHRINK_RUN
-
 __all__ = ["LimbSample", "ChainStep", "OnboardChain", "MIN_ASSESS_SAMPLES", "STALE_AFTER_M", "STALE_AFTER_FRAMES",
            "STALE_BLIND_M", "LOADED_CONTACT_FRAC", "SUSPECT_HOLD_FRAMES", "DecisionEvent", "decision_summary",
            "lasting_decisions", "unknown_assessment", "probe_chain"]
@@ -382,7 +380,8 @@ class OnboardChain:
                  stale_after_frames: int = STALE_AFTER_FRAMES, stale_blind_m: float = STALE_BLIND_M,
                  seam_aware: bool = True,
                  suspect_hold_frames: int = SUSPECT_HOLD_FRAMES, detector_options: dict | None = None):
-        from terramech.segments import SegmentedEstimator
+        # terramech.segments needs the estimator's optional dependencies: imported where the chain is built
+        from terramech.segments import SHRINK_RUN, SegmentedEstimator
         from terramech.stream import LIMB_STD_FIELDS, ProbeSample
 
         if isinstance(assess_every, bool) or not isinstance(assess_every, int) or assess_every < 1:
@@ -429,6 +428,7 @@ class OnboardChain:
         self._gap_stale = False  # the gap since that sample went stale
         self._reacquire = 0  # samples since a stale gap ended, counting down from SHRINK_RUN (<= 1: none to wait)
         self._positions = False  # the last step's gap was measured in m (positions logged), not in frames
+        self._shrink_run = SHRINK_RUN  # frames the change test needs to alarm on a clear change
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
         self._suspect_of = None  # (assessment, its suspect version): one per run and assessment
@@ -497,7 +497,7 @@ class OnboardChain:
             self._taken_x, self._unseen_frames, self._taken_load, self._held_up = x, 0, load, NAN
             # after a stale gap the change test has to see the new ground before the old estimate
             # speaks for it again: a clear change alarms on its SHRINK_RUN-th tested frame
-            self._reacquire = SHRINK_RUN if self._gap_stale else max(self._reacquire - 1, 0)
+            self._reacquire = self._shrink_run if self._gap_stale else max(self._reacquire - 1, 0)
             self._gap_stale = False
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
@@ -649,9 +649,10 @@ class OnboardChain:
                           f"sample the estimator took was at {self._taken_load:.3g} N): the ground holds it up "
                           f"where the estimate's soil sank it, so the estimate is of the ground behind ({said})")
             elif kind == "reacquire":
-                reason = (f"UNKNOWN: the estimator has taken fewer than {SHRINK_RUN} samples since it was blind past "
-                          f"its limit; the soil-change test needs {SHRINK_RUN} to tell whether the ground is still "
-                          f"the estimate's ({said})")
+                k = self._shrink_run
+                reason = (f"UNKNOWN: the estimator has taken fewer than {k} samples since it was blind past its "
+                          f"limit; the soil-change test needs {k} to tell whether the ground is still the "
+                          f"estimate's ({said})")
             else:
                 if kind == "blind":
                     limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
