@@ -21,30 +21,33 @@ What the estimate has not seen
     detector, which tests the same frames, blind: over a stretch of such frames the soil may have
     changed without a trace. So once the probe has travelled :data:`STALE_AFTER_M` past the last
     sample the estimator took (:data:`STALE_AFTER_FRAMES` frames where the log has no positions),
-    the chain's assessment is UNKNOWN with that reason and P(go) NaN, until a sample is taken
-    again. The threshold follows from the calibration studies' seam targets: after a soil change the verdict
-    is to be the new soil's within 10 cm of travel, and the detector needs up to 10 frames once
-    it sees again (2.5-3.3 cm at the studies' 10 Hz and 2.5-3.3 cm/s); blind for more
-    than the 7 cm left, the chain cannot keep that, so it says so. (The gaps of normal operation,
-    own-rut frames after the excitation's down-steps, were 3-4.5 cm on the studies' runs: a 3 cm
-    limit made the verdict flicker on every one.) Without this a probe that stepped from a deep
-    loose sand onto a firm loam the camera could not measure kept the sand's NO_GO, P(go) 0.000,
-    over the whole GO patch (three of the closed-loop study's five wrong-way cases). A gap of
-    frames the camera could not measure at all (a vision status other than ok) is stale sooner,
-    after :data:`STALE_BLIND_M`: that is what a seam onto a soil the camera cannot see looks
-    like, and the old verdict then stood for 4-5 cm past the contact length (16-23 frames a patch
-    on the closed-loop study, a loose sand onto a firm loam on a load down-step, where the
+    the chain's assessment is UNKNOWN with that reason and P(go) NaN, until the estimator has taken
+    :data:`terramech.segments.SHRINK_RUN` (4) samples again: the change test alarms on a clear
+    change's fourth frame, so one sample after a stale gap does not yet say the ground is the
+    estimate's (one sample at 0.9 mm after 27 blind frames on a loam once brought a loose sand's
+    NO_GO back for 7 frames). The threshold follows from the calibration studies' seam targets:
+    after a soil change the verdict is to be the new soil's within 10 cm of travel, and the detector
+    needs up to 10 frames once it sees again (2.5-3.3 cm at the studies' 10 Hz and 2.5-3.3 cm/s);
+    blind for more than the 7 cm left, the chain cannot keep that, so it says so. (The gaps of
+    normal operation, own-rut frames after the excitation's down-steps, were 3-4.5 cm on the
+    studies' runs: a 3 cm limit made the verdict flicker on every one.) Without this a probe that
+    stepped from a deep loose sand onto a firm loam the camera could not measure kept the sand's
+    NO_GO, P(go) 0.000, over the whole GO patch (three of the closed-loop study's five wrong-way
+    cases). A gap of frames the camera could not measure at all (a vision status other than ok) is
+    stale sooner, after :data:`STALE_BLIND_M`: that is what a seam onto a soil the camera cannot see
+    looks like, and the old verdict then stood for 4-5 cm past the contact length (16-23 frames a
+    patch on the closed-loop study, a loose sand onto a firm loam on a load down-step, where the
     setpoint may not raise the load it cannot measure the sinkage of). The own-rut gaps of normal
-    operation are measured frames the estimator skips (93 of 93 own-rut frames on a deep sand
-    run were ok), so they keep the 7 cm; the own-rut flag itself is no sign of a gap's kind: off
-    a 30 mm sand rut onto a firm loam the unmeasured frames carried it too. A frame the camera
-    sees out of contact while the limb still presses (the load at least
-    :data:`LOADED_CONTACT_FRAC` of the last sample's the estimator took) makes the assessment
-    stale at once, until a sample is taken again: the estimate's soil sank the wheel where the
-    ground now holds it up, so it is not the ground under the probe. On the closed-loop runs
-    replayed every such frame after the first contact was within 2 cm of a seam onto a firmer
-    soil (HIT-LSS1 onto a clayey soil: 9 frames, the old GO standing 3 frames past the new
-    soil's 1.3 cm contact length before the blind gap reached its 2 cm).
+    operation are measured frames the estimator skips (93 of 93 own-rut frames on a deep sand run
+    were ok), so they keep the 7 cm; the own-rut flag itself is no sign of a gap's kind: off a 30 mm
+    sand rut onto a firm loam the unmeasured frames carried it too. A frame the camera sees out of
+    contact while the limb still presses (the load at least :data:`LOADED_CONTACT_FRAC` of the last
+    sample's the estimator took) makes the assessment stale at once (and after it, as after any
+    stale gap, for SHRINK_RUN samples): the estimate's soil sank the wheel where the ground now
+    holds it up, so it is not the ground under the probe. On the closed-loop runs replayed every
+    such frame after the first contact was within 2 cm of a seam onto a firmer soil (HIT-LSS1 onto a
+    clayey soil: 9 frames, the old GO standing 3 frames past the new soil's 1.3 cm contact length
+    before the blind gap reached its 2 cm).
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
