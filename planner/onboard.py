@@ -424,13 +424,11 @@ class OnboardChain:
         self._stale_of = None  # (assessment, kind, its stale version): one per assessment and kind, not per frame
         self._taken_x = NAN  # position of the last sample the estimator took, m
         self._unseen_frames = None  # frames since it (None: none taken yet)
-        self._blind_gap = False  # the frames since the last one the camera measured span STALE_BLIND_M
         self._measured_x = NAN  # position of the last frame the camera measured (status ok), m
         self._taken_load = NAN  # load of the last sample the estimator took, N
         self._held_up = NAN  # load of a frame since it the camera saw out of contact under load (NaN: none), N
         self._gap_stale = False  # the gap since that sample went stale
-        self._reacquire = 0  # samples since a stale gap ended, counting down from SHRINK_RUN (<= 1: none to wait)
-        self._positions = False  # the last step's gap was measured in m (positions logged), not in frames
+        self._reacquire = 0  # samples the estimator must still take after a stale gap before it speaks again
         self._shrink_run = SHRINK_RUN  # frames the change test needs to alarm on a clear change
         self._hold = 0  # frames of the suspect UNKNOWN still to hold
         self._suspect_seen = (0.0, math.inf)  # (statistic, suspect level) at the start of the suspect run
@@ -500,26 +498,26 @@ class OnboardChain:
             self._taken_x, self._unseen_frames, self._taken_load, self._held_up = x, 0, load, NAN
             # after a stale gap the change test has to see the new ground before the old estimate
             # speaks for it again: a clear change alarms on its SHRINK_RUN-th tested frame
-            self._reacquire = self._shrink_run if self._gap_stale else max(self._reacquire - 1, 0)
+            self._reacquire = self._shrink_run - 1 if self._gap_stale else max(self._reacquire - 1, 0)
             self._gap_stale = False
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
             if seg.record.status == "not_in_contact" and load >= LOADED_CONTACT_FRAC * self._taken_load:
                 self._held_up = load
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
-        self._positions = math.isfinite(unseen_m)
         # the trailing run of frames the camera measured none of: a gap that opens with measured
         # own-rut frames and goes blind (off a deep rut onto a soil the camera cannot see) counts
-        self._blind_gap = bool(self._unseen_frames) and abs(x - self._measured_x) > self.stale_blind_m
+        blind = bool(self._unseen_frames) and abs(x - self._measured_x) > self.stale_blind_m
         if math.isfinite(self._held_up):
             kind = "held_up"
-        elif math.isfinite(unseen_m) and self._blind_gap:
-            kind = "blind"
-        elif (unseen_m > self.stale_after_m if math.isfinite(unseen_m)
-              else self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames):
-            kind = "gap"
+        elif math.isfinite(unseen_m):
+            kind = "blind" if blind else ("gap" if unseen_m > self.stale_after_m else "")
+        elif self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames:
+            kind = "gap_frames"
         else:
-            kind = "reacquire" if self._reacquire > 1 else ""
+            kind = ""
+        if not kind and self._reacquire > 0:
+            kind = "reacquire"
         self._gap_stale = self._gap_stale or (kind not in ("", "reacquire") and not accepted)
         stale = bool(kind)
         est = seg.estimate
@@ -643,7 +641,8 @@ class OnboardChain:
 
     def _stale(self, assessment, kind: str):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen
-        (``kind``: ``held_up``, ``blind``, ``gap`` or ``reacquire``, as :meth:`step` found it)."""
+        (``kind``: ``held_up``, ``blind``, ``gap`` (m), ``gap_frames`` or ``reacquire``, as
+        :meth:`step` found it)."""
         if self._stale_of is None or self._stale_of[0] is not assessment or self._stale_of[1] != kind:
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
@@ -660,7 +659,7 @@ class OnboardChain:
                 if kind == "blind":
                     limit, what = f"{self.stale_blind_m * 100:g} cm", "the camera has measured no frame over it"
                 else:
-                    limit = (f"{self.stale_after_m * 100:g} cm" if self._positions
+                    limit = (f"{self.stale_after_m * 100:g} cm" if kind == "gap"
                              else f"{self.stale_after_frames} frames")
                     what = "frames failed, implausible or on the own rut"
                 reason = (f"UNKNOWN: the probe is more than {limit} past the last sample the estimator could take "

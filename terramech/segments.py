@@ -410,7 +410,7 @@ def _innovations(estimate, rows: np.ndarray, noise, wheel, nodes: int) -> list:
 
     The load is tested as t(W) = asinh(W / w0), w0 = ``force_floor_n / force_frac`` of the
     nominal noise: t is the variance-stabilising transform of that noise, sigma^2 = (f W)^2 + b^2
-    (Durbin, Hardin, Hawkins and Rocke 2002, eq. 5: the generalised log of the two-component
+    (Durbin, Hardin, Hawkins and Rocke 2002: the generalised log of the two-component
     error model), ln(2 W / w0) above w0. r_W = t(W) - t(h_W), and R and G take the delta method's
     factor t'(h_W) = 1 / sqrt(h_W^2 + w0^2). Under no change this is the linear test to first
     order; where it matters is a large miss against a wide estimate: W is linear in k_eq, so the
