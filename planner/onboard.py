@@ -47,7 +47,13 @@ What the estimate has not seen
     holds it up, so it is not the ground under the probe. On the closed-loop runs replayed every
     such frame after the first contact was within 2 cm of a seam onto a firmer soil (HIT-LSS1 onto a
     clayey soil: 9 frames, the old GO standing 3 frames past the new soil's 1.3 cm contact length
-    before the blind gap reached its 2 cm).
+    before the blind gap reached its 2 cm). So does a frame on which the limb reads less than that
+    share of the load, whatever the camera saw: the wheel left the ground the estimate's soil held
+    it on. Off a deep rut onto a firmer soil the new soil's reaction throws the wheel clear, and on
+    the closed-loop study the seam's first frame read 0 N in runs 4, 19 and 33 (HIT-LSS1's 11 mm
+    rut onto the Shibly clayey soil; a 25-31 mm sand rut onto the North Gower loam), the old
+    verdict standing there and, the camera blind on the frames after it, one frame past the new
+    soil's contact length.
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
@@ -127,7 +133,8 @@ STALE_AFTER_FRAMES = 20
 STALE_BLIND_M = 0.02
 
 #: Share of the last taken sample's load above which a frame the camera sees out of contact is
-#: one where the ground holds the wheel up (module notes): the excitation's down-steps are -50 %
+#: one where the ground holds the wheel up, and below which a frame the estimator does not take is
+#: one where the wheel left the ground (module notes): the excitation's down-steps are -50 %
 LOADED_CONTACT_FRAC = 0.25
 
 #: Frames the verdict stays UNKNOWN after the change statistic last was at or above its suspect
@@ -426,7 +433,7 @@ class OnboardChain:
         self._unseen_frames = None  # frames since it (None: none taken yet)
         self._measured_x = NAN  # position of the last frame the camera measured (status ok), m
         self._taken_load = NAN  # load of the last sample the estimator took, N
-        self._held_up = NAN  # load of a frame since it the camera saw out of contact under load (NaN: none), N
+        self._off_ground = None  # ("held_up" or "unloaded", load in N) of a frame since it (module notes)
         self._gap_stale = False  # the gap since that sample went stale
         self._reacquire = 0  # samples the estimator must still take after a stale gap before it speaks again
         self._shrink_run = SHRINK_RUN  # frames the change test needs to alarm on a clear change
@@ -495,7 +502,7 @@ class OnboardChain:
             self._measured_x = x
         load = float(getattr(sample, "load_n", NAN))
         if accepted:
-            self._taken_x, self._unseen_frames, self._taken_load, self._held_up = x, 0, load, NAN
+            self._taken_x, self._unseen_frames, self._taken_load, self._off_ground = x, 0, load, None
             # after a stale gap the change test has to see the new ground before the old estimate
             # speaks for it again: a clear change alarms on its SHRINK_RUN-th tested frame
             self._reacquire = self._shrink_run - 1 if self._gap_stale else max(self._reacquire - 1, 0)
@@ -503,13 +510,15 @@ class OnboardChain:
         elif self._unseen_frames is not None:
             self._unseen_frames += 1
             if seg.record.status == "not_in_contact" and load >= LOADED_CONTACT_FRAC * self._taken_load:
-                self._held_up = load
+                self._off_ground = ("held_up", load)
+            elif load < LOADED_CONTACT_FRAC * self._taken_load:
+                self._off_ground = ("unloaded", load)
         unseen_m = abs(x - self._taken_x) if self._unseen_frames is not None else NAN
         # the trailing run of frames the camera measured none of: a gap that opens with measured
         # own-rut frames and goes blind (off a deep rut onto a soil the camera cannot see) counts
         blind = bool(self._unseen_frames) and abs(x - self._measured_x) > self.stale_blind_m
-        if math.isfinite(self._held_up):
-            kind = "held_up"
+        if self._off_ground is not None:
+            kind = self._off_ground[0]
         elif math.isfinite(unseen_m):
             kind = "blind" if blind else ("gap" if unseen_m > self.stale_after_m else "")
         elif self._unseen_frames is not None and self._unseen_frames > self.stale_after_frames:
@@ -641,15 +650,19 @@ class OnboardChain:
 
     def _stale(self, assessment, kind: str):
         """``assessment`` as UNKNOWN with P(go) NaN: the probe is past what its estimate has seen
-        (``kind``: ``held_up``, ``blind``, ``gap`` (m), ``gap_frames`` or ``reacquire``, as
+        (``kind``: ``held_up``, ``unloaded``, ``blind``, ``gap`` (m), ``gap_frames`` or ``reacquire``, as
         :meth:`step` found it)."""
         if self._stale_of is None or self._stale_of[0] is not assessment or self._stale_of[1] != kind:
             p = float(assessment.p_go)
             said = f"{assessment.verdict.name} there, P(go) {p:.3f}" if math.isfinite(p) else assessment.verdict.name
             if kind == "held_up":
-                reason = (f"UNKNOWN: the camera saw the wheel out of contact under {self._held_up:.3g} N (the last "
-                          f"sample the estimator took was at {self._taken_load:.3g} N): the ground holds it up "
+                reason = (f"UNKNOWN: the camera saw the wheel out of contact under {self._off_ground[1]:.3g} N (the "
+                          f"last sample the estimator took was at {self._taken_load:.3g} N): the ground holds it up "
                           f"where the estimate's soil sank it, so the estimate is of the ground behind ({said})")
+            elif kind == "unloaded":
+                reason = (f"UNKNOWN: the limb read {self._off_ground[1]:.3g} N where the last sample the estimator "
+                          f"took carried {self._taken_load:.3g} N: the wheel left the ground the estimate's soil "
+                          f"held it on, so the estimate is of the ground behind ({said})")
             elif kind == "reacquire":
                 k = self._shrink_run
                 reason = (f"UNKNOWN: the estimator has taken fewer than {k} samples since it was blind past its "

@@ -199,13 +199,17 @@ def test_assessment_is_unknown_past_what_the_estimate_has_seen(stream, positions
     assert step.assessment.verdict.name != "UNKNOWN" or math.isfinite(step.p_go)
 
 
-@pytest.mark.parametrize("load_frac, held_up", [(1.0, True), (0.3, True), (0.2, False), (0.0, False)])
-def test_a_loaded_wheel_out_of_contact_makes_the_assessment_stale_at_once(stream, load_frac, held_up):
-    """The camera sees the wheel out of contact while the limb presses with at least
-    LOADED_CONTACT_FRAC (0.25) of the last taken sample's load: the ground holds the wheel up
-    where the estimate's soil sank it, so the assessment is UNKNOWN from that frame (well inside
-    STALE_BLIND_M) until a sample is taken again. Lifted (a light load), it is an ordinary
-    blind gap."""
+@pytest.mark.parametrize("status, load_frac, kind", [
+    ("not_in_contact", 1.0, "held_up"), ("not_in_contact", 0.3, "held_up"), ("not_in_contact", 0.2, "unloaded"),
+    ("not_in_contact", 0.0, "unloaded"), ("no_boundary", 0.0, "unloaded"), ("no_boundary", 0.2, "unloaded"),
+    ("no_boundary", 0.3, None), ("no_boundary", 1.0, None)])
+def test_a_wheel_off_the_estimates_ground_makes_the_assessment_stale_at_once(stream, status, load_frac, kind):
+    """A frame the estimator does not take, on which the camera sees the wheel out of contact while
+    the limb presses with at least LOADED_CONTACT_FRAC (0.25) of the last taken sample's load (the
+    ground holds the wheel up where the estimate's soil sank it: ``held_up``), or on which the limb
+    reads less than that whatever the camera saw (the wheel left the ground: ``unloaded``), makes
+    the assessment UNKNOWN from that frame (well inside STALE_BLIND_M) until SHRINK_RUN samples are
+    taken again. A lost frame under load is an ordinary blind gap."""
     samples, _ = stream
     model = PassabilityModel(load_rover("probe_rover"))
     chain = OnboardChain(WHEEL, window=50, solve_every=5, model=model, assess_every=1)
@@ -213,25 +217,28 @@ def test_a_loaded_wheel_out_of_contact_makes_the_assessment_stale_at_once(stream
         step = chain.step(s)
     decided, last = step.assessment, samples[49]
     assert LOADED_CONTACT_FRAC == 0.25 and step.accepted and decided.verdict.name != "UNKNOWN"
-    out = dataclasses.replace(_lost(last, "not_in_contact"), time_s=last.time_s + 0.1, x_m=last.x_m + 0.003,
+    out = dataclasses.replace(_lost(last, status), time_s=last.time_s + 0.1, x_m=last.x_m + 0.003,
                               load_n=load_frac * last.load_n)
     step = chain.step(out)
-    assert step.stale == held_up
-    if held_up:
+    assert step.stale == (kind is not None)
+    if kind is not None:
         assert step.assessment.verdict.name == "UNKNOWN" and math.isnan(step.p_go)
-        assert "out of contact under" in step.assessment.reasons[0]
-        # a measured frame the estimator does not take keeps it UNKNOWN; one it takes clears it
+        said = {"held_up": "out of contact under", "unloaded": "the wheel left the ground"}[kind]
+        assert said in step.assessment.reasons[0]
+        # a measured frame the estimator does not take keeps it UNKNOWN, under full load too
         rut = dataclasses.replace(last, time_s=last.time_s + 0.2, x_m=last.x_m + 0.006, load_n=math.nan)
         assert chain.step(rut).stale
+        lost = dataclasses.replace(_lost(last), time_s=last.time_s + 0.3, x_m=last.x_m + 0.009)
+        assert chain.step(lost).stale
     else:
         assert step.assessment.verdict == decided.verdict
     taken = 0
     for j in range(1, 30):  # stale until the change test has seen SHRINK_RUN samples
-        back = dataclasses.replace(samples[49 + j], x_m=last.x_m + 0.006 + 0.003 * j)
+        back = dataclasses.replace(samples[49 + j], x_m=last.x_m + 0.009 + 0.003 * j)
         step = chain.step(back)
         taken += step.accepted
         if taken:
-            assert step.stale == (held_up and taken < SHRINK_RUN)
+            assert step.stale == (kind is not None and taken < SHRINK_RUN)
         if taken == SHRINK_RUN:
             break
     assert taken == SHRINK_RUN
