@@ -43,7 +43,9 @@ Valid for the domain the public functions check: 0 <= theta1 <= pi/2, 0 <= theta
 from __future__ import annotations
 
 import math
+import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 
 import numpy as np
@@ -51,7 +53,8 @@ from numpy.polynomial import chebyshev, polynomial
 
 from .equations import max_stress_angle, pressure_modulus, quadrature_nodes, sinkage_exponent, wong_slip
 
-__all__ = ["evaluate", "series_coefficients", "SERIES_TERMS", "BLOCK", "SUB"]
+__all__ = ["evaluate", "series_coefficients", "thread_count", "SERIES_TERMS", "BLOCK", "SUB", "THREAD_MIN",
+           "MAX_THREADS"]
 
 #: Terms of each economised series (degree SERIES_TERMS - 1 in t^2).
 SERIES_TERMS = 8
@@ -60,6 +63,11 @@ _POWERS = 2 * SERIES_TERMS  # rows alpha^1 .. alpha^16, odd rows for sin, even r
 BLOCK = 8192
 #: Elements per sub-block of the nodes x elements arrays (a few of them fit the L2 cache).
 SUB = 1024
+#: Elements from which :func:`evaluate` runs its blocks on several threads (:func:`thread_count`):
+#: below it a thread pool's hand-over costs more than it saves.
+THREAD_MIN = 4 * BLOCK
+#: Most threads :func:`evaluate` uses by default.
+MAX_THREADS = 4
 _SUMS = 11
 
 
@@ -146,12 +154,45 @@ def evaluate(theta1, slip, theta2, soil, radius_m, width_m, nodes: int, shear_ra
     size = theta1.size
     out = np.empty((3, size))
     tables = _tables(nodes)
-    work = _workspace(tables[-1].size)
-    for start in range(0, size, BLOCK):
+
+    def run(start):
         part = slice(start, min(start + BLOCK, size))
         _block(out[:, part], theta1[part], _part(slip, part), _part(theta2, part), soil.take(part),
-               _part(radius_m, part), _part(width_m, part), tables, work, _part(shear_radius_m, part))
+               _part(radius_m, part), _part(width_m, part), tables, _workspace(tables[-1].size),
+               _part(shear_radius_m, part))
+
+    starts = range(0, size, BLOCK)
+    threads = thread_count() if size >= THREAD_MIN else 1
+    if threads > 1:
+        # the blocks are independent and numpy releases the GIL inside its loops and matrix
+        # products, so they run side by side; each thread writes its own columns of ``out``
+        list(_pool(threads).map(run, starts))
+    else:
+        for start in starts:
+            run(start)
     return out
+
+
+def thread_count() -> int:
+    """Threads :func:`evaluate` spreads a large problem over (at least :data:`THREAD_MIN` elements).
+
+    ``TERRAMECH_THREADS`` in the environment sets it (1: one thread, for a caller that already
+    runs one process per core); by default the cores this process may run on, at most
+    :data:`MAX_THREADS`. A value that is not a positive integer counts as 1.
+    """
+    text = os.environ.get("TERRAMECH_THREADS")
+    if text is None:
+        return min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1,
+                   MAX_THREADS)
+    try:
+        return max(int(text), 1)
+    except ValueError:
+        return 1
+
+
+@lru_cache(maxsize=4)
+def _pool(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="terramech")
 
 
 def _block(out, theta1, slip, theta2, soil, radius_m, width_m, tables, work, shear_radius_m=None):

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import os
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
+from ._fast import thread_count
 from .forces import wheel_forces
 from .library import load_soil, load_wheel
 from .reference import reference_forces, reference_solve_load
@@ -113,17 +115,22 @@ def run(quick: bool = False, seed: int = 0) -> list[dict]:
 
     n_forward = 100_000
     theta1 = rng.uniform(0.05, np.pi / 2, n_forward)
-    for task, low, wheel in (("forward W, DP, T", 0.0, smooth),
-                             ("forward W, DP, T, s in (-0.9, 0.9)", -0.9, smooth),
-                             ("forward W, DP, T, s in (-0.9, 0.9), grousers", -0.9, lugged)):
+    threads = thread_count()
+    for task, low, wheel, one in (("forward W, DP, T", 0.0, smooth, False),
+                                  ("forward W, DP, T, one thread", 0.0, smooth, True),
+                                  ("forward W, DP, T, s in (-0.9, 0.9)", -0.9, smooth, False),
+                                  ("forward W, DP, T, s in (-0.9, 0.9), grousers", -0.9, lugged, False)):
+        if one and threads == 1:
+            continue
         radius, width = float(wheel.radius_m), float(wheel.width_m)
         shear = float(wheel.shear_radius_m) if wheel.grousered else None
         slip = rng.uniform(low, 0.9, n_forward)
         load_before = _load_average()
         # the lambdas run at once inside this iteration; the defaults bind this iteration's values
-        t_vec, f, cpu = _best_time(
-            lambda slip=slip, wheel=wheel: wheel_forces(theta1_rad=theta1, slip=slip, soil=soil, wheel=wheel),
-            repeats)
+        with _threads(1 if one else threads):
+            t_vec, f, cpu = _best_time(
+                lambda slip=slip, wheel=wheel: wheel_forces(theta1_rad=theta1, slip=slip, soil=soil, wheel=wheel),
+                repeats)
         subset = 100 if quick else 1000
         ref, t_ref = _reference(
             lambda i, slip=slip, radius=radius, width=width, shear=shear: reference_forces(
@@ -184,7 +191,9 @@ def format_table(rows: list[dict]) -> str:
         f"soil {SOIL}, wheel {WHEEL} (grousers: {GROUSER_WHEEL}); best of several runs; "
         "reference = scipy quad (+ brentq), case by case",
         "",
-        f"(wall-clock; {os.cpu_count()} CPUs, the 1-minute load average of the machine in the last column)",
+        f"(wall-clock; {os.cpu_count()} CPUs, the forward model's blocks on {thread_count()} threads "
+        "(TERRAMECH_THREADS) but where a row says one; the 1-minute load average of the machine in the last "
+        "column)",
         "",
         "| task | cases | vectorised (ms) | CPU (ms) | target (ms) | reference (s) | speed-up | max rel. diff "
         "| load avg |",
@@ -207,6 +216,20 @@ def format_table(rows: list[dict]) -> str:
                   + ", ".join(f"{r['time_s'] / machine['exp_1e7_s']:.2f}"
                               for r in rows if r["task"].startswith("forward"))]
     return "\n".join(lines)
+
+
+@contextmanager
+def _threads(n: int):
+    """``TERRAMECH_THREADS`` set to ``n`` inside the block (:func:`terramech._fast.thread_count`)."""
+    before = os.environ.get("TERRAMECH_THREADS")
+    os.environ["TERRAMECH_THREADS"] = str(n)
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["TERRAMECH_THREADS"]
+        else:
+            os.environ["TERRAMECH_THREADS"] = before
 
 
 def _pin_one_cpu() -> str:

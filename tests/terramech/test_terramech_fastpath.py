@@ -163,3 +163,32 @@ def test_compile_failure_is_one_clear_error(tmp_path, monkeypatch):
     f = _sample_functions(float(wheel.radius_m), float(wheel.width_m), 8, False)["predict"]
     with pytest.raises(TerramechError, match="could not compile 'predict'.*use jit=False"):
         _compiled(f)
+
+
+@pytest.mark.parametrize("setting, threads", [("1", 1), ("3", 3), ("0", 1), ("two", 1), (None, None)])
+def test_thread_count_setting(monkeypatch, setting, threads):
+    if setting is None:
+        monkeypatch.delenv("TERRAMECH_THREADS", raising=False)
+        assert 1 <= _fast.thread_count() <= _fast.MAX_THREADS
+    else:
+        monkeypatch.setenv("TERRAMECH_THREADS", setting)
+        assert _fast.thread_count() == threads
+
+
+def test_blocks_on_threads_give_the_one_thread_numbers_bit_for_bit(monkeypatch):
+    """A problem of at least THREAD_MIN elements runs its blocks side by side: the same numbers,
+    and a skid and slip-sinkage mix (the blocks' two kinds) with a partial last block."""
+    rng = np.random.default_rng(5)
+    size = _fast.THREAD_MIN + 3 * _fast.BLOCK + 11
+    theta1, slip, theta2 = _cases(rng, size)
+    slip[: size // 3] *= -1.0  # skid elements in the first blocks only
+    soil, wheel = tm.load_soil("mars_simulant_zhou2023"), WHEELS[0]
+    args = (theta1, slip, theta2, FlatSoil.from_soil(soil, theta1.shape), wheel.radius_m, wheel.width_m, 16)
+    monkeypatch.setenv("TERRAMECH_THREADS", "1")
+    serial = np.array(evaluate(*args))
+    monkeypatch.setenv("TERRAMECH_THREADS", "3")
+    np.testing.assert_array_equal(np.array(evaluate(*args)), serial)
+    check = slice(size - 2000, size)  # and the shared body where the last block ends
+    ref = evaluate_reference(theta1[check], slip[check], theta2[check], FlatSoil.from_soil(soil, (2000,)),
+                             wheel.radius_m, wheel.width_m, 16)
+    assert _worst(serial[:, check], ref, wheel.radius_m) <= TOLERANCE
