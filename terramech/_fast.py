@@ -195,6 +195,12 @@ def _pool(threads: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="terramech")
 
 
+if hasattr(os, "register_at_fork"):
+    # a forked child (a process-pool worker) inherits the pool without its threads: work handed
+    # to it would wait for ever, so the child makes its own
+    os.register_at_fork(after_in_child=_pool.cache_clear)
+
+
 def _block(out, theta1, slip, theta2, soil, radius_m, width_m, tables, work, shear_radius_m=None):
     f_sin, f_vers, f_all, r_sin, r_vers, r_all, w_col, ones = tables
     nodes_count = w_col.shape[0]

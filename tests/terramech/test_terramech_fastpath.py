@@ -192,3 +192,25 @@ def test_blocks_on_threads_give_the_one_thread_numbers_bit_for_bit(monkeypatch):
     ref = evaluate_reference(theta1[check], slip[check], theta2[check], FlatSoil.from_soil(soil, (2000,)),
                              wheel.radius_m, wheel.width_m, 16)
     assert _worst(serial[:, check], ref, wheel.radius_m) <= TOLERANCE
+
+
+def test_a_forked_child_runs_its_own_threads(monkeypatch):
+    """A process-pool worker forked after the parent used the thread pool gets the numbers too
+    (an inherited pool has no threads: without its own, the child would wait for ever)."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    monkeypatch.setenv("TERRAMECH_THREADS", "2")
+    rng = np.random.default_rng(6)
+    theta1, slip, theta2 = _cases(rng, _fast.THREAD_MIN)
+    soil, wheel = SOILS[0], WHEELS[0]
+    args = (theta1, slip, theta2, FlatSoil.from_soil(soil, theta1.shape), wheel.radius_m, wheel.width_m, 16)
+    expected = np.array(evaluate(*args))  # the parent's pool now exists
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        result = pool.apply_async(_evaluate_sum, (args,)).get(timeout=60)
+    assert result == float(expected.sum())
+
+
+def _evaluate_sum(args):
+    return float(np.array(evaluate(*args)).sum())
