@@ -10,6 +10,9 @@ cold search (first frame, or when tracking fails its check)
                            WTB: fine column scan around the coarse line -> boundary line
     plausibility: the region below the line must not look like the wheel face (else the
                   frame is ``implausible``: a face ring or outline taken for the soil)
+    mono frames:  boundary points on a concentric edge of the face (its radii read on the
+                  upper face) are left out of the fine line fit, and a frame with most of
+                  them there and too few others is ``implausible``
 tracking (the camera is fixed to the limb, so the circle barely moves)
     stage 2 only, seeded by the previous frame's circle and line; the circle must stay put
     and pass the rim checks (support, residual, in view) and the boundary must stay in its
@@ -96,6 +99,15 @@ FULL_QUALITY_EVERY = 8
 #: against 1.9 ms; a change of exposure on a limb camera is then refused within this many
 #: frames (0.4 s at 10 Hz), and the bow, which the frame's sigma reads, is each frame's own
 BAND_QUALITY_EVERY = 4
+
+#: A mono frame's boundary point within this distance (view px) of the radius of a concentric
+#: intensity step of the upper face (:meth:`Detector._face_edge_radii`) is not taken as the soil
+#: line (:meth:`Detector._fine_boundary`): the column scan cannot tell the two apart there. The
+#: sub-pixel boundary and the face's radial profile place one edge within a few tenths of a px.
+FACE_EDGE_TOL_PX = 1.0
+#: Reason prefix (status ``implausible``) of a cold mono frame most of whose boundary points lie
+#: on the face's edges and the rest are too few for a line
+_ON_FACE_EDGES = "boundary points on the face's concentric edges"
 
 #: Half-height of a tracked frame's boundary band around the last line (and around the line moved
 #: by its last shift, :meth:`Detector._measure_tracking`), view px.
@@ -365,6 +377,33 @@ class Detector:
         near = m[np.abs(m - mode) <= 1.5]
         return float(near.mean()) if near.size else mode
 
+    def _face_edge_radii(self, frame, gray, circle, half_angle_deg=60.0) -> np.ndarray:
+        """Radii (view px, from the circle's centre) of the wheel face's concentric intensity
+        steps: the rim band's inner edge, the sticker outline's edges, the face rings.
+
+        Read where the soil never is, on the rays within ``half_angle_deg`` of straight up,
+        between the deepest boundary searched and the rim: the median over the rays of the grey
+        level at each radius (every 0.5 px; spokes, bolts and the logo cover few of the rays),
+        its step over 3 px (the column scan's own base, :meth:`wheelsink.mono.MonoModel.edge_positions`),
+        and the local maxima of its size of at least :data:`MIN_BOUNDARY_CONTRAST` grey levels,
+        refined by a parabola. Radii with fewer than a third of the rays in view are skipped.
+        """
+        up = np.abs(self.ray_angles - np.pi) <= np.deg2rad(half_angle_deg) + 1e-9
+        (cx, cy), r = circle.center_px, circle.radius_px
+        step = 0.5
+        rs = np.arange((1.0 - self.config.detection.max_sinkage_frac) * r, r - 1.0, step)
+        D = self.directions[up]
+        prof = self._gray_samples(frame, gray, cx + D[:, :1] * rs, cy + D[:, 1:] * rs)
+        med = _nanmedian0(prof)
+        med[np.isfinite(prof).sum(axis=0) < up.sum() / 3] = np.nan
+        k = int(round(3.0 / step))
+        a = np.abs(med[k:] - med[:-k])  # a[j]: the step centred on rs[j] + 1.5 px
+        a = np.where(np.isfinite(a), a, 0.0)
+        j = np.nonzero((a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:]) & (a[1:-1] >= MIN_BOUNDARY_CONTRAST))[0] + 1
+        den = a[j - 1] - 2 * a[j] + a[j + 1]
+        off = np.clip(np.where(den < 0, 0.5 * (a[j - 1] - a[j + 1]) / np.where(den < 0, den, -1.0), 0.0), -0.5, 0.5)
+        return rs[j] + 0.5 * k * step + off * step
+
     def _visible_rays(self, circle_c, r, line, margin_px=3.0):
         """Rays whose rim segment lies above the boundary line (not covered by soil)."""
         if line is None:
@@ -445,11 +484,14 @@ class Detector:
         pts = self._scan(frame, model, xs, ys, circle_c, r)
         return fit_boundary_line(pts, min_points=max(4, self.config.detection.min_boundary_points // 3))
 
-    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8, refresh_soil=False):
+    def _fine_boundary(self, frame, model, circle_c, r, line, half_band=8, refresh_soil=False, face_edges=None):
         """Boundary line from columns in a band of +-``half_band`` px around ``line``.
 
         With ``refresh_soil`` the soil colour is re-estimated from the band's own rows well
         below ``line`` (tracking: soil and illumination drift between frames) before the scan.
+        ``face_edges`` (radii from ``circle_c``, view px; :meth:`_face_edge_radii`): boundary
+        points within :data:`FACE_EDGE_TOL_PX` of one are left out of the fit, and when too
+        few are left the reason starts with ``_ON_FACE_EDGES``.
         Returns (LineFit, the colour model used).
         """
         a, b = line
@@ -472,21 +514,43 @@ class Detector:
         yb, _ = column_boundaries(cols, ys, model)
         ok = np.isfinite(yb)
         pts = np.column_stack([xs[ok], yb[ok]])
-        fit = fit_boundary_line(pts, min_points=self.config.detection.min_boundary_points, init=line,
+        off = np.ones(len(pts), dtype=bool)
+        if face_edges is not None and len(face_edges):
+            off = _off_face_edges(pts, circle_c, face_edges)
+        fit = fit_boundary_line(pts[off], min_points=self.config.detection.min_boundary_points, init=line,
                                 local_tol_px=3.0)
+        if not fit and not off.all():
+            # most of the points on the face's edges: the line found is one of them
+            prefix = (_ON_FACE_EDGES if np.mean(~off) > 0.5
+                      else "too few boundary points off the face's concentric edges")
+            rho = np.hypot(pts[~off, 0] - circle_c[0], pts[~off, 1] - circle_c[1])
+            hit = [e for e in face_edges if np.any(np.abs(rho - e) <= FACE_EDGE_TOL_PX)]
+            return replace(fit, reason=f"{prefix}: {int((~off).sum())} of {len(pts)} lie within "
+                           f"{FACE_EDGE_TOL_PX:g} px of a radius where the upper face steps in intensity "
+                           f"({', '.join(f'{e / r:.3f}' for e in hit)} R), the rest are too few "
+                           "for a soil line"), model
         if fit:
-            # the band must hold the boundary: points at its edge mean it moved out of it
+            # the band must hold the boundary: points at its edge mean it moved out of it. All the
+            # points found count (those on a face edge were found in the band too), unless the
+            # band is centred on the line of the rest already: then the face edge lies at its edge
             res = pts[:, 1] - (a * pts[:, 0] + b)
-            if np.mean(np.abs(res) > half_band - 2) > 0.3:
+            edge = np.abs(res) > half_band - 2
+            left = np.mean(edge) > 0.3
+            if left and not off.all():
+                ends = geometry.line_circle_intersections(circle_c, r, (fit.a, fit.b))
+                centred = ends is not None and np.abs((fit.a - a) * ends[:, 0] + (fit.b - b)).max() < 2.0
+                left = not centred or np.mean(edge[off]) > 0.3
+            if left:
                 return replace(fit, reason="boundary left the search band"), model
         return fit, model
 
-    def _refined_boundary(self, frame, model, circle_c, r, line0, max_passes=3) -> LineFit:
+    def _refined_boundary(self, frame, model, circle_c, r, line0, max_passes=3, face_edges=None) -> LineFit:
         """Fine passes around the coarse line until the band is centred on the boundary (the
-        coarse line may be off at one end of the chord, where the band then misses it)."""
+        coarse line may be off at one end of the chord, where the band then misses it);
+        ``face_edges`` as in :meth:`_fine_boundary`."""
         line = line0
         for _ in range(max_passes):
-            fit, _ = self._fine_boundary(frame, model, circle_c, r, (line.a, line.b))
+            fit, _ = self._fine_boundary(frame, model, circle_c, r, (line.a, line.b), face_edges=face_edges)
             if not fit:
                 return fit
             inter = geometry.line_circle_intersections(circle_c, r, (fit.a, fit.b))
@@ -745,6 +809,9 @@ class Detector:
         if model is None:
             return Measurement(status="no_boundary", reason="too few soil or wheel colour samples in view",
                                center_px=c, radius_px=r)
+        # a mono frame's face band can lie within the soil's grey spread: the column scan then
+        # runs on past the soil to the next step of the face, a concentric edge
+        edges = self._face_edge_radii(frame, gray, circle0) if self._cue.mono else None
         line0 = self._coarse_boundary(frame, model, c, r)
         if not line0:
             return Measurement(status="no_boundary", reason=line0.reason, center_px=c, radius_px=r,
@@ -758,7 +825,7 @@ class Detector:
         soil = self._soil_samples(frame, c, r, (line0.a, line0.b), fallback=False)
         model = _refresh_soil(model, soil[np.isfinite(soil[:, 0])]) or model
         line, (circle, vis) = self._run_pair(
-            lambda: self._refined_boundary(frame, model, c, r, line0),
+            lambda: self._refined_boundary(frame, model, c, r, line0, face_edges=edges),
             lambda: self._fine_circle(frame, gray, c, r, (line0.a, line0.b)))
         if not circle or circle.inlier_fraction < self.config.detection.min_rim_support:
             return Measurement(status="no_wheel", reason="rim fit not supported by the visible rays"
@@ -772,7 +839,8 @@ class Detector:
         if line and not self._arc_consistent(circle, line, lower, seen):
             line = replace(line, reason="boundary disagrees with where the soil hides the rim")
         if not line:
-            return Measurement(status="no_boundary", reason=line.reason, center_px=circle.center_px,
+            return Measurement(status="implausible" if line.reason.startswith(_ON_FACE_EDGES) else "no_boundary",
+                               reason=line.reason, center_px=circle.center_px,
                                radius_px=circle.radius_px, rim_inlier_fraction=circle.inlier_fraction,
                                rim_residual_px=circle.residual_px)
         why = self._implausible_soil(frame, circle, line)
@@ -1069,6 +1137,13 @@ def _wheel_like(colours: np.ndarray, model: ColourModel, max_d2: float = 16.0) -
     d2w = (zw * zw).sum(axis=2)  # (K, N)
     ll_wheel = -0.5 * (d2w + model.wheel_logdets[:, None]).min(axis=0)
     return (d2w.min(axis=0) <= max_d2) & (ll_wheel > ll_soil)
+
+
+def _off_face_edges(points: np.ndarray, center, radii: np.ndarray) -> np.ndarray:
+    """Which boundary points (N, 2) lie farther than :data:`FACE_EDGE_TOL_PX` from every circle
+    of ``radii`` (view px) about ``center``."""
+    rho = np.hypot(points[:, 0] - center[0], points[:, 1] - center[1])
+    return np.all(np.abs(rho[:, None] - np.asarray(radii)[None, :]) > FACE_EDGE_TOL_PX, axis=1)
 
 
 def _nan0(v: float) -> float:

@@ -166,3 +166,27 @@ def test_bad_single_channel_frames():
     assert m.status == "bad_frame" and "dtype" in m.reason
     m = det.measure(np.zeros((960, 1280), np.uint8))
     assert m.status == "bad_frame" and "black" in m.reason
+
+
+def test_soil_meeting_the_face_band_of_its_grey():
+    """At z 5-6 mm the soil meets the face band between the sticker outline and the rim band;
+    painted at the soil's luma, a grey frame reads that band as soil, and the column scan ran on
+    to the outline, a concentric edge (1.1-1.3 mm too deep at 5-6 sigma on two of these six
+    frames). Boundary points on the face's own edges are left out: every frame measured is
+    right within its sigma, the others are refused."""
+    rng = np.random.default_rng(5)
+    n_ok = 0
+    for _ in range(6):
+        sc = synth.random_scene(rng, sinkage_frac=(0.1, 0.1), jpeg_prob=0.0, out_of_contact_prob=0.0,
+                                out_of_view_prob=0.0)
+        cam = synth._scene_camera("mixed", rng, (860, 860))
+        band = 0.5 * (sc.sticker_frac + 1 - sc.rim_width_frac)  # the face band's middle, fraction of r
+        sc = replace(sc, face_grey=synth._luma_bgr(sc.soil_bgr), sinkage_px=sc.radius_px * (1 - band))
+        frame, truth = synth.render(sc, cam)
+        m = _measure(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), cam)
+        if m.ok:
+            n_ok += 1
+            assert abs(m.sinkage_m - truth.sinkage_m) <= max(3 * m.sinkage_std_m, 0.3e-3), (m, truth.sinkage_m)
+        else:
+            assert m.status in ("implausible", "no_boundary"), m
+    assert n_ok >= 3
