@@ -1,4 +1,5 @@
-"""``wheelsink bench vision``: speed (cold and tracking, one core) and accuracy tables.
+"""``wheelsink bench vision``: speed (cold and tracking, one core) and accuracy tables (colour
+and grey frames, degraded frames).
 
 Guards the vision targets (README, Benchmarks): tracking <= 2 ms/frame and >= 5x a straight Algorithm 1, cold
 >= 100 fps, at camera frames of 1280x960 and 1920x1080; and the accuracy of every method on
@@ -13,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-__all__ = ["pin_one_core", "rolling_stream", "speed_table", "accuracy_table", "degraded_table",
+__all__ = ["pin_one_core", "rolling_stream", "speed_table", "accuracy_table", "grey_table", "degraded_table",
            "run_vision_bench", "format_table"]
 
 
@@ -112,6 +113,47 @@ def accuracy_table(n_frames=200, seed=7, methods=None):
     return AccuracySummary.HEADER, rows
 
 
+def _grey_row(label, errors) -> list[str]:
+    """One row of :func:`grey_table` from per-frame :class:`wheelsink.evaluate.FrameError`."""
+    from .evaluate import WRONG_ANGLE_RAD, WRONG_Z_M
+
+    contact = [e for e in errors if e.truth_contact]
+    ok = [e for e in contact if e.status == "ok"]
+    deep = [e for e in contact if e.truth_sinkage_m >= 0.008]
+    within = sum(1 for e in deep if e.status == "ok" and abs(e.sinkage_err_m) <= 0.01 * e.truth_sinkage_m)
+    wrong = sum(1 for e in ok if abs(e.sinkage_err_m) > max(3 * e.sinkage_std_m, WRONG_Z_M)
+                or abs(e.entry_err_signed_rad) > max(3 * e.entry_std_rad, WRONG_ANGLE_RAD))
+    norm = np.array([e.sinkage_err_m / e.sinkage_std_m for e in ok])
+    bulk = norm[np.abs(norm) < 5.0]
+
+    def rms(v):
+        return f"{np.sqrt(np.mean(np.square(v))):.2f}" if len(v) else "-"
+
+    mean_dz = f"{1e3 * np.mean([abs(e.sinkage_err_m) for e in ok]):.3f}" if ok else "-"
+    return [label, f"{len(ok)}/{len(contact)}", f"{100 * len(ok) / max(len(contact), 1):.0f}", mean_dz,
+            f"{within}/{len(deep)}", str(wrong), rms(norm), rms(bulk)]
+
+
+def grey_table(sets=((7, 200),), method="wtb-wcp"):
+    """Rows: the accuracy set (:func:`accuracy_table`) of each (seed, frames) in ``sets`` as grey
+    frames (``cv2.cvtColor``, one channel: the mono cue), measured cold: ok / in contact, the
+    measured share, mean |dz| (mm), z >= 8 mm within 1 %, the ok rows wrong beyond the gross-error
+    limits (:func:`wheelsink.evaluate.is_wrong`'s), the RMS of dz / sigma, all and without the
+    rows beyond 5 sigma (bulk)."""
+    import cv2
+
+    from . import synth
+    from .evaluate import evaluate_method
+
+    rows = []
+    for seed, n in sets:
+        data = synth.make_dataset(n, seed, camera="mixed", out_of_contact_prob=0.08, out_of_view_prob=0.05)
+        grey = [(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), t, c) for f, t, c in data]
+        rows.append(_grey_row(f"seed {seed}, {n} frames", evaluate_method(method, grey)))
+    return ["set", "ok/contact", "measured %", "mean abs dz mm", "<=1 % (z>=8mm)", "wrong ok", "RMS dz/sigma",
+            "RMS dz/sigma (< 5 sigma)"], rows
+
+
 def degraded_table(n_scenes=8, seed=2, method="wtb-wcp"):
     """Rows of :class:`wheelsink.evaluate.DegradedSummary`: ``n_scenes`` generated scenes, each
     clean and under every degradation of :data:`wheelsink.synth.DEGRADATIONS`: per kind the
@@ -128,8 +170,9 @@ def degraded_table(n_scenes=8, seed=2, method="wtb-wcp"):
 
 def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print, degraded_scenes=None,
                      degraded_seed=2) -> str:
-    """The speed, accuracy and degraded-frame tables with the machine they ran on, as Markdown;
-    each part is passed to ``progress`` as soon as it is done, and the whole text is returned.
+    """The speed, accuracy (colour and grey frames) and degraded-frame tables with the machine
+    they ran on, as Markdown; each part is passed to ``progress`` as soon as it is done, and the
+    whole text is returned.
     ``degraded_scenes`` defaults to one per 25 accuracy frames, at most 8 (96 frames, about as
     long as the accuracy table), of seed ``degraded_seed``. The accuracy table's RMS error /
     sigma columns are the clean set's beside the degraded table's."""
@@ -147,6 +190,10 @@ def run_vision_bench(frames=40, accuracy_frames=200, seed=7, progress=print, deg
     parts.append(f"## accuracy on {accuracy_frames} generated frames (seed {seed}; z = 0-45 % of R, "
                  "tilt +-15 deg, noise, blur, JPEG, lighting, shadows, oblique cameras; radius window "
                  "350-400 px)\n" + format_table(*accuracy_table(accuracy_frames, seed)) + "\n")
+    progress(parts[-1])
+    parts.append("## the same frames in grey (one channel: the mono cue), wtb-wcp cold; wrong ok = off by more "
+                 "than max(3 sigma, 0.3 mm) in z or max(3 sigma, 1 deg) in theta1\n"
+                 + format_table(*grey_table(((seed, accuracy_frames),))) + "\n")
     progress(parts[-1])
     table = format_table(*degraded_table(degraded_scenes, degraded_seed))
     parts.append(f"## degraded frames: {degraded_scenes} scenes (seed {degraded_seed}, z = 3-45 % of R) under each "

@@ -44,25 +44,34 @@ are window means, blurred over +-6 px), and where the intensity steps by less th
 
 What it gives (``wtb-wcp`` cold, grey copies (cv2.cvtColor, one channel) of the benchmark's
 accuracy frames ``synth.make_dataset(n, seed, camera="mixed", out_of_contact_prob=0.08,
-out_of_view_prob=0.05)``; seed 7 is the benchmark's and the test suite's set, whose first 40
-frames this cue was developed on; seeds 11 and 23 were not looked at before; "wrong": an ok
-row off by more than max(3 sigma, 0.3 mm) in z or max(3 sigma, 1 deg) in theta1)::
+out_of_view_prob=0.05)``, :func:`wheelsink.bench.grey_table`; seed 7 is the benchmark's and the
+test suite's set, whose first 40 frames this cue was developed on and on which the face-edge
+exclusion below was set; seeds 11 and 23 were not looked at before; "wrong": an ok row off by
+more than max(3 sigma, 0.3 mm) in z or max(3 sigma, 1 deg) in theta1)::
 
     set                    cue      measured  mean |dz|  z >= 8 mm in 1 %  wrong  RMS dz/sigma
     seed 7, 173 in contact colour*   85 %     0.167 mm   121/137           5      2.50
-                           mono      94 %     0.070 mm   130/137           3      1.25 (0.77 **)
-    seed 11, 84            mono      93 %     0.104 mm    66/69            3      2.24 (0.73 **)
-    seed 23, 84            mono      90 %     0.106 mm    63/67            2      1.67 (0.70 **)
+                           mono***   94 %     0.069 mm   130/137           3      0.91 (0.77 **)
+                           mono      92 %     0.042 mm   132/137           0      0.77
+    seed 11, 84            mono***   93 %     0.104 mm    66/69            2      2.28 (0.64 **)
+                           mono      93 %     0.045 mm    66/69            1      0.67
+    seed 23, 84            mono***   90 %     0.106 mm    63/67            2      1.71 (0.71 **)
+                           mono      89 %     0.039 mm    63/67            0      0.74
     face and sticker at    colour*    0 %        -          0/32           0        -
-    the soil's luma, 40    mono      58 %     0.141 mm    13/32            1      1.32
+    the soil's luma, 40    mono***   58 %     0.141 mm    13/32            1      1.32
     (the same frames in colour: 97 %, 0.030 mm, 137/137, 0 wrong, RMS 0.74 on seed 7)
 
 ``*`` the colour model on the grey frame (``boundary_cue: colour``, the detector before this
-cue); ``**`` without the one row per set beyond 5 sigma. The gross errors left are shallow
-frames (z 5-8 mm) where the soil meets the face band between the sticker's dark outline and
-the rim band: that band is a twelfth of the wheel samples, has no wheel mode of its own, and
-its grey level lies within the soil's spread, so it reads as soil and the line sits on the
-outline, 0.8-4 mm too deep.
+cue); ``**`` without the one row per set beyond 5 sigma; ``***`` boundary points on the face's
+edges kept (before the exclusion). Those gross errors were shallow frames (z 2-8 mm) where the
+soil meets the face band between the sticker's dark outline and the rim band, or the rim band
+alone: that band has no wheel mode of its own and its grey level lies within the soil's spread,
+so it reads as soil, and the column scan ran on to the next step of the face. Its boundary
+points lay on a circle concentric with the wheel, the outline's or the rim band's edge (to a
+tenth of a pixel), 0.8-4.3 mm too deep. The detector now reads the face's concentric steps on
+the upper face and leaves the boundary points on them out of a mono frame's line fit
+(:meth:`wheelsink.detector.Detector._face_edge_radii`); the one wrong row left is off in theta1
+only, at z 2.7 mm.
 
 The detector asks :class:`BoundaryCue` for its WTB samples (``sample``) and models (``model``);
 on a colour frame both are :meth:`ViewMapping.sample <wheelsink.calibration.ViewMapping.sample>`
