@@ -49,11 +49,13 @@ What the estimate has not seen
     clayey soil: 9 frames, the old GO standing 3 frames past the new soil's 1.3 cm contact length
     before the blind gap reached its 2 cm). So does a frame on which the limb reads less than that
     share of the load, whatever the camera saw: the wheel left the ground the estimate's soil held
-    it on. Off a deep rut onto a firmer soil the new soil's reaction throws the wheel clear, and on
-    the closed-loop study the seam's first frame read 0 N in runs 4, 19 and 33 (HIT-LSS1's 11 mm
-    rut onto the Shibly clayey soil; a 25-31 mm sand rut onto the North Gower loam), the old
-    verdict standing there and, the camera blind on the frames after it, one frame past the new
-    soil's contact length.
+    it on. Off a deep rut onto a firmer soil the new soil's reaction throws the wheel clear: all 6
+    frames the closed-loop study decided the wrong way more than a contact length into a patch
+    were of this (runs 4, 8, 9, 19 and 33: HIT-LSS1's 11 mm rut onto the Shibly clayey soil, a
+    22-31 mm sand or simulant rut onto the North Gower loam). The seam's first frame read 0 N
+    with the old verdict standing, and once (run 33) the camera, blind on the frames after it,
+    let that verdict stand one frame past the loam's 1.7 cm contact length before the blind gap
+    reached its 2 cm.
 
 A suspect estimate
     A learned noise scale beyond :data:`planner.passability.SUSPECT_NOISE_SCALE` (10x nominal) is
