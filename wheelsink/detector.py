@@ -43,6 +43,7 @@ from . import geometry
 from ._stats import median
 from .calibration import ViewMapping
 from .config import Config
+from .distortion import radial_distortion_fit
 from .mono import BoundaryCue  # boundary cue hook: colour or mono (intensity and texture)
 from .types import CircleFit, FrameQuality, LineFit, Measurement
 from .uncertainty import chord_raster_extent, measurement_std, thin_strip_bias_m, thin_strip_px, view_px_per_camera_px
@@ -964,6 +965,10 @@ class Detector:
         if not light and inter is not None:
             q["blockiness"] = self._blockiness(frame, (0.5 * (inter[0, 0] + inter[1, 0]),
                                                        0.5 * (inter[0, 1] + inter[1, 1])))
+        if not light:
+            lens = radial_distortion_fit(self.mapping, (frame.shape[1], frame.shape[0]), c, r, circle.points_px,
+                                         circle.residual_px, (line.a, line.b), line.polyline_px, line.residual_px)
+            q.update(lens_k1=lens.k1, lens_k1_std=lens.k1_std, lens_shift_px=lens.shift_px, lens_sag_px=lens.sag_px)
         if bands:
             b = np.concatenate(bands)
             b = b[np.all(np.isfinite(b), axis=1)]
@@ -1068,7 +1073,8 @@ class Detector:
             p = tr.quality
             quality = replace(self._quality(frame, circle, line, light=True), boundary_width_px=p.boundary_width_px,
                               rim_width_px=p.rim_width_px, rim_contrast=p.rim_contrast, clipped_rim=p.clipped_rim,
-                              chroma=p.chroma, blockiness=p.blockiness)
+                              chroma=p.chroma, blockiness=p.blockiness, lens_k1=p.lens_k1,
+                              lens_k1_std=p.lens_k1_std, lens_shift_px=p.lens_shift_px, lens_sag_px=p.lens_sag_px)
         else:
             quality = self._quality(frame, circle, line)
         refusal = self._refusal(z, th1, circle, quality, tracking)
@@ -1110,7 +1116,8 @@ class Detector:
             entry_angle_rad=th1, departure_angle_rad=th2, wheel_radius_m=R, view_px_per_camera_px=g,
             boundary_width_px=quality.boundary_width_px, rim_width_px=quality.rim_width_px,
             boundary_sag_px=quality.boundary_sag_px, motion_blur_px=quality.motion_blur_px,
-            blockiness=quality.blockiness, **raster)
+            blockiness=quality.blockiness, lens_k1=quality.lens_k1, lens_k1_std=quality.lens_k1_std,
+            lens_shift_px=quality.lens_shift_px, lens_sag_px=quality.lens_sag_px, **raster)
         return Measurement(status="ok", sinkage_m=z, entry_angle_rad=th1, departure_angle_rad=th2,
                            entry_point_px=pe, departure_point_px=pd, sinkage_std_m=s_z,
                            entry_angle_std_rad=s_1, departure_angle_std_rad=s_2, sinkage_bias_m=bias_z,

@@ -91,6 +91,14 @@ class FrameQuality:
     #: JPEG blocking near the boundary: mean grey step across the camera's 8 px block grid over
     #: the mean step inside the blocks (1: never block-coded; about 2 at quality 12)
     blockiness: float = float("nan")
+    #: an unmodelled radial lens distortion the rim and boundary show together
+    #: (:func:`wheelsink.distortion.radial_distortion_fit`): Brown k1 about the camera frame's
+    #: centre (radius over the half-diagonal) and its 1-sigma, the view sinkage shift (view px)
+    #: and the boundary bow (view px) it accounts for
+    lens_k1: float = float("nan")
+    lens_k1_std: float = float("nan")
+    lens_shift_px: float = float("nan")
+    lens_sag_px: float = float("nan")
 
     @property
     def boundary_cnr(self) -> float:

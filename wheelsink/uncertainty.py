@@ -160,7 +160,7 @@ __all__ = ["measurement_std", "view_px_per_camera_px", "LINE_CORRELATION_COLUMNS
            "THIN_STRIP_CAMERA_PX", "THIN_STRIP_SCALE_CAMERA_PX", "THIN_STRIP_BIAS_GAIN", "thin_strip_bias_m",
            "thin_strip_px", "trouble_px", "SHARP_WIDTH_PX", "BLUR_GAIN",
            "SAG_GAIN", "SAG_FREE_PX", "MOTION_GAIN", "SMOOTH_FLOOR_PX", "SAG_ROUGH_SHARE",
-           "BLOCKINESS_FREE", "JPEG_GAIN"]
+           "BLOCKINESS_FREE", "JPEG_GAIN", "LENS_SIGNIFICANCE", "lens_trouble"]
 
 LINE_CORRELATION_COLUMNS = 4
 #: px: the sub-pixel edge's floor on a hard-edged raster (fitted with the camera-pixel floors on
@@ -207,6 +207,9 @@ MOTION_GAIN = 0.05
 #: offset error, camera px, per unit of blocking beyond it
 BLOCKINESS_FREE = 2.0
 JPEG_GAIN = 3.0
+#: sigmas of the fitted radial distortion k1 beyond which a frame is taken to hold one (2-3 % of the
+#: clean frames of the tuning sets reach 3: :data:`wheelsink.distortion.RIM_CORRELATION_RAYS`)
+LENS_SIGNIFICANCE = 3.0
 #: share of a frame's error variance that is constant over a run (median of the closed loops)
 BIAS_SHARE = 0.3
 #: integrated autocorrelation time of the rest, frames at 10 Hz (median of the closed loops)
@@ -306,9 +309,23 @@ def chord_raster_extent(mapping, entry_point_px, departure_point_px) -> tuple[fl
     return min(du, dv), max(du, dv)
 
 
+def lens_trouble(boundary_sag_px=None, lens_k1=None, lens_k1_std=None, lens_shift_px=None, lens_sag_px=None):
+    """(bow left, view px; sinkage shift, view px) of a frame whose rim and boundary show a
+    radial distortion (:func:`wheelsink.distortion.radial_distortion_fit`) beyond
+    :data:`LENS_SIGNIFICANCE` of its 1-sigma: the bow less what the distortion accounts for, and
+    the shift of the view sinkage undoing it would make (module docstring, "Trouble"). Below that,
+    or without the figures, (the bow as read, 0)."""
+    ok = lambda v: v is not None and math.isfinite(v)  # noqa: E731
+    if not (ok(lens_k1) and ok(lens_k1_std) and ok(lens_shift_px)) or abs(lens_k1) <= LENS_SIGNIFICANCE * lens_k1_std:
+        return boundary_sag_px, 0.0
+    sag = boundary_sag_px - lens_sag_px if ok(boundary_sag_px) and ok(lens_sag_px) else boundary_sag_px
+    return sag, abs(float(lens_shift_px))
+
+
 def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
                view_px_per_camera_px: float = 1.0, *, motion_blur_px=None, blockiness=None,
-               line_residual_px=None) -> float:
+               line_residual_px=None, lens_k1=None, lens_k1_std=None, lens_shift_px=None,
+               lens_sag_px=None) -> float:
     """The frame-trouble part of the boundary's offset error, view px (module docstring,
     "Trouble"): ``BLUR_GAIN`` times the edge widths' excess over ``SHARP_WIDTH_PX g`` (in
     quadrature over boundary and rim), ``SAG_GAIN`` times the boundary's bow beyond
@@ -320,9 +337,12 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     :data:`BLOCKINESS_FREE`, at most 1 (:class:`wheelsink.types.FrameQuality` ``blockiness``: coarse
     chroma blocks move the colour edge as a whole, by a share of a block); g (view px per camera
     px, at least 1) scales the width a sharp edge and a straight edge's bow read in the view
-    (a staircase of camera pixels) and the block size. 0 for a
+    (a staircase of camera pixels) and the block size; a radial lens distortion the rim and
+    boundary show beyond :data:`LENS_SIGNIFICANCE` sigma (``lens_*``, :func:`lens_trouble`) adds
+    the sinkage shift it predicts and takes its own bow out of the bow term. 0 for a
     sharp, straight frame; NaN or None inputs add nothing."""
     ok = lambda v: v is not None and math.isfinite(v)  # noqa: E731
+    boundary_sag_px, lens = lens_trouble(boundary_sag_px, lens_k1, lens_k1_std, lens_shift_px, lens_sag_px)
     g = max(float(view_px_per_camera_px), 1.0)
     sharp = SHARP_WIDTH_PX * g
     motion = float(motion_blur_px) if ok(motion_blur_px) and motion_blur_px > 0 else 0.0
@@ -333,7 +353,8 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     sag = max(abs(boundary_sag_px) - SAG_FREE_PX * g - rough, 0.0) if ok(boundary_sag_px) else 0.0
     # saturating: past a unit the blocking's reading follows how flat the blocks are, not the coding
     block = JPEG_GAIN * g * min(max(float(blockiness) - BLOCKINESS_FREE, 0.0), 1.0) if ok(blockiness) else 0.0
-    return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2)
+    return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2
+                     + lens ** 2)
 
 
 def thin_strip_px(radius_px, entry_angle_rad, departure_angle_rad, g) -> float:
@@ -388,7 +409,7 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
                     entry_angle_rad, departure_angle_rad, wheel_radius_m, view_px_per_camera_px=1.0,
                     raster_steps=None, chord_camera_px=None, column_step_px=3.0,
                     boundary_width_px=None, rim_width_px=None, boundary_sag_px=None, motion_blur_px=None,
-                    blockiness=None):
+                    blockiness=None, lens_k1=None, lens_k1_std=None, lens_shift_px=None, lens_sag_px=None):
     """1-sigma of (sinkage m, entry angle rad, departure angle rad) of one measured frame.
 
     Parameters
@@ -427,6 +448,9 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         (:class:`wheelsink.types.FrameQuality`); adds the motion term in place of the rim width.
     blockiness : float, optional
         JPEG blocking near the boundary (:class:`wheelsink.types.FrameQuality`); adds the JPEG term.
+    lens_k1, lens_k1_std, lens_shift_px, lens_sag_px : float, optional
+        The radial distortion the rim and boundary show (:class:`wheelsink.types.FrameQuality`);
+        beyond :data:`LENS_SIGNIFICANCE` sigma its sinkage shift adds the lens term (:func:`lens_trouble`).
 
     Returns
     -------
@@ -456,7 +480,9 @@ def measurement_std(*, radius_px, line_residual_px, boundary_points, rim_residua
         floor = FLOOR_PX
     s_px = math.sqrt(s_line ** 2 + 2.0 * s_circle ** 2 + floor ** 2 + s_pose ** 2
                      + trouble_px(boundary_width_px, rim_width_px, boundary_sag_px, g, motion_blur_px=motion_blur_px,
-                                  blockiness=blockiness, line_residual_px=line_residual_px) ** 2)
+                                  blockiness=blockiness, line_residual_px=line_residual_px, lens_k1=lens_k1,
+                                  lens_k1_std=lens_k1_std, lens_shift_px=lens_shift_px,
+                                  lens_sag_px=lens_sag_px) ** 2)
     # the line's slope error: its offset error spread over the horizontal extent it was fitted on
     s_slope = math.hypot(SLOPE_GAIN * s_line / (lever_px / math.sqrt(12.0)), s_tilt)
     # a shift along the line's normal turns both contact points by the same angle (chord half angle)

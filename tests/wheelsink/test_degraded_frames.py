@@ -258,3 +258,63 @@ def test_blockiness_reads_the_jpeg_grid():
     m = det.measure(synth.degrade(frame, "jpeg"))
     assert m.ok and m.quality.blockiness > 2.0
     assert m.sinkage_std_m > det.measure(frame).sinkage_std_m
+
+
+@pytest.fixture(scope="module")
+def lens_set():
+    """Seed 0's 8 scenes (a tuning seed) clean and through the lens the homography does not know."""
+    data = synth.make_degraded_dataset(8, 0, kinds=("clean", "lens_distortion"))
+    out = []
+    for d in data:
+        m = Detector(config_for_camera(d.camera, parallel=False)).measure(d.frame)
+        out.append((d, m))
+    return out
+
+
+def test_an_unmodelled_lens_distortion_is_read_from_the_frame(lens_set):
+    # independent truth: the generator's k1 (synth.LENS_K1) and the scene's true sinkage. The
+    # rim and boundary together give k1, and undoing it predicts the sinkage error
+    from wheelsink.uncertainty import LENS_SIGNIFICANCE
+
+    flagged = 0
+    for d, m in lens_set:
+        if not m.ok:
+            continue
+        q = m.quality
+        significant = abs(q.lens_k1) > LENS_SIGNIFICANCE * q.lens_k1_std
+        if d.kind == "clean":
+            assert not significant, (q.lens_k1, q.lens_k1_std)
+            continue
+        if not significant:
+            continue
+        flagged += 1
+        assert q.lens_k1 == pytest.approx(synth.LENS_K1, abs=0.05)
+        dz = m.sinkage_m - d.truth.sinkage_m
+        predicted = -q.lens_shift_px * 0.08 / m.radius_px
+        assert predicted == pytest.approx(dz, rel=0.35, abs=0.05e-3)
+    assert flagged >= 6
+
+
+def test_no_lens_distorted_row_is_confidently_wrong(lens_set):
+    # before the lens term: scene 5 (oblique camera, 7.9 mm) ok at 0.32 mm shallow with sigma
+    # 0.045 mm (7 sigma), its bow 0.2 px
+    for d, m in lens_set:
+        if not m.ok:
+            continue
+        dz = m.sinkage_m - d.truth.sinkage_m
+        dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
+                          math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
+        assert abs(dz) <= max(3 * m.sinkage_std_m, WRONG_Z_M), (d.kind, dz, m.sinkage_std_m)
+        assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+
+
+def test_lens_term():
+    from wheelsink.uncertainty import lens_trouble
+
+    # an insignificant k1 leaves the bow as read and adds nothing
+    assert lens_trouble(2.0, 0.02, 0.01, 3.0, 1.5) == (2.0, 0.0)
+    # a significant one adds its shift and takes its own bow out of the bow term
+    assert lens_trouble(2.0, -0.12, 0.02, 3.0, 1.5) == (pytest.approx(0.5), 3.0)
+    assert trouble_px(None, None, 2.0, lens_k1=-0.12, lens_k1_std=0.02, lens_shift_px=-3.0,
+                      lens_sag_px=2.0) == pytest.approx(3.0)
+    assert trouble_px(None, None, 2.0, lens_k1=float("nan")) == trouble_px(None, None, 2.0)
