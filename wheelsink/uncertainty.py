@@ -59,6 +59,16 @@ whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQual
   the line's residual does not show (1.2 mm off at 0.13 mm sigma before); the blocking B
   (``FrameQuality.blockiness``) adds ``JPEG_GAIN g min(max(B - BLOCKINESS_FREE, 0), 1)``.
 
+- lens: a radial distortion the homography does not know, fitted on the rim and boundary points
+  together (:func:`wheelsink.distortion.radial_distortion_fit`). Beyond ``LENS_SIGNIFICANCE``
+  sigma of its k1 the sinkage shift undoing it would make (view px) is added, gain 1 (it predicts
+  the error to 0-30 % on the lens frames of seeds 0 and 1), and the bow it accounts for leaves the
+  bow term. It answers the rows below ("which no figure here predicts"): on the held-out seed 3 the
+  degraded rows went from 1 wrong and RMS 1.42 / 1.87 to 0 wrong and 0.70 / 0.80 (its lens rows
+  3.78 / 5.12 -> 0.99 / 1.07); on the fresh seed 6 from 5 wrong (one scene whose boundary bends)
+  to 0. What keeps seeds 3 and 4 under 0.8 now is sigma too large on other kinds (JPEG 0.10-0.16,
+  defocus 0.34-0.59, clean scenes at 0.2-0.4).
+
 The gains (and ``SMOOTH_FLOOR_PX``, the sub-pixel floor on anti-aliased frames; the hard-edged
 raster keeps ``FLOOR_PX``, fitted on the PyBullet loops) were fitted by a grid search minimising
 the squared log-RMS of e / sigma of z and theta1 on the clean and on the degraded rows, plus the
