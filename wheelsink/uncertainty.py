@@ -44,7 +44,10 @@ whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQual
   level stays put only if the step is isolated; the face's rings, the rim band's inner edge,
   grousers and the soil's texture lie within a blur width of it, so the edge moves by a share of
   the width: ``BLUR_GAIN sqrt(sum max(w^2 - SHARP_WIDTH_PX^2, 0))``. On a disc defocus of radius
-  5 px (w 5-9 px) the sinkage came out 0.05-0.45 mm shallow (1-2 px).
+  5 px (w 5-9 px) the sinkage came out 0.05-0.45 mm shallow (1-2 px; 1.1 px RMS on the defocus
+  rows of the tuning seeds 0 and 1, where the gain 0.3 the grid over all kinds chose gave 2.3 px
+  and RMS e / sigma 0.47 / 0.51; gain 0.12, fitted on those seeds with the JPEG term below: 1.06
+  / 1.09).
 - motion: a blur of length L along the travel (``FrameQuality.motion_blur_px``) widens the rim on
   the rays across it, which the detector smooths to the blur (``Detector._set_blur``); the rim's
   width then says little, and ``MOTION_GAIN L`` takes its place (0.1-0.8 px at L = 15-20 px).
@@ -55,9 +58,14 @@ whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQual
   by up to a few pixels with a scattered edge (its line residual rho large against the bow), and
   a coarse camera's pixel staircase by a share of g. ``SAG_GAIN max(|s| - SAG_FREE_PX g -
   SAG_ROUGH_SHARE rho, 0)``.
-- JPEG: coarse coding (quality 12) moves the colour edge as a whole by a share of a block, which
-  the line's residual does not show (1.2 mm off at 0.13 mm sigma before); the blocking B
-  (``FrameQuality.blockiness``) adds ``JPEG_GAIN g min(max(B - BLOCKINESS_FREE, 0), 1)``.
+- JPEG: coarse coding (quality 12) moves the colour edge as a whole (1.2 mm off at 0.13 mm
+  sigma before this term). How far follows the edge's scatter under the blocks, not the blocking
+  alone: on the JPEG rows of seeds 0-6 the sinkage is off by 1-6 px where the coded edge scatters
+  by 3-4 px RMS (the same scenes' unencoded edges by 0.5-1.2 px: the blocks made that scatter),
+  and by 0.0-0.5 px at a scatter under 1.5 px, whatever B (2.3-11). So the blocking B
+  (``FrameQuality.blockiness``) adds ``JPEG_GAIN rho min(max(B - BLOCKINESS_FREE, 0), 1)``, rho
+  the line's RMS residual. The term it replaces, 3 g px whatever the edge, put sigma 3-10x over
+  the error on smooth edges (RMS e / sigma 0.08-0.16 by seed).
 
 - lens: a radial distortion the homography does not know, fitted on the rim and boundary points
   together (:func:`wheelsink.distortion.radial_distortion_fit`). Beyond ``LENS_SIGNIFICANCE``
@@ -66,8 +74,13 @@ whole. Four such signs are measured per frame (:class:`wheelsink.types.FrameQual
   bow term. It answers the rows below ("which no figure here predicts"): on the held-out seed 3 the
   degraded rows went from 1 wrong and RMS 1.42 / 1.87 to 0 wrong and 0.70 / 0.80 (its lens rows
   3.78 / 5.12 -> 0.99 / 1.07); on the fresh seed 6 from 5 wrong (one scene whose boundary bends)
-  to 0. What keeps seeds 3 and 4 under 0.8 now is sigma too large on other kinds (JPEG 0.10-0.16,
-  defocus 0.34-0.59, clean scenes at 0.2-0.4).
+  to 0. With the JPEG term on the edge's scatter and the blur gain refitted (0.3 -> 0.12), RMS e /
+  sigma z / theta1 / theta2 of the degraded rows: tuning seeds 0 and 1 1.02 / 0.86 / 1.29 -> 1.11 /
+  0.96 / 1.38 and 0.89 / 0.71 / 0.64 -> 0.93 / 0.78 / 0.70; held out 2 and 3 1.13 / 1.03 / 0.76 ->
+  1.21 / 1.24 / 1.08 and 0.70 / 0.80 / 0.70 -> 0.86 / 0.95 / 0.87; fresh 4-6 0.62-0.72 / 0.63-0.78
+  -> 0.71-0.86 / 0.73-0.96; no wrong row added; clean seed 7 unchanged (0.76 / 0.86 / 0.68). What
+  keeps seeds 4 and 6 under 0.8 is the clean, under-exposed, dust and limb-shadow rows of their
+  scenes (0.4-0.6: smooth soils whose errors of 0.03-0.1 px sit under the floors).
 
 The gains (and ``SMOOTH_FLOOR_PX``, the sub-pixel floor on anti-aliased frames; the hard-edged
 raster keeps ``FLOOR_PX``, fitted on the PyBullet loops) were fitted by a grid search minimising
@@ -198,8 +211,9 @@ THIN_STRIP_BIAS_GAIN = 1.0
 #: (:class:`wheelsink.types.FrameQuality`)
 SHARP_WIDTH_PX = 5.0
 #: boundary offset error per px of edge width beyond SHARP_WIDTH_PX, and per px of boundary bow
-#: (module docstring, "Trouble"; fitted on the degraded set of seed 1)
-BLUR_GAIN = 0.3
+#: (module docstring, "Trouble"; the bow's on the degraded sets of seeds 0 and 1, the width's on
+#: their defocus rows with JPEG_GAIN)
+BLUR_GAIN = 0.12
 SAG_GAIN = 1.3
 #: bow a straight-edged frame may show, camera px (times g in the view; generated clean frames at
 #: g 0.8-1.4: |sag| <= 0.4 px on smooth
@@ -214,9 +228,10 @@ SAG_ROUGH_SHARE = 0.25
 MOTION_GAIN = 0.05
 #: JPEG blocking a frame may show without trouble (never block-coded frames read 0.94-1.18,
 #: quality 60-95 1.2-2 with no error to show for it, quality 12 2.3-11), and the boundary
-#: offset error, camera px, per unit of blocking beyond it
+#: offset error, as a share of the line's RMS residual, per unit of blocking beyond it (fitted on
+#: the JPEG rows of seeds 0 and 1: RMS e / sigma 0.87 / 0.83 in z / theta1)
 BLOCKINESS_FREE = 2.0
-JPEG_GAIN = 3.0
+JPEG_GAIN = 0.5
 #: sigmas of the fitted radial distortion k1 beyond which a frame is taken to hold one (2-3 % of the
 #: clean frames of the tuning sets reach 3: :data:`wheelsink.distortion.RIM_CORRELATION_RAYS`)
 LENS_SIGNIFICANCE = 3.0
@@ -343,11 +358,11 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     ``line_residual_px``, and, when the detector matched its
     rays to a motion blur along the travel of ``motion_blur_px``, ``MOTION_GAIN`` times that
     length in place of the rim's width (which the motion widens on the rays across it, and the
-    matched rays take out), and ``JPEG_GAIN`` g times the JPEG blocking beyond
-    :data:`BLOCKINESS_FREE`, at most 1 (:class:`wheelsink.types.FrameQuality` ``blockiness``: coarse
-    chroma blocks move the colour edge as a whole, by a share of a block); g (view px per camera
-    px, at least 1) scales the width a sharp edge and a straight edge's bow read in the view
-    (a staircase of camera pixels) and the block size; a radial lens distortion the rim and
+    matched rays take out), and ``JPEG_GAIN`` times ``line_residual_px`` times the JPEG blocking
+    beyond :data:`BLOCKINESS_FREE`, at most 1 (:class:`wheelsink.types.FrameQuality` ``blockiness``:
+    coarse chroma blocks move the colour edge as a whole, as far as they scatter it); g (view px
+    per camera px, at least 1) scales the width a sharp edge and a straight edge's bow read in the
+    view (a staircase of camera pixels); a radial lens distortion the rim and
     boundary show beyond :data:`LENS_SIGNIFICANCE` sigma (``lens_*``, :func:`lens_trouble`) adds
     the sinkage shift it predicts and takes its own bow out of the bow term. 0 for a
     sharp, straight frame; NaN or None inputs add nothing."""
@@ -361,8 +376,10 @@ def trouble_px(boundary_width_px=None, rim_width_px=None, boundary_sag_px=None,
     # a bow within a share of the line's own scatter is what rough soil makes by itself
     rough = SAG_ROUGH_SHARE * float(line_residual_px) if ok(line_residual_px) else 0.0
     sag = max(abs(boundary_sag_px) - SAG_FREE_PX * g - rough, 0.0) if ok(boundary_sag_px) else 0.0
-    # saturating: past a unit the blocking's reading follows how flat the blocks are, not the coding
-    block = JPEG_GAIN * g * min(max(float(blockiness) - BLOCKINESS_FREE, 0.0), 1.0) if ok(blockiness) else 0.0
+    # saturating: past a unit the blocking's reading follows how flat the blocks are, not the coding;
+    # the shift the blocks make shows in the scatter they give the edge
+    scatter = float(line_residual_px) if ok(line_residual_px) else 0.0
+    block = JPEG_GAIN * scatter * min(max(float(blockiness) - BLOCKINESS_FREE, 0.0), 1.0) if ok(blockiness) else 0.0
     return math.sqrt((BLUR_GAIN ** 2) * excess2 + (SAG_GAIN * sag) ** 2 + (MOTION_GAIN * motion) ** 2 + block ** 2
                      + lens ** 2)
 

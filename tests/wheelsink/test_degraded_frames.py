@@ -240,11 +240,38 @@ def test_motion_and_jpeg_trouble_terms():
     # with the rays matched to a motion blur, its length replaces the rim width it widened
     assert trouble_px(None, 9.0, None, motion_blur_px=15.0) == pytest.approx(MOTION_GAIN * 15.0)
     assert trouble_px(None, 9.0, None, motion_blur_px=0.0) == pytest.approx(trouble_px(None, 9.0, None))
-    # blocking up to BLOCKINESS_FREE adds nothing; beyond it a share of JPEG_GAIN g, saturating
-    assert trouble_px(blockiness=BLOCKINESS_FREE) == 0.0
-    assert trouble_px(blockiness=BLOCKINESS_FREE + 0.5, view_px_per_camera_px=1.2) == pytest.approx(
-        JPEG_GAIN * 1.2 * 0.5)
-    assert trouble_px(blockiness=BLOCKINESS_FREE + 1.0) == trouble_px(blockiness=BLOCKINESS_FREE + 7.0)
+    # blocking up to BLOCKINESS_FREE adds nothing; beyond it JPEG_GAIN times the edge's scatter,
+    # saturating, whatever the camera pixel
+    assert trouble_px(blockiness=BLOCKINESS_FREE, line_residual_px=3.0) == 0.0
+    coded = trouble_px(blockiness=BLOCKINESS_FREE + 0.5, line_residual_px=3.0, view_px_per_camera_px=1.2)
+    assert coded == pytest.approx(JPEG_GAIN * 3.0 * 0.5)
+    assert trouble_px(blockiness=BLOCKINESS_FREE + 1.0, line_residual_px=3.0) == trouble_px(
+        blockiness=BLOCKINESS_FREE + 7.0, line_residual_px=3.0)
+    # a smooth coded edge: little trouble, a scattered one: more
+    assert trouble_px(blockiness=5.0, line_residual_px=0.4) < trouble_px(blockiness=5.0, line_residual_px=4.0)
+
+
+def test_sigma_is_honest_on_coded_and_defocused_frames():
+    # independent truth: the generator's sinkage and entry angle of seed 0's 8 scenes (a tuning
+    # seed) at JPEG quality 12 and under a 5 px disc defocus. Before the JPEG term followed the
+    # edge's scatter and the blur gain was refitted on these kinds, RMS e / sigma 0.62 / 0.57:
+    # sigma 3-10x the error on the smooth coded edges, 2x on the defocused ones
+    data = synth.make_degraded_dataset(8, 0, kinds=("jpeg", "defocus"))
+    nz, n1 = [], []
+    for d in data:
+        m = Detector(config_for_camera(d.camera, parallel=False)).measure(d.frame)
+        if not m.ok:
+            continue
+        dz = m.sinkage_m - d.truth.sinkage_m
+        dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
+                          math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
+        assert abs(dz) <= max(3 * m.sinkage_std_m, WRONG_Z_M), (d.kind, dz, m.sinkage_std_m)
+        assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+        nz.append(dz / m.sinkage_std_m)
+        n1.append(dth1 / m.entry_angle_std_rad)
+    assert len(nz) >= 14
+    for v in (nz, n1):
+        assert 0.8 <= float(np.sqrt(np.mean(np.square(v)))) <= 1.25
 
 
 def test_blockiness_reads_the_jpeg_grid():
