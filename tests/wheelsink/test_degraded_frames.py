@@ -33,6 +33,17 @@ def _measure(frame, **cfg):
     return Detector(config_for_camera(synth.identity_camera(), parallel=False, **cfg)).measure(frame)
 
 
+def _not_wrong(d, m):
+    """(dz m, dtheta1 rad) of an ok measurement against its scene's truth, asserted within
+    max(3 sigma, 0.3 mm) and max(3 sigma, 1 deg) (issue 16's "wrong")."""
+    dz = m.sinkage_m - d.truth.sinkage_m
+    dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
+                      math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
+    assert abs(dz) <= max(3 * m.sinkage_std_m, WRONG_Z_M), (d.kind, dz, m.sinkage_std_m)
+    assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+    return dz, dth1
+
+
 @pytest.fixture(scope="module")
 def degraded_set():
     """Seed 1, 4 scenes x 12 kinds: the seed the limits and gains were set on (a regression
@@ -262,11 +273,7 @@ def test_sigma_is_honest_on_coded_and_defocused_frames():
         m = Detector(config_for_camera(d.camera, parallel=False)).measure(d.frame)
         if not m.ok:
             continue
-        dz = m.sinkage_m - d.truth.sinkage_m
-        dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
-                          math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
-        assert abs(dz) <= max(3 * m.sinkage_std_m, WRONG_Z_M), (d.kind, dz, m.sinkage_std_m)
-        assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+        dz, dth1 = _not_wrong(d, m)
         nz.append(dz / m.sinkage_std_m)
         n1.append(dth1 / m.entry_angle_std_rad)
     assert len(nz) >= 14
@@ -328,11 +335,7 @@ def test_no_lens_distorted_row_is_confidently_wrong(lens_set):
     for d, m in lens_set:
         if not m.ok:
             continue
-        dz = m.sinkage_m - d.truth.sinkage_m
-        dth1 = math.atan2(math.sin(m.entry_angle_rad - d.truth.entry_angle_rad),
-                          math.cos(m.entry_angle_rad - d.truth.entry_angle_rad))
-        assert abs(dz) <= max(3 * m.sinkage_std_m, WRONG_Z_M), (d.kind, dz, m.sinkage_std_m)
-        assert abs(dth1) <= max(3 * m.entry_angle_std_rad, WRONG_ANGLE_RAD)
+        _not_wrong(d, m)
 
 
 def test_lens_term():
