@@ -115,14 +115,13 @@ def accuracy_table(n_frames=200, seed=7, methods=None):
 
 def _grey_row(label, errors) -> list[str]:
     """One row of :func:`grey_table` from per-frame :class:`wheelsink.evaluate.FrameError`."""
-    from .evaluate import WRONG_ANGLE_RAD, WRONG_Z_M
+    from .evaluate import beyond_limits
 
     contact = [e for e in errors if e.truth_contact]
     ok = [e for e in contact if e.status == "ok"]
     deep = [e for e in contact if e.truth_sinkage_m >= 0.008]
     within = sum(1 for e in deep if e.status == "ok" and abs(e.sinkage_err_m) <= 0.01 * e.truth_sinkage_m)
-    wrong = sum(1 for e in ok if abs(e.sinkage_err_m) > max(3 * e.sinkage_std_m, WRONG_Z_M)
-                or abs(e.entry_err_signed_rad) > max(3 * e.entry_std_rad, WRONG_ANGLE_RAD))
+    wrong = sum(beyond_limits(e.sinkage_err_m, e.sinkage_std_m, e.entry_err_signed_rad, e.entry_std_rad) for e in ok)
     norm = np.array([e.sinkage_err_m / e.sinkage_std_m for e in ok])
     bulk = norm[np.abs(norm) < 5.0]
 
@@ -138,7 +137,7 @@ def grey_table(sets=((7, 200),), method="wtb-wcp"):
     """Rows: the accuracy set (:func:`accuracy_table`) of each (seed, frames) in ``sets`` as grey
     frames (``cv2.cvtColor``, one channel: the mono cue), measured cold: ok / in contact, the
     measured share, mean |dz| (mm), z >= 8 mm within 1 %, the ok rows wrong beyond the gross-error
-    limits (:func:`wheelsink.evaluate.is_wrong`'s), the RMS of dz / sigma, all and without the
+    limits (:func:`wheelsink.evaluate.beyond_limits`), the RMS of dz / sigma, all and without the
     rows beyond 5 sigma (bulk)."""
     import cv2
 

@@ -1228,21 +1228,12 @@ def _edge_width(t, step_px, centre_index, half_window_px=6.0) -> float:
 
 def _boundary_sag(line: LineFit) -> float:
     """The boundary's bow, px: the sag at the chord's middle of the parabola fitted to the
-    polyline's residuals from the line (NaN with fewer than 8 points or no span).
-
-    The x^2 coefficient by least squares on the line's residuals (the fitted line takes the
-    constant and linear parts): cov(res, u) / var(u), u the part of x^2 orthogonal to 1 and x."""
+    polyline's residuals from the line (:func:`wheelsink.geometry.parabola_sag`; NaN with fewer
+    than 8 points or no span)."""
     poly = line.polyline_px
     if len(poly) < 8:
         return float("nan")
-    x = poly[:, 0] - poly[:, 0].mean()
-    half = 0.5 * float(np.ptp(x))
-    if half <= 0:
-        return float("nan")
-    res = poly[:, 1] - (line.a * poly[:, 0] + line.b)
-    x2 = x * x
-    u = x2 - x2.mean() - x * (float(x @ x2) / max(float(x @ x), 1e-12))
-    return float((u @ res) / max(float(u @ u), 1e-12) * half * half)
+    return geometry.parabola_sag(poly[:, 0], poly[:, 1] - (line.a * poly[:, 0] + line.b))
 
 
 def _ms(t0):

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import parabola_sag
+
 __all__ = ["DistortionFit", "radial_distortion_fit", "RIM_CORRELATION_RAYS", "BOUNDARY_CORRELATION_COLUMNS",
            "MIN_RESIDUAL_PX"]
 
@@ -67,16 +69,6 @@ def _view_shift_per_k1(mapping, frame_size_px, points) -> np.ndarray:
     x0, y0 = mapping.camera_to_view(u, v)
     x1, y1 = mapping.camera_to_view(u + step * du[:, 0], v + step * du[:, 1])
     return np.stack([x1 - x0, y1 - y0], axis=1) / step[:, None]
-
-
-def _sag(x, res) -> float:
-    """Sag at the span's middle of the parabola fitted to residuals ``res`` over ``x`` (the
-    constant and linear parts belong to the line), as ``detector._boundary_sag``."""
-    x = x - x.mean()
-    half = 0.5 * float(np.ptp(x))
-    x2 = x * x
-    u = x2 - x2.mean() - x * (float(x @ x2) / max(float(x @ x), 1e-12))
-    return float((u @ res) / max(float(u @ u), 1e-12) * half * half)
 
 
 def radial_distortion_fit(mapping, frame_size_px, center_px, radius_px, rim_points_px, rim_residual_px,
@@ -145,4 +137,4 @@ def radial_distortion_fit(mapping, frame_size_px, center_px, radius_px, rim_poin
     k1 = float(theta[5])
     k1_std = float(math.sqrt(max(np.linalg.inv(JtJ)[5, 5], 0.0)))
     shift = view_sinkage(theta) - view_sinkage(theta0)
-    return DistortionFit(k1=k1, k1_std=k1_std, shift_px=float(shift), sag_px=-k1 * _sag(poly[:, 0], k_line) * s)
+    return DistortionFit(k1=k1, k1_std=k1_std, shift_px=float(shift), sag_px=-k1 * parabola_sag(poly[:, 0], k_line) * s)

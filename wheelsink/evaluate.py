@@ -9,7 +9,7 @@ import numpy as np
 from .config import Config, config_from_dict
 
 __all__ = ["FrameError", "AccuracySummary", "config_for_camera", "evaluate_method", "summarise",
-           "DegradedRecord", "DegradedSummary", "evaluate_degraded", "summarise_degraded", "is_wrong",
+           "DegradedRecord", "DegradedSummary", "evaluate_degraded", "summarise_degraded", "is_wrong", "beyond_limits",
            "WRONG_Z_M", "WRONG_ANGLE_RAD"]
 
 #: The gross-error limits: an ok row is wrong when off by more than max(3 sigma, 0.3 mm)
@@ -168,13 +168,18 @@ class DegradedRecord:
     time_ms: float
 
 
-def is_wrong(rec: DegradedRecord) -> bool:
-    """An ok row wrong beyond the gross-error limits: |dz| > max(3 sigma_z, 0.3 mm) or |dtheta1| >
+def beyond_limits(sinkage_err_m, sinkage_std_m, entry_err_rad, entry_std_rad) -> bool:
+    """Errors beyond the gross-error limits: |dz| > max(3 sigma_z, 0.3 mm) or |dtheta1| >
     max(3 sigma_1, 1 deg)."""
+    return bool(abs(sinkage_err_m) > max(3 * sinkage_std_m, WRONG_Z_M)
+                or abs(entry_err_rad) > max(3 * entry_std_rad, WRONG_ANGLE_RAD))
+
+
+def is_wrong(rec: DegradedRecord) -> bool:
+    """An ok row wrong beyond the gross-error limits (:func:`beyond_limits`)."""
     if rec.status != "ok":
         return False
-    return bool(abs(rec.sinkage_err_m) > max(3 * rec.sinkage_std_m, WRONG_Z_M)
-                or abs(rec.entry_err_rad) > max(3 * rec.entry_std_rad, WRONG_ANGLE_RAD))
+    return beyond_limits(rec.sinkage_err_m, rec.sinkage_std_m, rec.entry_err_rad, rec.entry_std_rad)
 
 
 def _signed_angle(a, b):

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-__all__ = ["signed_line_distance", "sinkage_from_fit", "line_circle_intersections", "contact_angles"]
+__all__ = ["signed_line_distance", "sinkage_from_fit", "line_circle_intersections", "contact_angles", "parabola_sag"]
 
 
 def signed_line_distance(center_px, line_ab) -> float:
@@ -103,3 +103,20 @@ def contact_angles(center_px, radius_px, line_ab, travel_direction="right"):
     theta1 = math.atan2(s * (entry[0] - cx), entry[1] - cy)
     theta2 = math.atan2(-s * (departure[0] - cx), departure[1] - cy)
     return theta1, theta2, tuple(entry), tuple(departure)
+
+
+def parabola_sag(x, residual) -> float:
+    """Sag at the span's middle of the parabola fitted to ``residual`` over ``x`` (the constant and
+    linear parts belong to the line they are residuals from), px; NaN where ``x`` has no span.
+
+    The x^2 coefficient by least squares: cov(residual, u) / var(u), u the part of x^2 orthogonal
+    to 1 and x, times the half span squared.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()
+    half = 0.5 * float(np.ptp(x))
+    if half <= 0:
+        return float("nan")
+    x2 = x * x
+    u = x2 - x2.mean() - x * (float(x @ x2) / max(float(x @ x), 1e-12))
+    return float((u @ residual) / max(float(u @ u), 1e-12) * half * half)
